@@ -1,0 +1,29 @@
+"""One exception hierarchy for kat_ompl.
+
+Every error a user can cause (a malformed scene, a bad option, an impossible
+model parameter) is a :class:`KATError`; the command line turns it into one
+line on stderr and exit status 2.
+"""
+
+
+class KATError(Exception):
+    """Base class of every error raised on purpose by kat_ompl."""
+
+
+class SceneError(KATError):
+    """A scene file or scene description is malformed or inconsistent.
+
+    The message names the file and the field, e.g.
+    ``scenes/x.toml: obstacles[2].window.width: must be > 0, got -1``.
+    """
+
+
+class OptionsError(KATError, ValueError):
+    """A planner or model option has an unknown name or a value out of range.
+
+    The message names the option, the value and the allowed range.
+    """
+
+
+class DynamicsError(KATError):
+    """A model or integration request is physically impossible."""

@@ -1,0 +1,219 @@
+"""The quadrotor rigid-body model: parameters, rotor mixer, equations of motion, RK4.
+
+Conventions (``docs/model.md``): world frame z-up, gravity along ``-z``; body
+frame with thrust along ``+b3``; state vector
+``s = [x y z qw qx qy qz vx vy vz wx wy wz]`` with the quaternion rotating body
+to world (scalar first), the linear velocity in the world frame and the angular
+velocity in the body frame; SI units throughout.
+
+The paper (Guo et al., "A Kinodynamic Aggressive Trajectory Planner for Narrow
+Passages", section "Dynamic model", after Loianno et al. 2017) writes the model
+z-down. Here it is z-up: the body frame is the paper's one turned by 180° about
+``b1``, so with the rotors in the same places (rotor 1 on ``+b1``, rotor 3 on
+``-b1``, rotor 2 on the paper's ``+b2`` which is ``-b2`` here, rotor 4 opposite)
+the rows of ``M2`` and ``M3`` of the paper's mixer change sign.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .errors import DynamicsError
+
+STATE_DIM = 13
+CONTROL_DIM = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrotorModel:
+    """Physical parameters of a quadrotor.
+
+    Defaults are the AscTec Hummingbird as modelled in the RotorS simulator
+    (Furrer et al., "RotorS - A Modular Gazebo MAV Simulator Framework", 2016,
+    ``hummingbird.xacro``): body 0.68 kg plus four 0.009 kg rotors, arm 0.17 m,
+    inertia diag(0.007, 0.007, 0.012) kg m^2, moment constant 0.016 m, motor
+    constant 8.54858e-6 N s^2 and maximum rotor speed 838 rad/s, which gives
+    6.0 N per rotor and a thrust-to-weight ratio of 3.4.
+
+    Attributes
+    ----------
+    mass : float
+        Total mass [kg].
+    inertia : (3,) float
+        Diagonal of the inertia matrix in the body frame [kg m^2].
+    arm_length : float
+        Distance ``d`` from the centre to each rotor axis [m].
+    torque_coefficient : float
+        ``c``: yaw reaction torque per newton of rotor thrust [m].
+    gravity : float
+        Magnitude of gravity [m/s^2], acting along ``-z`` of the world.
+    min_thrust, max_thrust : float
+        Bounds on each rotor's thrust [N].
+    """
+
+    mass: float = 0.716
+    inertia: tuple[float, float, float] = (0.007, 0.007, 0.012)
+    arm_length: float = 0.17
+    torque_coefficient: float = 0.016
+    gravity: float = 9.81
+    min_thrust: float = 0.0
+    max_thrust: float = 6.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inertia", tuple(float(v) for v in self.inertia))
+        checks = {
+            "mass": self.mass,
+            "arm_length": self.arm_length,
+            "torque_coefficient": self.torque_coefficient,
+            "gravity": self.gravity,
+            "max_thrust": self.max_thrust,
+        }
+        for name, value in checks.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise DynamicsError(f"model.{name}: must be a finite number > 0, got {value!r}")
+        if len(self.inertia) != 3 or not all(math.isfinite(v) and v > 0 for v in self.inertia):
+            raise DynamicsError(f"model.inertia: must be three finite numbers > 0, got {self.inertia!r}")
+        if not (math.isfinite(self.min_thrust) and 0 <= self.min_thrust < self.max_thrust):
+            raise DynamicsError(
+                f"model.min_thrust: must be finite with 0 <= min_thrust < max_thrust "
+                f"({self.max_thrust}), got {self.min_thrust!r}"
+            )
+        if 4 * self.max_thrust <= self.mass * self.gravity:
+            raise DynamicsError(
+                f"model.max_thrust: 4 x {self.max_thrust} N cannot lift "
+                f"{self.mass} kg x {self.gravity} m/s^2; the quadrotor could not hover"
+            )
+        if 4 * self.min_thrust >= self.mass * self.gravity:
+            raise DynamicsError(
+                f"model.min_thrust: 4 x {self.min_thrust} N exceeds the weight; the quadrotor could not hover"
+            )
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust of each rotor at hover [N]."""
+        return self.mass * self.gravity / 4.0
+
+    @property
+    def thrust_to_weight(self) -> float:
+        """Ratio of the maximum total thrust to the weight."""
+        return 4.0 * self.max_thrust / (self.mass * self.gravity)
+
+    @property
+    def mixer(self) -> np.ndarray:
+        """(4, 4) float: ``[f, M1, M2, M3] = mixer @ [f1, f2, f3, f4]`` (z-up body frame)."""
+        d, c = self.arm_length, self.torque_coefficient
+        return np.array(
+            [[1.0, 1.0, 1.0, 1.0], [0.0, -d, 0.0, d], [-d, 0.0, d, 0.0], [c, -c, c, -c]]
+        )
+
+    @property
+    def rotor_positions(self) -> np.ndarray:
+        """(4, 3) float: rotor centres in the body frame [m] (rotor 2 on ``-b2``, rotor 4 on ``+b2``)."""
+        d = self.arm_length
+        return np.array([[d, 0, 0], [0, -d, 0], [-d, 0, 0], [0, d, 0]], dtype=float)
+
+    def wrench(self, thrusts: Sequence[float]) -> tuple[float, float, float, float]:
+        """Total thrust and body moments ``(f, M1, M2, M3)`` from rotor thrusts ``(f1..f4)``."""
+        f1, f2, f3, f4 = thrusts
+        d, c = self.arm_length, self.torque_coefficient
+        return (f1 + f2 + f3 + f4, d * (f4 - f2), d * (f3 - f1), c * (f1 - f2 + f3 - f4))
+
+    def rotor_thrusts(self, f: float, m1: float, m2: float, m3: float) -> tuple[float, float, float, float]:
+        """Inverse of :meth:`wrench` (no saturation)."""
+        d, c = self.arm_length, self.torque_coefficient
+        a, b, y = m1 / (2 * d), m2 / (2 * d), m3 / (4 * c)
+        q = f / 4.0
+        return (q - b + y, q - a - y, q + b + y, q + a - y)
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain description for trajectory files: parameters, gravity vector and mixer."""
+        out: dict[str, object] = dataclasses.asdict(self)
+        out["inertia"] = list(self.inertia)
+        out["gravity_vector"] = [0.0, 0.0, -self.gravity]
+        out["mixer"] = self.mixer.tolist()
+        out["mixer_order"] = "[f, M1, M2, M3] = mixer @ [f1, f2, f3, f4]"
+        out["rotor_positions"] = self.rotor_positions.tolist()
+        return out
+
+
+def derivative(model: QuadrotorModel, s: Sequence[float], u: Sequence[float]) -> list[float]:
+    """Time derivative of the state under constant rotor thrusts.
+
+    Parameters
+    ----------
+    model : QuadrotorModel
+    s : (13,) float
+        State ``[x y z qw qx qy qz vx vy vz wx wy wz]``.
+    u : (4,) float
+        Rotor thrusts ``f1..f4`` [N] (not clipped here).
+
+    Returns
+    -------
+    list of 13 float
+        ``ds/dt``: ``p' = v``, ``v' = (f/m) R e3 - g e3``, ``q' = q (x) (0, w) / 2``,
+        ``J w' = M - w x J w``.
+    """
+    _, _, _, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = s
+    f, m1, m2, m3 = model.wrench(u)
+    a = f / model.mass
+    # R e3 (third column of the rotation matrix of q)
+    b3x = 2.0 * (qx * qz + qw * qy)
+    b3y = 2.0 * (qy * qz - qw * qx)
+    b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
+    jx, jy, jz = model.inertia
+    return [
+        vx,
+        vy,
+        vz,
+        0.5 * (-qx * wx - qy * wy - qz * wz),
+        0.5 * (qw * wx + qy * wz - qz * wy),
+        0.5 * (qw * wy + qz * wx - qx * wz),
+        0.5 * (qw * wz + qx * wy - qy * wx),
+        a * b3x,
+        a * b3y,
+        a * b3z - model.gravity,
+        (m1 - (jz - jy) * wy * wz) / jx,
+        (m2 - (jx - jz) * wz * wx) / jy,
+        (m3 - (jy - jx) * wx * wy) / jz,
+    ]
+
+
+def rk4_step(model: QuadrotorModel, s: Sequence[float], u: Sequence[float], h: float) -> list[float]:
+    """One classical Runge-Kutta step of length ``h`` (negative for backward time); renormalizes q."""
+    k1 = derivative(model, s, u)
+    s2 = [a + 0.5 * h * b for a, b in zip(s, k1)]
+    k2 = derivative(model, s2, u)
+    s3 = [a + 0.5 * h * b for a, b in zip(s, k2)]
+    k3 = derivative(model, s3, u)
+    s4 = [a + h * b for a, b in zip(s, k3)]
+    k4 = derivative(model, s4, u)
+    h6 = h / 6.0
+    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    n = math.sqrt(out[3] ** 2 + out[4] ** 2 + out[5] ** 2 + out[6] ** 2)
+    out[3] /= n
+    out[4] /= n
+    out[5] /= n
+    out[6] /= n
+    return out
+
+
+def integrate(
+    model: QuadrotorModel, s: Sequence[float], u: Sequence[float], duration: float, step: float
+) -> list[float]:
+    """Integrate for ``duration`` seconds (negative: backward in time) with constant thrusts.
+
+    The interval is split into ``ceil(|duration| / step)`` equal RK4 steps, so
+    the result does not depend on how the caller chunks whole steps.
+    """
+    if not (math.isfinite(duration) and math.isfinite(step) and step > 0):
+        raise DynamicsError(f"integrate: need a finite duration and a step > 0, got {duration!r}, {step!r}")
+    n = max(1, math.ceil(abs(duration) / step - 1e-9))
+    h = duration / n
+    out = list(s)
+    for _ in range(n):
+        out = rk4_step(model, out, u, h)
+    return out
