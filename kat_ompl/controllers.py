@@ -1,0 +1,229 @@
+"""Forward and time-reversed stabilizing controllers, and a tracking controller.
+
+The paper's controllers (section "Dynamic model", modified from Loianno et
+al. 2017) drive the quadrotor from an aggressive state to a still state:
+``C_f`` forward in time, ``C_b`` when the dynamics are integrated backward in
+time. Here both are a geometric SO(3) controller in the style of Lee, Leok and
+McClamroch (2010), z-up:
+
+* desired force ``F = m g e3 - k_v (v - v_d) - k_x (p - p_d) + m a_d``, its
+  horizontal part limited to ``max_tilt`` and its norm to the rotors' reach;
+* desired attitude ``R_d = [b1_d, b3_d x b1_d, b3_d]`` with ``b3_d = F / |F|``
+  and the heading of ``b1_d`` kept (stabilization) or commanded (tracking);
+* ``f = F . R e3``, ``M = -k_R e_R - k_W W + W x J W`` with
+  ``e_R = vee(R_d^T R - R^T R_d) / 2``;
+* rotor thrusts from the mixer with prioritized saturation: roll/pitch moment
+  first, then collective thrust, then yaw moment, every rotor inside its bounds.
+
+Time reversal. With ``tau = -t`` the rigid body obeys the same equations in the
+variables ``(p, R, -v, -W)``: ``dp/dtau = -v``, ``d(-v)/dtau = f R e3 / m - g e3``,
+``dR/dtau = R hat(-W)``, ``J d(-W)/dtau = M - (-W) x J (-W)``. So
+``C_b(p, R, v, W) = C_f(p, R, -v, -W)`` makes the backward closed loop of a
+state exactly the forward closed loop of the mirrored state, and it converges
+wherever ``C_f`` does. The paper writes ``M_b = k_W e_W - W x J W - Y(...) e3``:
+the gyroscopic term keeps its sign under time reversal (it is quadratic in W)
+and so does the attitude-proportional term; only the terms odd in ``v`` and
+``W`` flip. This is one of the notation fixes listed in ``docs/model.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .model import QuadrotorModel
+from .options import Options, option
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerGains(Options):
+    """Gains of the geometric controller, as frequencies so they scale with the model.
+
+    ``k_R = J w_att^2``, ``k_W = 2 zeta_att J w_att``, stabilization
+    ``k_v = m / tau_v``; tracking ``k_x = m w_pos^2``, ``k_v = 2 zeta_pos m w_pos``.
+    """
+
+    owner = "controller"
+    attitude_frequency: float = option(16.0, "attitude loop natural frequency [rad/s]", 0.0, 200.0, low_open=True)
+    attitude_damping: float = option(0.9, "attitude loop damping ratio", 0.0, 5.0, low_open=True)
+    velocity_time_constant: float = option(0.35, "velocity loop time constant when stabilizing [s]", 0.0, 10.0, low_open=True)
+    position_frequency: float = option(2.5, "position loop natural frequency when tracking [rad/s]", 0.0, 50.0, low_open=True)
+    position_damping: float = option(1.0, "position loop damping ratio when tracking", 0.0, 5.0, low_open=True)
+    max_tilt_deg: float = option(60.0, "largest tilt the force command asks for [deg]", 0.0, 89.0, low_open=True)
+
+
+def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
+    """(3, 3) rotation matrix of a unit quaternion ``[w, x, y, z]`` (body to world)."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of a rotation matrix."""
+    t = np.trace(r)
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return -out if out[0] < 0 else out
+
+
+def tilt_angle(q: Sequence[float]) -> float:
+    """Angle between body ``b3`` and world ``e3`` [rad]."""
+    b3z = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+    return math.acos(max(-1.0, min(1.0, b3z)))
+
+
+def mirror(s: Sequence[float]) -> list[float]:
+    """The time-reversal mirror of a state: same pose, velocities negated."""
+    out = list(s)
+    for i in range(7, 13):
+        out[i] = -out[i]
+    return out
+
+
+def allocate(model: QuadrotorModel, f: float, moment: Sequence[float]) -> tuple[float, float, float, float]:
+    """Rotor thrusts realizing ``(f, M)`` as far as the rotor bounds allow.
+
+    Priority: roll and pitch moments (scaled down if they alone exceed the
+    thrust range), then the collective thrust (moved into the feasible
+    interval), then the yaw moment (clipped to the headroom left).
+    """
+    lo, hi = model.min_thrust, model.max_thrust
+    m1, m2, m3 = moment
+    r = model.rotor_thrusts(0.0, m1, m2, 0.0)
+    span = max(r) - min(r)
+    if span > hi - lo:
+        k = (hi - lo) / span
+        r = tuple(k * v for v in r)
+    q = min(max(f / 4.0, lo - min(r)), hi - max(r))
+    base = [q + v for v in r]
+    y = m3 / (4.0 * model.torque_coefficient)
+    signs = (1.0, -1.0, 1.0, -1.0)
+    for b, sg in zip(base, signs):
+        # keep lo <= b + sg*y <= hi
+        y_lo, y_hi = sorted(((lo - b) * sg, (hi - b) * sg))
+        y = min(max(y, y_lo), y_hi)
+    return tuple(float(min(max(b + sg * y, lo), hi)) for b, sg in zip(base, signs))  # type: ignore[return-value]
+
+
+class GeometricController:
+    """Geometric SO(3) controller for one model and one set of gains.
+
+    Parameters
+    ----------
+    model : QuadrotorModel
+    gains : ControllerGains, optional
+    """
+
+    def __init__(self, model: QuadrotorModel, gains: ControllerGains | None = None) -> None:
+        self.model = model
+        self.gains = gains or ControllerGains()
+        g = self.gains
+        j = np.array(model.inertia)
+        self.k_r = j * g.attitude_frequency**2
+        self.k_w = 2.0 * g.attitude_damping * g.attitude_frequency * j
+        self.k_v_stab = model.mass / g.velocity_time_constant
+        self.k_x = model.mass * g.position_frequency**2
+        self.k_v_track = 2.0 * g.position_damping * g.position_frequency * model.mass
+        self.tan_tilt = math.tan(math.radians(g.max_tilt_deg))
+        self.f_reach = 4.0 * model.max_thrust * 0.9
+
+    def _limit_force(self, force: np.ndarray) -> np.ndarray:
+        m, g = self.model.mass, self.model.gravity
+        fz = max(force[2], 0.2 * m * g)
+        horiz = force[:2]
+        h = math.hypot(horiz[0], horiz[1])
+        h_max = fz * self.tan_tilt
+        if h > h_max:
+            horiz = horiz * (h_max / h)
+        out = np.array([horiz[0], horiz[1], fz])
+        n = np.linalg.norm(out)
+        return out * (self.f_reach / n) if n > self.f_reach else out
+
+    def _attitude(self, s: Sequence[float], r_d: np.ndarray, f_world: np.ndarray) -> tuple[float, float, float, float]:
+        r = quat_to_matrix(s[3:7])
+        w = np.array(s[10:13])
+        e = r_d.T @ r - r.T @ r_d
+        e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
+        j = np.array(self.model.inertia)
+        moment = -self.k_r * e_r - self.k_w * w + np.cross(w, j * w)
+        f = max(0.0, float(f_world @ r[:, 2]))
+        return allocate(self.model, f, moment)
+
+    @staticmethod
+    def _desired_rotation(b3: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        b2 = np.cross(b3, heading)
+        n = np.linalg.norm(b2)
+        if n < 1e-6:
+            b2 = np.cross(b3, np.array([0.0, 1.0, 0.0]))
+            n = np.linalg.norm(b2)
+        b2 /= n
+        return np.column_stack([np.cross(b2, b3), b2, b3])
+
+    def _stabilize(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+        m, g = self.model.mass, self.model.gravity
+        force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[7:10]))
+        b3 = force / np.linalg.norm(force)
+        r = quat_to_matrix(s[3:7])
+        heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
+        return self._attitude(s, self._desired_rotation(b3, heading), force)
+
+    def forward(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+        """``C_f``: rotor thrusts bringing ``s`` to hover forward in time (heading kept)."""
+        return self._stabilize(s)
+
+    def backward(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+        """``C_b``: rotor thrusts bringing ``s`` to hover when integrated backward in time."""
+        return self._stabilize(mirror(s))
+
+    def hold(self, s: Sequence[float], r_ref: np.ndarray, backward: bool = False) -> tuple[float, float, float, float]:
+        """Hold the attitude ``r_ref`` (3x3) with zero body rates; thrust balances gravity along ``b3``.
+
+        Used while the body is still inside a narrow passage; ``backward``
+        mirrors the state for reverse-time integration, as :meth:`backward`.
+        """
+        m, g = self.model.mass, self.model.gravity
+        return self._attitude(mirror(s) if backward else s, r_ref, m * g * E3)
+
+    def track(
+        self,
+        s: Sequence[float],
+        p_d: Sequence[float],
+        v_d: Sequence[float],
+        a_d: Sequence[float],
+        yaw_d: float,
+    ) -> tuple[float, float, float, float]:
+        """Rotor thrusts tracking position ``p_d``, velocity ``v_d``, acceleration ``a_d`` and heading ``yaw_d``."""
+        m, g = self.model.mass, self.model.gravity
+        force = (
+            m * g * E3
+            - self.k_x * (np.array(s[0:3]) - np.asarray(p_d))
+            - self.k_v_track * (np.array(s[7:10]) - np.asarray(v_d))
+            + m * np.asarray(a_d)
+        )
+        force = self._limit_force(force)
+        b3 = force / np.linalg.norm(force)
+        heading = np.array([math.cos(yaw_d), math.sin(yaw_d), 0.0])
+        return self._attitude(s, self._desired_rotation(b3, heading), force)

@@ -1,0 +1,36 @@
+"""Shared fixtures: the bundled scenes and a random aggressive-state generator."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "scenes"
+
+
+def random_aggressive_state(
+    rng: np.random.Generator, max_tilt_deg: float = 85.0, max_speed: float = 8.0, max_rate: float = 5.0
+) -> np.ndarray:
+    """A 13-vector with tilt, speed and body rate drawn uniformly up to the given limits."""
+    tilt = rng.uniform(0.0, math.radians(max_tilt_deg))
+    az = rng.uniform(0.0, 2.0 * math.pi)
+    yaw = rng.uniform(-math.pi, math.pi)
+    # q = q_yaw * q_tilt, tilt about a horizontal axis
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    ct, st = math.cos(tilt / 2), math.sin(tilt / 2)
+    ax, ay = math.cos(az) * st, math.sin(az) * st
+    q = np.array([cy * ct, cy * ax - sy * ay, cy * ay + sy * ax, sy * ct])
+    v = rng.normal(size=3)
+    v *= rng.uniform(0.0, max_speed) / np.linalg.norm(v)
+    w = rng.normal(size=3)
+    w *= rng.uniform(0.0, max_rate) / np.linalg.norm(w)
+    return np.concatenate([rng.uniform(-1, 1, 3), q, v, w])
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
