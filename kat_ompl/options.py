@@ -154,9 +154,11 @@ class Options:
 
 
 class ConfigurablePlanner:
-    """Mixin giving a planner OMPL-style ``setParam``/``getParam`` over its options.
+    """OMPL-style ``setParam``/``getParam`` over a planner's ``self.options``.
 
-    The planner stores its option set in ``self.options``.
+    nanobind classes accept a single base class, so a planner derived from
+    ``ompl.base.Planner`` assigns these methods in its class body
+    (``setParam = ConfigurablePlanner.setParam``) instead of inheriting them.
     """
 
     options: Options

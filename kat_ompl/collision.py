@@ -1,0 +1,203 @@
+"""Collision and clearance between the robot and the obstacles of a scene, through python-fcl.
+
+One checker, :class:`CollisionChecker`, and one result type,
+:class:`CollisionResult`. Poses are a position ``(x, y, z)`` [m] and a unit
+quaternion ``[w, x, y, z]`` (body to world), as plain sequences of floats (lists,
+tuples or numpy arrays). The bounds of the scene are not checked here.
+
+How it works
+    The robot and every obstacle are FCL BVH meshes (obstacles in world
+    coordinates, built once). BVH meshes only meet where their surfaces do, so
+    two extra point tests make the answer exact for solids: a robot point
+    inside an obstacle (the robot entirely inside it), and, for obstacles small
+    enough to fit in the robot, an obstacle vertex inside the robot. Box
+    primitives are not used because python-fcl's ``distance`` between boxes
+    is wrong in some aligned configurations (FCL issue #508), whereas
+    mesh-to-mesh distances are exact.
+
+Clearance sign convention
+    ``clearance`` is the minimum distance between the robot and the obstacles
+    [m], ``> 0`` when free, and exactly ``0.0`` whenever the robot is in
+    collision (touching counts as collision); it is never negative: no
+    penetration depth is computed. With no obstacles it is ``inf``.
+
+Speed (measured with ``timeit`` on the scene ``two_walls_50``, one call, on the
+noisy shared development machine)
+    A plain Python loop over the obstacles with a bounding-sphere test against
+    each obstacle's bounding box is used rather than FCL's broadphase manager:
+    with a handful of obstacles the manager's per-pair Python callback and the
+    ``CollisionData`` object it needs per query cost more than the loop.
+
+    ======================================  =========  =====================================
+    call                                    loop       ``DynamicAABBTreeCollisionManager``
+    ======================================  =========  =====================================
+    ``in_collision``, free space, no wall   0.5 us     4.8 us
+    ``in_collision``, level, at a wall      6.3 us     9.3 us
+    ``in_collision``, rolled, in the window 10.2 us    12.3 us
+    ``clearance``, free space               11.6 us    (not measured)
+    ``clearance``, rolled, in the window    17.8 us    (not measured)
+    ======================================  =========  =====================================
+
+    The robot's ``fcl.CollisionObject`` is kept and moved with
+    ``setTranslation`` / ``setQuatRotation``, only when some obstacle is near.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
+import fcl
+import numpy as np
+
+if TYPE_CHECKING:
+    from .scene import Obstacle, RobotGeometry
+
+__all__ = ["CollisionChecker", "CollisionResult"]
+
+
+@dataclasses.dataclass(frozen=True)
+class CollisionResult:
+    """Outcome of :meth:`CollisionChecker.check`.
+
+    Attributes
+    ----------
+    collides : bool
+        Whether the robot intersects (or touches) an obstacle.
+    distance : float
+        Clearance [m]: ``0.0`` when ``collides``, else the minimum distance to
+        the obstacles (``inf`` without obstacles).
+    """
+
+    collides: bool
+    distance: float
+
+
+def _rotate(q: Sequence[float], x: float, y: float, z: float, inverse: bool = False) -> tuple[float, float, float]:
+    """Rotate ``(x, y, z)`` by the unit quaternion ``q = [w, x, y, z]`` (by its inverse if asked)."""
+    w, a, b, c = q
+    if inverse:
+        a, b, c = -a, -b, -c
+    # v + 2 w (r x v) + 2 r x (r x v), r = (a, b, c)
+    tx = 2.0 * (b * z - c * y)
+    ty = 2.0 * (c * x - a * z)
+    tz = 2.0 * (a * y - b * x)
+    return (
+        x + w * tx + (b * tz - c * ty),
+        y + w * ty + (c * tx - a * tz),
+        z + w * tz + (a * ty - b * tx),
+    )
+
+
+class CollisionChecker:
+    """Collision and clearance queries of one robot against fixed obstacles.
+
+    Parameters
+    ----------
+    obstacles : iterable of Obstacle
+        :class:`~kat_ompl.scene.BoxObstacle`, :class:`~kat_ompl.scene.MeshObstacle`
+        or :class:`~kat_ompl.scene.WallObstacle` objects (anything with
+        ``mesh()``, ``fcl_object()`` and ``contains(x, y, z)``).
+    robot : RobotGeometry
+        The robot's collision geometry.
+    """
+
+    def __init__(self, obstacles: Iterable[Obstacle], robot: RobotGeometry) -> None:
+        self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        self.robot = robot
+        self._object = fcl.CollisionObject(robot.fcl_geometry())
+        self._translation = np.zeros(3)
+        self._request = fcl.CollisionRequest()
+        self._distance_request = fcl.DistanceRequest()
+        # a result that never looks better than a new one, so python-fcl skips copying nearest points
+        self._distance_result = fcl.DistanceResult()
+        self._distance_result.min_distance = -math.inf
+        radius = robot.bounding_radius
+        self._radius = radius
+        # a robot point for the "robot inside an obstacle" test: its origin when inside, else a vertex
+        if robot.contains(0.0, 0.0, 0.0):
+            self._body_point: tuple[float, float, float] | None = None
+        else:
+            self._body_point = tuple(float(v) for v in robot.mesh().vertices[0])
+        self._entries = []
+        for ob in self.obstacles:
+            mesh = ob.mesh()
+            (lx, ly, lz), (hx, hy, hz) = (tuple(float(v) for v in row) for row in mesh.bounds)
+            fits_in_robot = robot.is_solid and float(mesh.extents.max()) <= 2.0 * radius
+            vertex = tuple(float(v) for v in mesh.vertices[0]) if fits_in_robot else None
+            self._entries.append(
+                (ob.fcl_object(), lx - radius, ly - radius, lz - radius, hx + radius, hy + radius, hz + radius,
+                 lx, ly, lz, hx, hy, hz, ob.contains, vertex)
+            )
+
+    def _place(self, x: float, y: float, z: float, quaternion: Sequence[float]) -> None:
+        t = self._translation
+        t[0] = x
+        t[1] = y
+        t[2] = z
+        self._object.setTranslation(t)
+        self._object.setQuatRotation(quaternion)
+
+    def in_collision(self, position: Sequence[float], quaternion: Sequence[float]) -> bool:
+        """Whether the robot at this pose intersects or touches an obstacle.
+
+        Parameters
+        ----------
+        position : (3,) float
+            Robot centre in the world [m].
+        quaternion : (4,) float
+            Unit quaternion ``[w, x, y, z]``, body to world.
+        """
+        x, y, z = position
+        placed = False
+        for obj, lx, ly, lz, hx, hy, hz, _, _, _, _, _, _, contains, vertex in self._entries:
+            if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
+                continue
+            if not placed:
+                self._place(x, y, z, quaternion)
+                placed = True
+            if fcl.collide(self._object, obj, self._request):
+                return True
+            point = self._body_point
+            if point is None:
+                if contains(x, y, z):
+                    return True
+            else:
+                px, py, pz = _rotate(quaternion, *point)
+                if contains(x + px, y + py, z + pz):
+                    return True
+            if vertex is not None and self.robot.contains(
+                *_rotate(quaternion, vertex[0] - x, vertex[1] - y, vertex[2] - z, inverse=True)
+            ):
+                return True
+        return False
+
+    def clearance(self, position: Sequence[float], quaternion: Sequence[float]) -> float:
+        """Minimum distance [m] between the robot and the obstacles; ``0.0`` in collision, ``inf`` without obstacles."""
+        if self.in_collision(position, quaternion):
+            return 0.0
+        return self._distance(position, quaternion)
+
+    def check(self, position: Sequence[float], quaternion: Sequence[float]) -> CollisionResult:
+        """Collision and clearance together (see :meth:`in_collision` and :meth:`clearance`)."""
+        if self.in_collision(position, quaternion):
+            return CollisionResult(True, 0.0)
+        return CollisionResult(False, self._distance(position, quaternion))
+
+    def _distance(self, position: Sequence[float], quaternion: Sequence[float]) -> float:
+        x, y, z = position
+        self._place(x, y, z, quaternion)
+        best = math.inf
+        r = self._radius
+        for obj, _, _, _, _, _, _, lx, ly, lz, hx, hy, hz, _, _ in self._entries:
+            dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+            dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+            dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+            if math.sqrt(dx * dx + dy * dy + dz * dz) - r >= best:
+                continue  # even the bounding sphere is farther than the best so far
+            d = fcl.distance(self._object, obj, self._distance_request, self._distance_result)
+            if d < best:
+                best = d
+        return max(best, 0.0)

@@ -1,0 +1,437 @@
+"""KAT, the Kinodynamic Aggressive Trajectory planner, as an OMPL control planner.
+
+Y. Guo, Z. Su, D. Berenson, D. Zhao, "A Kinodynamic Aggressive Trajectory
+Planner for Narrow Passages" (the paper's Algorithm 1). ``solve(ptc)`` runs
+the six stages, each in its own module of :mod:`kat_ompl.stages`:
+
+1. holonomic path in SE(3) (``holonomic``), simplified;
+2. narrow points and their clusters (``narrow_points``, Algorithm 2);
+3. maximum-margin configuration per passage (``max_margin``);
+4. escape-velocity direction (``escape_velocity``, Algorithm 3);
+5. dual-direction planning with ``C_f`` and ``C_b`` (``dual_direction``);
+6. near-hover connections from the start, between local paths and to the
+   goal (``connection``).
+
+If a stage fails (no passage can be flown, a connection cannot be found) the
+attempt is abandoned and a new holonomic path is planned, until the
+termination condition fires. A solution is reported exact only after
+:func:`kat_ompl.verify.check_path` confirms it is dynamically consistent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+from ompl import base as ob
+from ompl import control as oc
+from ompl import util as ou
+
+from ..controllers import ControllerGains, GeometricController, tilt_angle
+from ..errors import KATError
+from ..model import QuadrotorModel
+from ..near_hover import NearHoverSet
+from ..options import ConfigurablePlanner, Options, option
+from ..propagator import propagator_of
+from ..rollout import Rollout
+from ..spaces import array_to_state, pose_to_array, state_to_array
+from ..stages.connection import fly_connection, level_pose, state_gap, waypoints, yaw_of
+from ..stages.dual_direction import LocalPath, plan_forward_backward
+from ..stages.escape_velocity import escape_direction
+from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lift, plan_lead, plan_se3
+from ..stages.max_margin import max_margin_pose
+from ..stages.narrow_points import cluster, densify, find_narrow_points
+from ..stages.view import PlanningInterrupted, ProblemView
+from ..verify import check_path
+
+
+@dataclasses.dataclass(frozen=True)
+class KATOptions(Options):
+    """Every parameter of KAT, with OMPL-style names; see ``docs/parameters.md``."""
+
+    owner = "KAT"
+    holonomic_planner: str = option(
+        "whitelist_rrt", "geometric planner of stage 1", choices=tuple(HOLONOMIC_PLANNERS)
+    )
+    holonomic_space: str = option(
+        "auto", "stage 1 in SE(3) directly (se3, the paper) or a lead path lifted to SE(3) (lifted); "
+        "auto: lifted when a point_clearance query exists", choices=("auto", "se3", "lifted")
+    )
+    core_radius: float = option(0.05, "radius of the robot's core sphere for the lead path [m]", 0.0, None, low_open=True)
+    lead_in: float = option(0.8, "path length over which a lifted attitude is blended in and out [m]", 0.0, None, low_open=True)
+    lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m]", 0.0, None)
+    lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
+    holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
+    simplify_time: float = option(0.3, "time for OMPL's path simplifier per path [s]", 0.0, None)
+    path_spacing: float = option(0.02, "spacing of the densified holonomic path [m]", 0.0, 1.0, low_open=True)
+    narrow_offset: float = option(0.15, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True)
+    narrow_count: int = option(4, "colliding neighbours that make a narrow point (paper: 4)", 1, 4)
+    cluster_gap: float = option(0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True)
+    margin_samples: int = option(400, "configurations sampled per passage for the maximum margin", 1, 100000)
+    delta: float = option(0.12, "radius of the maximum-margin sampling disc, the paper's delta [m]", 0.0, None, low_open=True)
+    margin_rotation: float = option(0.25, "largest attitude perturbation of a margin sample [rad]", 0.0, math.pi)
+    tilt_weight: float = option(0.05, "margin penalty per radian of tilt, to prefer upright poses [m/rad]", 0.0, None)
+    escape_directions: int = option(2000, "directions sampled on the sphere for the escape velocity", 1, 100000)
+    mu_nar: float = option(0.3, "mean translation of an escape-direction test, the paper's mu_nar [m]", 0.0, None, low_open=True)
+    sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m]", 0.0, None)
+    speed_min: float = option(0.5, "first escape speed tried [m/s]", 0.0, None, low_open=True)
+    speed_step: float = option(0.25, "escape speed increment [m/s]", 0.0, None, low_open=True)
+    speed_max: float = option(16.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
+    hold_scale: float = option(1.2, "attitude hold distance as a multiple of half the passage length (0: paper)", 0.0, 10.0)
+    rollout_time: float = option(6.0, "longest forward or backward rollout [s]", 0.0, None, low_open=True)
+    settle_tolerance: float = option(1e-7, "near-hover measure at which a backward end counts as settled", 0.0, 1.0, low_open=True)
+    junction_tolerance: float = option(1e-6, "largest state gap where a connection meets a local path", 0.0, 1e-4, low_open=True)
+    cruise_speed: float = option(0.4, "peak speed of the near-hover connections [m/s]", 0.0, None, low_open=True)
+    settle_time: float = option(12.0, "longest hold at the end of a connection [s]", 0.0, None, low_open=True)
+    resolution: float = option(0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True)
+    body_radius: float = option(0.36, "radius of a sphere containing the robot body [m]", 0.0, None, low_open=True)
+    integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
+    w_v: float = option(1.0, "S_holo* weight of |v| [s/m]", 0.0, None)
+    w_omega: float = option(0.2, "S_holo* weight of |omega| [s/rad]", 0.0, None)
+    w_r: float = option(1.0, "S_holo* weight of |r - r0|", 0.0, None)
+    epsilon: float = option(0.6, "S_holo* threshold", 0.0, None, low_open=True)
+    seed: int = option(-1, "seed of KAT's own generator; -1: drawn from OMPL's RNG", -1, 2**31 - 1)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.speed_max < self.speed_min:
+            raise KATError(f"KAT.speed_max: got {self.speed_max}, must be >= speed_min ({self.speed_min})")
+
+
+@dataclasses.dataclass
+class KATReport:
+    """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures."""
+
+    solved: bool = False
+    attempts: int = 0
+    stage_times: dict[str, float] = dataclasses.field(default_factory=dict)
+    passages: int = 0
+    escape_speeds: list[float] = dataclasses.field(default_factory=list)
+    narrow_times: list[float] = dataclasses.field(default_factory=list)
+    holonomic_nodes: int = 0
+    path_duration: float = 0.0
+    max_speed: float = 0.0
+    max_tilt_deg: float = 0.0
+    junction_gap: float = 0.0
+    failure: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Flat record for logs and benchmark tables."""
+        out = dataclasses.asdict(self)
+        out.pop("stage_times")
+        for k, v in self.stage_times.items():
+            out[f"time_{k}"] = v
+        out["escape_speeds"] = ";".join(f"{v:.2f}" for v in self.escape_speeds)
+        out["narrow_times"] = ";".join(f"{v:.3f}" for v in self.narrow_times)
+        return out
+
+
+class _Failed(Exception):
+    """One attempt failed at a stage (the message says which)."""
+
+
+class KAT(ob.Planner):
+    """The KAT planner for quadrotor control problems on ``SE(3) x R^3 x R^3``.
+
+    Parameters
+    ----------
+    si : ompl.control.SpaceInformation
+        Built on the package's spaces (``kat_ompl.spaces``).
+    options : KATOptions, optional
+    model : QuadrotorModel, optional
+        The quadrotor; by default the model of the package's propagator set on ``si``.
+    gains : ControllerGains, optional
+        Gains of ``C_f``, ``C_b`` and the tracking controller.
+    point_clearance : callable, optional
+        ``point_clearance(x, y, z) -> float``: distance [m] from a point to the
+        obstacles, for the lifted holonomic stage; by default the validity
+        checker's ``point_clearance`` method when it has one (the package's
+        ``SceneValidityChecker`` does).
+    **overrides
+        Options by name, e.g. ``KAT(si, speed_step=0.5)``.
+    """
+
+    def __init__(
+        self,
+        si: oc.SpaceInformation,
+        options: KATOptions | None = None,
+        model: QuadrotorModel | None = None,
+        gains: ControllerGains | None = None,
+        point_clearance: PointClearance | None = None,
+        **overrides: Any,
+    ) -> None:
+        ob.Planner.__init__(self, si, "KAT")
+        self._csi = si
+        self.options = (options or KATOptions()).replace(**overrides)
+        self._model = model
+        self._gains = gains or ControllerGains()
+        self._point_clearance = point_clearance
+        self._ompl_rng = ou.RNG()
+        self.report = KATReport()
+        self.local_paths: list[LocalPath] = []
+        self.holonomic_path: np.ndarray | None = None
+
+    # nanobind types take a single base: the option methods are assigned, not inherited
+    setParam = ConfigurablePlanner.setParam
+    getParam = ConfigurablePlanner.getParam
+    settings = ConfigurablePlanner.settings
+
+    def clear(self) -> None:
+        """Forget the last solution's by-products (OMPL's lifecycle)."""
+        ob.Planner.clear(self)
+        self.report = KATReport()
+        self.local_paths = []
+        self.holonomic_path = None
+
+    def model(self) -> QuadrotorModel:
+        """The quadrotor model used (explicit, else the attached propagator's)."""
+        if self._model is not None:
+            return self._model
+        prop = propagator_of(self._csi)
+        if prop is None:
+            raise KATError(
+                "KAT: no quadrotor model: pass model=... or set a kat_ompl QuadrotorPropagator "
+                "on the SpaceInformation with kat_ompl.propagator.attach"
+            )
+        return prop.model
+
+    def point_clearance(self) -> PointClearance | None:
+        """The workspace query of the lifted holonomic stage, if any."""
+        if self._point_clearance is not None:
+            return self._point_clearance
+        return getattr(self._csi.getStateValidityChecker(), "point_clearance", None)
+
+    def _integration_step(self) -> float:
+        if self.options.integration_step > 0:
+            return self.options.integration_step
+        prop = propagator_of(self._csi)
+        return prop.step if prop is not None else 0.005
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
+        """Run Algorithm 1 until a verified path is found or ``ptc`` fires."""
+        t_start = time.perf_counter()
+        self.checkValidity()
+        self.report = KATReport()
+        try:
+            model = self.model()
+        except KATError as exc:
+            ou.OMPL_ERROR(str(exc))
+            return ob.PlannerStatus(ob.PlannerStatus.ABORT)
+        st = self.getPlannerInputStates().nextStart()
+        if not st:
+            ou.OMPL_ERROR("KAT: no valid start state")
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+        start = state_to_array(st)
+        goal = self.getProblemDefinition().getGoal()
+        if not hasattr(goal, "getState"):
+            ou.OMPL_ERROR("KAT: the goal must be a GoalState (a hover state)")
+            return ob.PlannerStatus(ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE)
+        goal_state = goal.getState()
+        goal_pose = pose_to_array(goal_state[0])
+        o = self.options
+        seed = o.seed if o.seed >= 0 else self._ompl_rng.uniformInt(0, 2**31 - 2)
+        rng = np.random.default_rng(seed)
+        view = ProblemView(self._csi, o.resolution, o.body_radius, interrupt=lambda: bool(ptc()))
+        view.probe_clearance(start[:7])
+        env = _Attempt(self, model, view, rng, start, goal, goal_state, goal_pose, ptc)
+        states = None
+        try:
+            while not ptc() and states is None:
+                self.report.attempts += 1
+                try:
+                    states, controls, durations = env.run()
+                except _Failed as exc:
+                    self.report.failure = str(exc)
+                    ou.OMPL_INFORM(f"KAT: attempt {self.report.attempts} failed: {exc}")
+        except PlanningInterrupted:
+            pass
+        self.report.stage_times["total"] = time.perf_counter() - t_start
+        if states is None:
+            ou.OMPL_INFORM(f"KAT: no solution after {self.report.attempts} attempt(s)")
+            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+        path = self._path_control(states, controls, durations)
+        check = check_path(self._csi, path, start=st, goal=goal, near_hover=env.near_hover,
+                           resolution=o.resolution)
+        if not check.ok:
+            ou.OMPL_WARN(f"KAT: path failed its consistency check: {check.reason}")
+            self.getProblemDefinition().addSolutionPath(path, True, check.goal_distance, self.getName())
+            return ob.PlannerStatus(ob.PlannerStatus.APPROXIMATE_SOLUTION)
+        self._record_path(states, durations)
+        self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
+        ou.OMPL_INFORM(
+            f"KAT: solved in {self.report.stage_times['total']:.2f} s, {self.report.passages} passage(s), "
+            f"escape speeds {self.report.escape_speeds} m/s, path {self.report.path_duration:.1f} s"
+        )
+        return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
+
+    def _path_control(self, states: np.ndarray, controls: np.ndarray, durations: np.ndarray) -> oc.PathControl:
+        si = self._csi
+        path = oc.PathControl(si)
+        st = si.allocState()
+        array_to_state(states[0], st)
+        path.append(st)
+        c = si.allocControl()
+        for k in range(len(controls)):
+            for i in range(4):
+                c[i] = float(controls[k, i])
+            array_to_state(states[k + 1], st)
+            path.append(st, c, float(durations[k]))
+        return path
+
+    def _record_path(self, states: np.ndarray, durations: np.ndarray) -> None:
+        r = self.report
+        r.solved = True
+        r.path_duration = float(durations.sum())
+        r.max_speed = float(np.linalg.norm(states[:, 7:10], axis=1).max())
+        r.max_tilt_deg = float(max(math.degrees(tilt_angle(s[3:7])) for s in states))
+
+
+class _Attempt:
+    """State shared by the stages of one solve call; ``run`` is one pass of Algorithm 1."""
+
+    def __init__(
+        self, planner: KAT, model: QuadrotorModel, view: ProblemView, rng: np.random.Generator,
+        start: np.ndarray, goal: Any, goal_state: Any, goal_pose: np.ndarray, ptc: ob.PlannerTerminationCondition,
+    ) -> None:
+        o = planner.options
+        self.planner, self.o, self.model, self.view, self.rng = planner, o, model, view, rng
+        self.start, self.goal, self.goal_state, self.goal_pose, self.ptc = start, goal, goal_state, goal_pose, ptc
+        self.ctrl = GeometricController(model, planner._gains)
+        self.near_hover = NearHoverSet(w_v=o.w_v, w_omega=o.w_omega, w_r=o.w_r, epsilon=o.epsilon)
+        si = planner._csi
+        bounds = si.getStateSpace().getSubspace(0).getBounds()
+        self.low, self.high = list(bounds.low), list(bounds.high)
+        self.period = si.getPropagationStepSize()
+        self.step = planner._integration_step()
+        self.point_clearance = planner.point_clearance()
+        self.lifted = o.holonomic_space == "lifted" or (o.holonomic_space == "auto" and self.point_clearance is not None)
+        if self.lifted and self.point_clearance is None:
+            raise KATError("KAT.holonomic_space: 'lifted' needs a point_clearance query (constructor or validity checker)")
+        self.report = planner.report
+
+    def _timed(self, name: str, t0: float) -> None:
+        self.report.stage_times[name] = self.report.stage_times.get(name, 0.0) + time.perf_counter() - t0
+
+    def run(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        o, view, r = self.o, self.view, self.report
+        t0 = time.perf_counter()
+        deadline = time.monotonic() + o.holonomic_time
+        ptc = ob.plannerOrTerminationCondition(
+            self.ptc, ob.PlannerTerminationCondition(lambda: time.monotonic() > deadline)
+        )
+        tol = self.goal.getThreshold()
+        if self.lifted:
+            lead, planner = plan_lead(self.point_clearance, o.core_radius, o.resolution, self.low, self.high,
+                                      self.start[:3], self.goal_pose[:3], tol, o.holonomic_planner, ptc,
+                                      o.simplify_time)
+            dense = None if lead is None else lift(view, lead, self.start[3:7], self.goal_pose[3:7], self.rng,
+                                                   o.path_spacing, o.lead_in, o.lift_offset, o.lift_tries)
+        else:
+            path, planner = plan_se3(view, self.low, self.high, self.start[:7], self.goal_pose, tol,
+                                     o.holonomic_planner, ptc, o.simplify_time)
+            dense = None if path is None else densify(path, o.path_spacing)
+        r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
+        self._timed("holonomic", t0)
+        if dense is None:
+            raise _Failed("no holonomic path")
+        self.planner.holonomic_path = dense
+        ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
+
+        t0 = time.perf_counter()
+        passages = cluster(dense, find_narrow_points(dense, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
+        self._timed("narrow", t0)
+        r.passages = len(passages)
+        ou.OMPL_INFORM(f"KAT: {len(passages)} narrow passage(s)")
+
+        locals_: list[LocalPath] = []
+        speeds = np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step)
+        for i, passage in enumerate(passages):
+            t0 = time.perf_counter()
+            margin = max_margin_pose(view, passage, self.rng, o.margin_samples, o.delta, o.margin_rotation,
+                                     o.tilt_weight)
+            self._timed("margin", t0)
+            if margin is None:
+                raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
+            t0 = time.perf_counter()
+            esc = escape_direction(view, margin.pose, passage.tangent, self.rng, o.escape_directions, o.mu_nar,
+                                   o.sigma_nar)
+            self._timed("escape", t0)
+            t0 = time.perf_counter()
+            directions = [esc.direction]
+            if esc.direction @ passage.tangent < math.cos(math.radians(2.0)):
+                directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
+            local = plan_forward_backward(
+                view, self.model, self.ctrl, self.near_hover, margin.pose, directions, speeds,
+                o.hold_scale * passage.length / 2.0, self.period, self.step, o.rollout_time,
+                o.settle_tolerance, lambda: bool(self.ptc()),
+            )
+            self._timed("dual", t0)
+            ou.OMPL_DEBUG(
+                f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
+                f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
+                f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
+            )
+            if local is None:
+                raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s")
+            ou.OMPL_INFORM(
+                f"KAT: passage {i + 1}: clearance {margin.clearance:.3f} m, escape speed {local.speed:.2f} m/s "
+                f"after {local.tries} tries"
+            )
+            locals_.append(local)
+        self.planner.local_paths = locals_
+        r.escape_speeds = [lp.speed for lp in locals_]
+
+        t0 = time.perf_counter()
+        pieces = self._connect(locals_)
+        self._timed("connection", t0)
+        states = np.vstack([pieces[0].states] + [p.states[1:] for p in pieces[1:]])
+        controls = np.vstack([p.controls for p in pieces])
+        durations = np.concatenate([p.durations for p in pieces])
+        offsets = np.cumsum([0] + [len(p.controls) for p in pieces])
+        t_at = np.concatenate([[0.0], np.cumsum(durations)])
+        r.narrow_times = [float(t_at[offsets[2 * k + 1] + lp.narrow_index]) for k, lp in enumerate(locals_)]
+        return states, controls, durations
+
+    def _connect(self, locals_: list[LocalPath]) -> list[Rollout]:
+        """Connections start -> local 1 -> ... -> goal, interleaved with the local paths."""
+        o = self.o
+        pieces: list[Rollout] = []
+        current = self.start
+        gap = 0.0
+        for i, lp in enumerate(locals_):
+            target = lp.rollout.states[0]
+            conn = self._fly(current, target[:3], yaw_of(target[3:7]),
+                             lambda s, tg=target: state_gap(s, tg) < o.junction_tolerance, f"to passage {i + 1}")
+            gap = max(gap, state_gap(conn.states[-1], target))
+            conn.states[-1] = target  # the junction: within junction_tolerance
+            pieces += [conn, lp.rollout]
+            current = lp.rollout.states[-1]
+        dist_tol = 0.2 * self.goal.getThreshold()
+        goal_state = self.goal_state
+        si = self.planner._csi
+        scratch = si.allocState()
+
+        def at_goal(s: Any) -> bool:
+            array_to_state(s, scratch)
+            return si.distance(scratch, goal_state) < dist_tol and self.near_hover.measure(s) < 0.2 * o.epsilon
+
+        pieces.append(self._fly(current, self.goal_pose[:3], yaw_of(self.goal_pose[3:7]), at_goal, "to the goal"))
+        self.report.junction_gap = gap
+        return pieces
+
+    def _fly(self, s: np.ndarray, p: np.ndarray, yaw: float, arrived: Any, what: str) -> Rollout:
+        o = self.o
+        a = np.array([*s[:3], yaw_of(s[3:7])])
+        b = np.array([*p[:3], yaw])
+        pts = waypoints(self.view, a, b, self.low, self.high, self.ptc, o.simplify_time)
+        if pts is None:
+            raise _Failed(f"no near-hover path {what}")
+        conn = fly_connection(self.view, self.model, self.ctrl, s, pts, o.cruise_speed, self.period, self.step,
+                              arrived, o.settle_time)
+        if not conn.reached:
+            raise _Failed(f"the near-hover flight {what} collided or did not settle")
+        return conn

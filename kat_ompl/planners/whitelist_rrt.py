@@ -1,0 +1,315 @@
+"""White-listed goal-biased RRT: KAT's planner in holonomic space.
+
+Guo et al., "A Kinodynamic Aggressive Trajectory Planner for Narrow Passages",
+section "Planning in Holonomic Space with White-listed RRT": an RRT (LaValle,
+"Planning Algorithms", 2006) whose goal-biased samples look for their nearest
+neighbour only among the nodes that have not been tested against the goal yet
+(the white list), so that a node that failed to connect to the goal, such as
+one facing a wall, is tried once and then yields to other nodes. With
+``whitelist = False`` the same code is the conventional RRT of the paper's
+Table I.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable, ClassVar
+
+import ompl.base as ob
+import ompl.geometric as og
+import ompl.util as ou
+
+from ..nearest import NearestNeighbors, embedding_for
+from ..options import ConfigurablePlanner, Options, option
+
+_NAME = "WhitelistRRT"
+_Status = ob.PlannerStatus.PlannerStatusType
+
+
+@dataclasses.dataclass(frozen=True)
+class WhitelistRRTOptions(Options):
+    """Options of :class:`WhitelistRRT` (OMPL's names where OMPL's RRT has the same option)."""
+
+    owner: ClassVar[str] = _NAME
+
+    range: float = option(
+        0.0,
+        "maximum length of one tree extension [state-space distance]; "
+        "0 = automatic, 0.2 x the space's maximum extent as in OMPL's RRT",
+        0.0,
+    )
+    goal_bias: float = option(0.05, "probability of extending toward a goal sample instead of a uniform one", 0.0, 1.0)
+    whitelist: bool = option(
+        True,
+        "goal-biased extensions start from the nearest node not yet tested against the goal "
+        "(false: from the nearest node of the whole tree, conventional RRT)",
+    )
+
+
+class WhitelistRRT(ob.Planner):
+    """White-listed goal-biased RRT for ``SE3StateSpace`` and ``RealVectorStateSpace`` problems.
+
+    The loop is OMPL's ``og.RRT``: sample a state uniformly, find the nearest
+    tree node, step at most ``range`` toward the sample, add the new state if
+    the motion is valid and test it against the goal. When the goal bias fires
+    (probability ``goal_bias``, goals that can be sampled only) the target is a
+    goal sample and, with ``whitelist``, the nearest node is searched only
+    among the white-listed nodes: every node is white-listed when it is added
+    and taken off once it has been the start of a goal-biased extension,
+    whatever the outcome. When the white list is empty the iteration samples
+    uniformly instead.
+
+    Nearest neighbours are found in the Euclidean embedding of
+    :mod:`kat_ompl.nearest`, which is close to, but not exactly,
+    ``si.distance`` on SE(3); step lengths, interpolation and motion checks use
+    the space's own ``distance`` and ``interpolate``.
+
+    Parameters
+    ----------
+    si : ompl.base.SpaceInformation
+        Space information of an ``SE3StateSpace`` or ``RealVectorStateSpace``.
+    options : WhitelistRRTOptions, optional
+        Planner options; defaults to ``WhitelistRRTOptions()``.
+    **overrides
+        Options to change from ``options``, by name; strings are parsed as in
+        :meth:`setParam`.
+
+    Attributes
+    ----------
+    iterations : int
+        Iterations of the sampling loop since the last :meth:`clear`.
+    goal_tests : int
+        Calls of the goal's satisfaction test since the last :meth:`clear`.
+    goal_bias_nodes : list of int
+        Ids of the tree nodes a goal-biased extension started from, in order
+        (each one at most once with ``whitelist``).
+
+    Raises
+    ------
+    KATError
+        If the state space is not supported.
+    OptionsError
+        If an option is unknown or out of range.
+    """
+
+    # nanobind classes accept a single base ("nb_type_init(): invalid number of bases!"), so the
+    # ConfigurablePlanner mixin's methods are taken over instead of inherited.
+    options: WhitelistRRTOptions
+    setParam = ConfigurablePlanner.setParam
+    getParam = ConfigurablePlanner.getParam
+    settings = ConfigurablePlanner.settings
+
+    def __init__(self, si: ob.SpaceInformation, options: WhitelistRRTOptions | None = None, **overrides: Any) -> None:
+        super().__init__(si, _NAME)
+        base = WhitelistRRTOptions() if options is None else options
+        self.options = base.replace(**overrides) if overrides else base
+        self._embedding = embedding_for(si.getStateSpace())
+        self._rng = ou.RNG()
+        self._sampler: ob.StateSampler | None = None
+        self._max_distance = 0.0
+        self._states: list[ob.State] = []
+        self._parents: list[int] = []
+        self._tree = NearestNeighbors(self._embedding.dim)
+        # queried only when the goal bias fires: a larger buffer, fewer rebuilds (benchmarks/nn_scaling.py)
+        self._whitelist = NearestNeighbors(self._embedding.dim, buffer_factor=16.0)
+        self._best_node = -1
+        self._best_distance = math.inf
+        self.iterations = 0
+        self.goal_tests = 0
+        self.goal_bias_nodes: list[int] = []
+
+    @property
+    def num_nodes(self) -> int:
+        """Number of nodes in the tree, start states included."""
+        return len(self._states)
+
+    @property
+    def max_distance(self) -> float:
+        """Extension length in use: ``range``, or the automatic value; set by :meth:`setup` and :meth:`clear`."""
+        return self._max_distance
+
+    def progress(self) -> dict[str, float]:
+        """Counters of the current tree (the bindings cannot expose ``getPlannerProgressProperties``).
+
+        Returns
+        -------
+        dict of str to float
+            ``iterations``, ``num_nodes``, ``goal_tests``, ``goal_bias_tests``
+            (goal-biased extensions), ``whitelist_size`` and
+            ``best_distance`` (smallest distance of a node to the goal; inf if
+            none is known).
+        """
+        return {
+            "iterations": float(self.iterations),
+            "num_nodes": float(self.num_nodes),
+            "goal_tests": float(self.goal_tests),
+            "goal_bias_tests": float(len(self.goal_bias_nodes)),
+            "whitelist_size": float(len(self._whitelist)),
+            "best_distance": self._best_distance,
+        }
+
+    def setup(self) -> None:
+        """Set up the base planner, then choose the extension length."""
+        super().setup()
+        self._configure_range()
+        whitelist = "on" if self.options.whitelist else "off"
+        ou.OMPL_INFORM(
+            f"{_NAME}: range {self._max_distance:g}, goal bias {self.options.goal_bias:g}, whitelist {whitelist}"
+        )
+
+    def clear(self) -> None:
+        """Clear the base planner and free the tree, the white list and the counters."""
+        super().clear()
+        self._configure_range()
+        self._sampler = None
+        self._states = []
+        self._parents = []
+        self._tree.clear()
+        self._whitelist.clear()
+        self._best_node = -1
+        self._best_distance = math.inf
+        self.iterations = 0
+        self.goal_tests = 0
+        self.goal_bias_nodes = []
+
+    def _configure_range(self) -> None:
+        rng = self.options.range
+        self._max_distance = rng if rng > 0 else 0.2 * self.getSpaceInformation().getMaximumExtent()
+
+    def solve(self, ptc: ob.PlannerTerminationCondition | float) -> ob.PlannerStatus:
+        """Grow the tree until the goal is reached or ``ptc`` says stop.
+
+        Parameters
+        ----------
+        ptc : ompl.base.PlannerTerminationCondition or float
+            Termination condition, checked once per iteration, or a time limit
+            [s] (OMPL's ``Planner::solve(double)``, which this Python override
+            hides).
+
+        Returns
+        -------
+        ompl.base.PlannerStatus
+            ``EXACT_SOLUTION`` if a node satisfies the goal,
+            ``APPROXIMATE_SOLUTION`` (the path to the node nearest to the goal)
+            otherwise, ``TIMEOUT`` if the goal gives no distance to judge
+            nodes by, ``INVALID_START`` without a valid start state.
+        """
+        if isinstance(ptc, (int, float)):
+            ptc = ob.timedPlannerTerminationCondition(float(ptc))
+        self.checkValidity()
+        si = self.getSpaceInformation()
+        pdef = self.getProblemDefinition()
+        goal = pdef.getGoal()
+        goal_test = _goal_test(goal)
+        pis = self.getPlannerInputStates()
+        solution = -1
+        solution_distance = math.inf
+        start = pis.nextStart()
+        while start:
+            node = self._add_node(si, start, -1)
+            satisfied, distance = self._test(goal_test, node)
+            if satisfied and solution < 0:
+                solution, solution_distance = node, distance
+            start = pis.nextStart()
+        if not self._states:
+            ou.OMPL_WARN(f"{_NAME}: There are no valid initial states!")
+            return ob.PlannerStatus(_Status.INVALID_START)
+        if self._sampler is None:
+            self._sampler = si.allocStateSampler()
+        sampler = self._sampler
+        space = si.getStateSpace()
+        sampleable = isinstance(goal, ob.GoalSampleableRegion)
+        goal_bias = self.options.goal_bias
+        use_whitelist = self.options.whitelist
+        max_distance = self._max_distance
+        embed = self._embedding.vector
+        states = self._states
+        rstate = si.allocState()
+        xstate = si.allocState()
+        ou.OMPL_INFORM(f"{_NAME}: Starting planning with {len(states)} states already in datastructure")
+
+        while solution < 0 and not ptc():
+            self.iterations += 1
+            biased = sampleable and self._rng.uniform01() < goal_bias and goal.maxSampleCount() > 0
+            candidates = self._whitelist if use_whitelist else self._tree
+            if biased and len(candidates):
+                goal.sampleGoal(rstate)
+                near = candidates.nearest(embed(rstate))
+                if use_whitelist:
+                    self._whitelist.remove(near)
+                self.goal_bias_nodes.append(near)
+            else:
+                sampler.sampleUniform(rstate)
+                near = self._tree.nearest(embed(rstate))
+            nstate = states[near]
+            target = rstate
+            d = si.distance(nstate, rstate)
+            if d > max_distance:
+                space.interpolate(nstate, rstate, max_distance / d, xstate)
+                target = xstate
+            if si.checkMotion(nstate, target):
+                node = self._add_node(si, target, near)
+                satisfied, distance = self._test(goal_test, node)
+                if satisfied:
+                    solution, solution_distance = node, distance
+
+        approximate = solution < 0
+        if approximate:
+            solution, solution_distance = self._best_node, self._best_distance
+        ou.OMPL_INFORM(
+            f"{_NAME}: Created {len(states)} states in {self.iterations} iterations, "
+            f"({len(self.goal_bias_nodes)} goal-biased)"
+        )
+        if solution < 0:
+            return ob.PlannerStatus(_Status.TIMEOUT)
+        path = og.PathGeometric(si)
+        for node in self._branch(solution):
+            path.append(states[node])
+        pdef.addSolutionPath(path, approximate, solution_distance, self.getName())
+        return ob.PlannerStatus(_Status.APPROXIMATE_SOLUTION if approximate else _Status.EXACT_SOLUTION)
+
+    def _add_node(self, si: ob.SpaceInformation, state: ob.State, parent: int) -> int:
+        """Copy ``state`` into the tree as a child of ``parent`` (-1 for a root); return its id."""
+        copy = si.allocState()
+        si.copyState(copy, state)
+        node = len(self._states)
+        self._states.append(copy)
+        self._parents.append(parent)
+        rows = self._embedding.rows(copy)
+        self._tree.add(rows, node)
+        if self.options.whitelist:
+            self._whitelist.add(rows, node)
+        return node
+
+    def _test(self, goal_test: Callable[[ob.State], tuple[bool, float]], node: int) -> tuple[bool, float]:
+        """Goal test of a node: ``(satisfied, distance)``; remembers the node nearest to the goal."""
+        self.goal_tests += 1
+        satisfied, distance = goal_test(self._states[node])
+        if distance < self._best_distance:
+            self._best_distance = distance
+            self._best_node = node
+        return satisfied, distance
+
+    def _branch(self, node: int) -> list[int]:
+        """Node ids from the root to ``node``."""
+        branch = []
+        while node >= 0:
+            branch.append(node)
+            node = self._parents[node]
+        branch.reverse()
+        return branch
+
+
+def _goal_test(goal: ob.Goal) -> Callable[[ob.State], tuple[bool, float]]:
+    """``state -> (satisfied, distance to goal)`` with the best API the goal's binding offers.
+
+    Sampleable goals have ``isSatisfiedWithDistance``; goal regions give
+    ``distanceGoal``; for any other goal the distance is unknown (inf), so no
+    approximate solution can be judged.
+    """
+    if isinstance(goal, ob.GoalSampleableRegion):
+        return goal.isSatisfiedWithDistance
+    if isinstance(goal, ob.GoalRegion):
+        return lambda state: (goal.isSatisfied(state), goal.distanceGoal(state))
+    return lambda state: (goal.isSatisfied(state), math.inf)

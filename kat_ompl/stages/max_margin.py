@@ -1,0 +1,100 @@
+"""Stage 3: the maximum-margin configuration of each narrow passage.
+
+Configurations are sampled uniformly in a disc of radius ``radius`` in the
+plane through the cluster centre perpendicular to the holonomic path, each
+with the centre's attitude turned by a random rotation of at most
+``rotation`` rad. The paper writes the objective as an argmin of summed
+squared distances to colliding samples; what is meant is the pose farthest
+from the obstacles. Where the validity checker gives a clearance (the
+package's FCL checker does) that real distance is maximized; otherwise the
+clearance is estimated from collision tests only, as the distance to the
+nearest colliding sample. The attitude is also sampled around the centre's
+attitude turned upside down (180° about ``b1``): for a robot whose collision
+body has that symmetry both are equally valid, and a small penalty
+``tilt_weight`` per radian of tilt picks the one a quadrotor can reach.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..controllers import tilt_angle
+from .narrow_points import NarrowPassage, perpendicular_basis
+from .view import ProblemView
+
+FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])  # 180 degrees about body x
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of ``[w, x, y, z]`` quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def rotvec_quat(v: np.ndarray) -> np.ndarray:
+    """Unit quaternion of a rotation vector [rad]."""
+    a = float(np.linalg.norm(v))
+    if a < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[math.cos(a / 2)], math.sin(a / 2) * v / a])
+
+
+@dataclasses.dataclass(frozen=True)
+class MarginResult:
+    """The chosen pose, its (real or estimated) clearance [m], and the sample counts."""
+
+    pose: np.ndarray
+    clearance: float
+    valid_samples: int
+    samples: int
+
+
+def max_margin_pose(
+    view: ProblemView,
+    passage: NarrowPassage,
+    rng: np.random.Generator,
+    samples: int,
+    radius: float,
+    rotation: float,
+    tilt_weight: float,
+) -> MarginResult | None:
+    """Sample around a passage's centre and return the valid pose with the largest margin (None if none is valid)."""
+    n1, n2 = perpendicular_basis(passage.tangent)
+    centre = passage.centre
+    bases = (centre[3:], quat_mul(centre[3:], FLIP_B1))
+    poses, valid = [], []
+    for k in range(samples):
+        r, phi = radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        pos = centre[:3] + r * (math.cos(phi) * n1 + math.sin(phi) * n2)
+        axis = rng.normal(size=3)
+        turn = rotation * rng.uniform() ** (1 / 3) * axis / np.linalg.norm(axis)
+        q = quat_mul(rotvec_quat(turn), bases[k % 2])
+        pose = np.concatenate([pos, q / np.linalg.norm(q)])
+        poses.append(pose)
+        valid.append(view.pose_valid(pose))
+    poses_arr, ok = np.array(poses), np.array(valid)
+    if not ok.any():
+        return None
+    free, hit = poses_arr[ok], poses_arr[~ok]
+    if view.has_clearance:
+        margin = np.array([view.clearance(p) for p in free])
+    elif len(hit):
+        dots = np.clip(np.abs(free[:, 3:] @ hit[:, 3:].T), 0.0, 1.0)
+        dist = np.linalg.norm(free[:, None, :3] - hit[None, :, :3], axis=2) + 2 * np.arccos(dots) * view.body_radius
+        margin = dist.min(axis=1)
+    else:
+        margin = np.full(len(free), radius)
+    score = margin - tilt_weight * np.array([tilt_angle(p[3:]) for p in free])
+    best = int(np.argmax(score))
+    return MarginResult(pose=free[best], clearance=float(margin[best]), valid_samples=int(ok.sum()), samples=samples)

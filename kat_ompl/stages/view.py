@@ -1,0 +1,124 @@
+"""How the KAT stages see the problem: only through OMPL's SpaceInformation.
+
+:class:`ProblemView` wraps an ``oc.SpaceInformation`` on the quadrotor spaces
+and answers the stages' questions (is this pose or state valid, is this
+motion valid, how far is this pose from the obstacles) with its validity
+checker, so KAT plans on any problem built on these spaces, including one
+whose validity checker is a plain Python function.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+from ompl import base as ob
+from ompl import control as oc
+
+from ..spaces import array_to_state
+
+ZERO_RATES = (0.0,) * 6
+
+
+class PlanningInterrupted(Exception):
+    """Raised inside a stage when the planner termination condition fires."""
+
+
+def slerp(q0: Sequence[float], q1: Sequence[float], t: float) -> list[float]:
+    """Spherical interpolation of unit quaternions ``[w, x, y, z]`` along the shorter arc."""
+    dot = sum(a * b for a, b in zip(q0, q1))
+    q1 = list(q1)
+    if dot < 0:
+        dot, q1 = -dot, [-v for v in q1]
+    if dot > 0.9995:
+        out = [a + t * (b - a) for a, b in zip(q0, q1)]
+    else:
+        th = math.acos(dot)
+        s0, s1 = math.sin((1 - t) * th), math.sin(t * th)
+        out = [(s0 * a + s1 * b) / math.sin(th) for a, b in zip(q0, q1)]
+    n = math.sqrt(sum(v * v for v in out))
+    return [v / n for v in out]
+
+
+class ProblemView:
+    """Validity and clearance queries on 13-vector states and 7-vector poses.
+
+    Parameters
+    ----------
+    si : ompl.control.SpaceInformation
+        The control problem's space information (compound quadrotor space).
+    resolution : float
+        Largest distance [m] between checked poses along a motion.
+    body_radius : float
+        Radius of a sphere around the centre containing the robot [m]; a
+        rotation by ``a`` moves no body point more than ``a * body_radius``.
+    interrupt : callable, optional
+        Polled every 64 validity checks; when it returns true,
+        :class:`PlanningInterrupted` is raised.
+    """
+
+    def __init__(
+        self,
+        si: oc.SpaceInformation,
+        resolution: float,
+        body_radius: float,
+        interrupt: Callable[[], bool] = lambda: False,
+    ) -> None:
+        self.si = si
+        self.interrupt = interrupt
+        self.resolution = resolution
+        self.body_radius = body_radius
+        self._scratch = si.allocState()
+        self._checker = si.getStateValidityChecker()
+        self.checks = 0
+        self.has_clearance = False
+
+    def probe_clearance(self, pose: Sequence[float]) -> None:
+        """Decide whether the validity checker gives real clearance, from one valid pose."""
+        self.has_clearance = (
+            type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
+        )
+
+    def _write(self, s: Sequence[float]) -> None:
+        array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
+
+    def state_valid(self, s: Sequence[float]) -> bool:
+        """Bounds and validity checker on a 13-vector state, or on a 7-vector pose at rest."""
+        self.checks += 1
+        if not self.checks & 63 and self.interrupt():
+            raise PlanningInterrupted
+        self._write(s)
+        return bool(self.si.satisfiesBounds(self._scratch) and self.si.isValid(self._scratch))
+
+    pose_valid = state_valid
+
+    def clearance(self, pose: Sequence[float]) -> float:
+        """The validity checker's clearance of a pose at rest [m] (0 where it provides none)."""
+        self._write(pose)
+        return float(self._checker.clearance(self._scratch))
+
+    def motion_valid(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        """Validity of ``b`` and of poses between ``a`` and ``b`` at most ``resolution`` apart.
+
+        ``a`` is taken as already checked. The spacing bound counts the
+        translation of the centre and the sweep of the rotation at the body
+        radius.
+        """
+        dp = math.dist(a[:3], b[:3])
+        dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7]))))
+        sweep = dp + 2.0 * math.acos(dot) * self.body_radius
+        n = max(1, math.ceil(sweep / self.resolution))
+        for k in range(1, n):
+            t = k / n
+            s = [x + t * (y - x) for x, y in zip(a, b)]
+            s[3:7] = slerp(a[3:7], b[3:7], t)
+            if not self.state_valid(s):
+                return False
+        return self.state_valid(b)
+
+    def path_valid(self, states: np.ndarray) -> bool:
+        """Whether every state (or pose) of a sequence and every motion between consecutive ones is valid."""
+        if not self.state_valid(states[0]):
+            return False
+        return all(self.motion_valid(states[k - 1], states[k]) for k in range(1, len(states)))

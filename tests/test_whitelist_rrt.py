@@ -1,0 +1,255 @@
+"""WhitelistRRT: solves SE(3) problems, runs in Benchmark, white list semantics, options, timing."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Callable
+
+import ompl.base as ob
+import ompl.geometric as og
+import ompl.tools as ot
+import ompl.util as ou
+import pytest
+
+from kat_ompl.errors import KATError, OptionsError
+from kat_ompl.planners.whitelist_rrt import WhitelistRRT, WhitelistRRTOptions
+
+Status = ob.PlannerStatus.PlannerStatusType
+START = (-1.5, 0.0, 0.0)
+GOAL = (1.5, 0.0, 0.0)
+
+
+def free(state: ob.State) -> bool:
+    return True
+
+
+def box_between(state: ob.State) -> bool:
+    """A 1 x 3 x 3 box centred between start and goal, leaving 0.5 gaps to the bounds."""
+    return not (abs(state.getX()) < 0.5 and abs(state.getY()) < 1.5 and abs(state.getZ()) < 1.5)
+
+
+def shell_around_goal(state: ob.State) -> bool:
+    """A closed, 0.4 thick cubic shell around the goal: the goal cannot be reached."""
+    d = max(abs(state.getX() - GOAL[0]), abs(state.getY() - GOAL[1]), abs(state.getZ() - GOAL[2]))
+    return not 0.2 <= d <= 0.6
+
+
+def se3_setup(valid: Callable[[ob.State], bool]) -> og.SimpleSetup:
+    space = ob.SE3StateSpace()
+    bounds = ob.RealVectorBounds(3)
+    bounds.setLow(-2)
+    bounds.setHigh(2)
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(valid)
+    start, goal = space.allocState(), space.allocState()
+    start.setXYZ(*START)
+    start.rotation().setIdentity()
+    goal.setXYZ(*GOAL)
+    goal.rotation().setIdentity()
+    ss.setStartAndGoalStates(start, goal, 0.05)
+    return ss
+
+
+def with_planner(ss: og.SimpleSetup, **options: object) -> WhitelistRRT:
+    planner = WhitelistRRT(ss.getSpaceInformation(), **options)
+    ss.setPlanner(planner)
+    return planner
+
+
+def xyz(state: ob.State) -> tuple[float, float, float]:
+    return state.getX(), state.getY(), state.getZ()
+
+
+def assert_valid_solution(ss: og.SimpleSetup) -> og.PathGeometric:
+    path = ss.getSolutionPath()
+    si = ss.getSpaceInformation()
+    assert path.getStateCount() >= 2
+    assert path.check()
+    states = [path.getState(i) for i in range(path.getStateCount())]
+    assert all(si.isValid(s) for s in states)
+    assert all(si.checkMotion(a, b) for a, b in zip(states, states[1:]))
+    assert xyz(states[0]) == pytest.approx(START)
+    assert ss.getProblemDefinition().getGoal().isSatisfied(states[-1])
+    return path
+
+
+@pytest.mark.parametrize("valid", [free, box_between], ids=["free", "box"])
+@pytest.mark.parametrize("whitelist", [True, False])
+def test_solves_se3_problems(valid: Callable[[ob.State], bool], whitelist: bool) -> None:
+    ss = se3_setup(valid)
+    planner = with_planner(ss, whitelist=whitelist)
+    status = ss.solve(10.0)
+    assert status.getStatus() == Status.EXACT_SOLUTION
+    assert ss.haveExactSolutionPath()
+    path = assert_valid_solution(ss)
+    if valid is box_between:  # the straight line is blocked
+        assert any(abs(s.getY()) >= 1.5 or abs(s.getZ()) >= 1.5 for s in path.getStates())
+    progress = planner.progress()
+    assert progress["num_nodes"] == planner.num_nodes >= path.getStateCount()
+    assert progress["goal_tests"] == planner.goal_tests == planner.num_nodes  # every node once, start included
+    assert planner.iterations >= planner.num_nodes - 1
+    assert progress["best_distance"] == 0.0  # the goal state itself was reached
+
+
+def test_solves_real_vector_goal_region_without_goal_bias() -> None:
+    space = ob.RealVectorStateSpace(2)
+    space.setBounds(0, 1)
+
+    class Corner(ob.GoalRegion):
+        def __init__(self, si: ob.SpaceInformation) -> None:
+            super().__init__(si)
+            self.setThreshold(0.05)
+
+        def distanceGoal(self, state: ob.State) -> float:  # noqa: N802 (OMPL's name)
+            return math.hypot(state[0] - 0.9, state[1] - 0.9)
+
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: not (0.4 < s[0] < 0.6 and s[1] < 0.8))
+    start = space.allocState()
+    start[0], start[1] = 0.1, 0.1
+    ss.setStartState(start)
+    ss.setGoal(Corner(ss.getSpaceInformation()))
+    planner = with_planner(ss, goal_bias=0.5)
+    assert ss.solve(5.0).getStatus() == Status.EXACT_SOLUTION
+    last = ss.getSolutionPath().getState(ss.getSolutionPath().getStateCount() - 1)
+    assert math.hypot(last[0] - 0.9, last[1] - 0.9) <= 0.05
+    assert planner.goal_bias_nodes == []  # a goal region cannot be sampled: no goal-biased extension
+
+
+def goal_bias_run(whitelist: bool, seconds: float = 0.3) -> WhitelistRRT:
+    ss = se3_setup(shell_around_goal)
+    planner = with_planner(ss, whitelist=whitelist, goal_bias=0.5)
+    ss.solve(seconds)
+    return planner
+
+
+def test_whitelisted_nodes_are_tested_against_the_goal_once() -> None:
+    planner = goal_bias_run(whitelist=True)
+    tests = Counter(planner.goal_bias_nodes)
+    assert len(tests) > 50
+    assert max(tests.values()) == 1
+    # every test takes exactly its node off the list; all other nodes are still on it
+    assert planner.progress()["whitelist_size"] == planner.num_nodes - len(planner.goal_bias_nodes)
+
+
+def test_without_whitelist_blocked_nodes_are_retested() -> None:
+    planner = goal_bias_run(whitelist=False)
+    tests = Counter(planner.goal_bias_nodes)
+    assert max(tests.values()) > 1
+    assert planner.progress()["whitelist_size"] == 0
+
+
+def solution_coordinates(seed: int) -> list[tuple[float, float, float, float, float, float, float]]:
+    ou.RNG.setSeed(seed)
+    ss = se3_setup(box_between)
+    with_planner(ss)
+    assert ss.solve(10.0).getStatus() == Status.EXACT_SOLUTION
+    out = []
+    for s in ss.getSolutionPath().getStates():
+        r = s.rotation()
+        out.append((s.getX(), s.getY(), s.getZ(), r.w, r.x, r.y, r.z))
+    return out
+
+
+def test_same_seed_gives_the_same_path() -> None:
+    first = solution_coordinates(42)
+    assert solution_coordinates(42) == first
+    assert solution_coordinates(43) != first
+
+
+def test_short_time_limit_returns_on_time_with_an_approximate_solution() -> None:
+    ss = se3_setup(shell_around_goal)
+    with_planner(ss)
+    t0 = time.perf_counter()
+    status = ss.solve(0.3)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 0.3 + 0.2
+    assert status.getStatus() == Status.APPROXIMATE_SOLUTION
+    pdef = ss.getProblemDefinition()
+    assert pdef.hasApproximateSolution() and not pdef.hasExactSolution()
+    assert pdef.getSolutionDifference() > 0.6  # outside the shell
+    path = ss.getSolutionPath()
+    assert path.check() and xyz(path.getState(0)) == pytest.approx(START)
+
+
+def test_direct_solve_with_a_time_limit_and_invalid_start() -> None:
+    ss = se3_setup(lambda s: s.getX() > -1.0)  # the start (x = -1.5) is invalid
+    planner = with_planner(ss)
+    ss.setup()
+    assert planner.solve(0.1).getStatus() == Status.INVALID_START
+    assert planner.num_nodes == 0
+
+
+def test_runs_in_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # Benchmark writes .console files into the working folder
+    ss = se3_setup(box_between)
+    b = ot.Benchmark(ss, "whitelist")
+    b.addPlanner(WhitelistRRT(ss.getSpaceInformation()))
+    b.addPlanner(og.RRT(ss.getSpaceInformation()))
+    req = ot.Request()
+    req.maxTime = 2.0
+    req.runCount = 2
+    req.displayProgress = False
+    b.benchmark(req)
+    log = tmp_path / "log"
+    b.saveResultsToFile(str(log))
+    text = log.read_text()
+    assert "geometric_WhitelistRRT" in text and "geometric_RRT" in text
+    runs = text.split("geometric_WhitelistRRT\n", 1)[1].split("\n.\n", 1)[0]
+    run_lines = [line for line in runs.splitlines() if line.count(";") > 10]
+    assert len(run_lines) == 2
+
+
+def test_setup_sets_the_automatic_range_and_clear_resets() -> None:
+    ss = se3_setup(box_between)
+    planner = with_planner(ss)
+    ss.setup()
+    assert planner.max_distance == pytest.approx(0.2 * ss.getSpaceInformation().getMaximumExtent())
+    planner.setParam("range", "0.5")
+    assert planner.max_distance == 0.5 and planner.getParam("range") == "0.5"
+    ss.solve(10.0)
+    assert planner.num_nodes > 0
+    planner.clear()
+    assert planner.progress() == {
+        "iterations": 0.0,
+        "num_nodes": 0.0,
+        "goal_tests": 0.0,
+        "goal_bias_tests": 0.0,
+        "whitelist_size": 0.0,
+        "best_distance": math.inf,
+    }
+
+
+def test_set_and_get_params_as_strings() -> None:
+    planner = WhitelistRRT(se3_setup(free).getSpaceInformation(), WhitelistRRTOptions(goal_bias=0.1), range=0.3)
+    assert planner.options == WhitelistRRTOptions(range=0.3, goal_bias=0.1, whitelist=True)
+    planner.setParam("goal_bias", "0.25")
+    planner.setParam("whitelist", "false")
+    assert planner.getParam("goal_bias") == "0.25" and planner.getParam("whitelist") == "false"
+    assert planner.settings() == {"range": 0.3, "goal_bias": 0.25, "whitelist": False}
+
+
+@pytest.mark.parametrize(
+    ("make", "name"),
+    [
+        (lambda si: WhitelistRRTOptions(goal_bias=1.5), "goal_bias"),
+        (lambda si: WhitelistRRT(si, range=-1.0), "range"),
+        (lambda si: WhitelistRRT(si, goal_biass=0.1), "goal_biass"),
+        (lambda si: WhitelistRRT(si).setParam("goal_bias", "abc"), "goal_bias"),
+        (lambda si: WhitelistRRT(si).setParam("whitelist", "maybe"), "whitelist"),
+    ],
+)
+def test_bad_options_name_the_option(make: Callable[[ob.SpaceInformation], object], name: str) -> None:
+    si = se3_setup(free).getSpaceInformation()
+    with pytest.raises(OptionsError, match=name):
+        make(si)
+
+
+def test_unsupported_space_is_refused() -> None:
+    si = ob.SpaceInformation(ob.SE2StateSpace())
+    with pytest.raises(KATError, match="SE2StateSpace"):
+        WhitelistRRT(si)
