@@ -36,6 +36,7 @@ import numpy as np
 
 from .model import QuadrotorModel
 from .options import Options, option
+from .rotations import quat_to_matrix
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -57,42 +58,10 @@ class ControllerGains(Options):
     max_tilt_deg: float = option(60.0, "largest tilt the force command asks for [deg]", 0.0, 89.0, low_open=True)
 
 
-def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
-    """(3, 3) rotation matrix of a unit quaternion ``[w, x, y, z]`` (body to world)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of a rotation matrix."""
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    out = np.array(q)
-    out /= np.linalg.norm(out)
-    return -out if out[0] < 0 else out
 
 
-def tilt_angle(q: Sequence[float]) -> float:
-    """Angle between body ``b3`` and world ``e3`` [rad]."""
-    b3z = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
-    return math.acos(max(-1.0, min(1.0, b3z)))
 
 
 def mirror(s: Sequence[float]) -> list[float]:

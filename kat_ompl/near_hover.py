@@ -14,7 +14,7 @@ import dataclasses
 import math
 from typing import Sequence
 
-from .controllers import tilt_angle
+from .rotations import tilt_angle
 from .options import Options, option
 
 

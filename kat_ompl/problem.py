@@ -14,8 +14,10 @@ stage on ``SE3StateSpace``.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
+import fcl
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
@@ -34,6 +36,33 @@ MOTION_CHECK_STEP = 0.01
 """Spacing of the states checked along a geometric motion, in SE(3) distance (about metres)."""
 
 
+class PointClearance:
+    """Distance [m] from a point to the scene's obstacles (0 inside one): the workspace query of KAT's lifted stage.
+
+    Parameters
+    ----------
+    obstacles : iterable of obstacles
+        Scene obstacles (``fcl_object()`` and ``contains(x, y, z)``).
+    """
+
+    def __init__(self, obstacles: Any) -> None:
+        self._entries = [(ob_.fcl_object(), ob_.contains) for ob_ in obstacles]
+        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
+        self._request = fcl.DistanceRequest()
+        self._t = np.zeros(3)
+
+    def __call__(self, x: float, y: float, z: float) -> float:
+        t = self._t
+        t[0], t[1], t[2] = x, y, z
+        self._point.setTranslation(t)
+        best = math.inf
+        for obj, contains in self._entries:
+            if contains(x, y, z):
+                return 0.0
+            best = min(best, fcl.distance(self._point, obj, self._request, fcl.DistanceResult()))
+        return max(best, 0.0)
+
+
 class SceneValidityChecker(ob.StateValidityChecker):
     """State validity for the quadrotor spaces: inside the bounds and collision-free.
 
@@ -45,13 +74,22 @@ class SceneValidityChecker(ob.StateValidityChecker):
         Robot-versus-obstacles collision and distance queries.
     compound : bool
         Whether states are compound (pose in subspace 0) or bare SE3 states.
+    point_clearance : PointClearance, optional
+        Workspace distance query, offered to KAT as ``point_clearance(x, y, z)``.
     """
 
-    def __init__(self, si: ob.SpaceInformation, checker: CollisionChecker, compound: bool) -> None:
+    def __init__(
+        self,
+        si: ob.SpaceInformation,
+        checker: CollisionChecker,
+        compound: bool,
+        point_clearance: PointClearance | None = None,
+    ) -> None:
         super().__init__(si)
         self._si = si
         self._checker = checker
         self._compound = compound
+        self._point_clearance = point_clearance
 
     def _pose(self, state: Any) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         pose = state[0] if self._compound else state
@@ -67,6 +105,10 @@ class SceneValidityChecker(ob.StateValidityChecker):
     def clearance(self, state: Any) -> float:
         p, q = self._pose(state)
         return float(self._checker.clearance(p, q))
+
+    def point_clearance(self, x: float, y: float, z: float) -> float:
+        """Distance [m] from the point to the obstacles, 0 inside one (``inf`` when not configured)."""
+        return math.inf if self._point_clearance is None else self._point_clearance(x, y, z)
 
 
 def hover_vector(position: Sequence[float], quaternion: Sequence[float]) -> np.ndarray:
@@ -103,7 +145,9 @@ def control_setup(
     ss = oc.SimpleSetup(make_control_space(space, scene.model))
     si = ss.getSpaceInformation()
     attach(si, QuadrotorPropagator(scene.model, integration_step))
-    ss.setStateValidityChecker(SceneValidityChecker(si, scene.collision_checker(), compound=True))
+    ss.setStateValidityChecker(
+        SceneValidityChecker(si, scene.collision_checker(), True, PointClearance(scene.obstacles))
+    )
     si.setPropagationStepSize(propagation_step)
     si.setMinMaxControlDuration(1, max_control_steps)
     start = si.allocState()

@@ -280,6 +280,7 @@ class RobotGeometry:
     scale: float = 1.0
     mesh_file: Path | None = None
     _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if (self.box_size is None) == (self.source_mesh is None):
@@ -294,11 +295,13 @@ class RobotGeometry:
             mesh = self.source_mesh.copy()
             mesh.apply_scale(scale)
         _set(self, "_mesh", mesh)
+        solid_mesh = self.box_size is None and mesh.is_watertight
+        _set(self, "_triangles", np.array(mesh.triangles) if solid_mesh else None)
 
     @property
     def is_solid(self) -> bool:
         """True for a box or a closed (watertight) mesh; an open mesh is only a surface."""
-        return self.box_size is not None or bool(self._mesh.is_watertight)
+        return self.box_size is not None or self._triangles is not None
 
     @property
     def bounding_radius(self) -> float:
@@ -325,9 +328,7 @@ class RobotGeometry:
         if self.box_size is not None:
             lx, ly, lz = self.box_size
             return abs(x) <= lx / 2 and abs(y) <= ly / 2 and abs(z) <= lz / 2
-        if not self._mesh.is_watertight:
-            return False
-        return _winding_number(self._mesh.triangles, (x, y, z)) > 0.5
+        return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
 
     def describe(self) -> str:
         """One-line summary, e.g. ``box 0.5 x 0.5 x 0.12 m``."""
@@ -437,6 +438,7 @@ class MeshObstacle(_Solid):
     scale: float = 1.0
     file: Path | None = None
     _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _set(self, "position", _vector("position", self.position, 3))
@@ -448,15 +450,16 @@ class MeshObstacle(_Solid):
         mesh.apply_scale(self.scale)
         mesh.apply_transform(_transform(self.quaternion, self.position))
         _set(self, "_mesh", mesh)
+        _set(self, "_triangles", np.array(mesh.triangles) if mesh.is_watertight else None)
 
     @property
     def is_solid(self) -> bool:
         """True when the mesh is watertight, so that it encloses a volume."""
-        return bool(self._mesh.is_watertight)
+        return self._triangles is not None
 
     def contains(self, x: float, y: float, z: float) -> bool:
         """Whether the world point is inside the mesh (winding number; always False for an open mesh)."""
-        return self.is_solid and _winding_number(self._mesh.triangles, (x, y, z)) > 0.5
+        return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
 
     def describe(self) -> str:
         """One-line summary."""
@@ -613,97 +616,48 @@ class WallObstacle(_Solid):
                 f"its corner at (u, v) = {_fmt(np.round(worst, 4))} m is on or outside the edge",
             )
 
-    def _pieces(self) -> list[list[np.ndarray]]:
-        """The slab rectangle minus the window as four convex polygons in (u, v), counter-clockwise.
+    def _build_mesh(self) -> trimesh.Trimesh:
+        """Closed mesh of the slab minus the window, 32 triangles.
 
-        In the window frame (a along the long axis, s along the short one):
-        ``s >= h/2``, ``s <= -h/2``, and the two parts of the band ``|s| <= h/2``
-        beyond ``a = +-w/2``.
+        Each face is the annulus between the slab rectangle and the window,
+        triangulated with 8 triangles by merging the two polygons' edges in
+        the order of their outward normals (as for a Minkowski sum): every
+        edge of one polygon makes a triangle with the vertex of the other that
+        is extreme along that edge's normal, which keeps the triangle off the
+        window and inside the slab. Side quads close the outer and window
+        edges.
         """
         hu, hv = self.size / 2
-        rect = [np.array(p) for p in ((-hu, -hv), (hu, -hv), (hu, hv), (-hu, hv))]
-        a = math.radians(self.window_angle_deg)
-        ea = np.array([math.cos(a), math.sin(a)])
-        es = np.array([-math.sin(a), math.cos(a)])
-        o = self.window_offset
-        hw, hh = self.window_width / 2, self.window_height / 2
+        outer = np.array([(-hu, -hv), (hu, -hv), (hu, hv), (-hu, hv)])
+        hole = self._window_corners()
+        points = np.vstack([outer, hole])  # 0..3 outer, 4..7 window, both counter-clockwise
 
-        def clip(poly: list[np.ndarray], d: np.ndarray, k: float) -> list[np.ndarray]:
-            # Sutherland-Hodgman: the part where d . (p - o) <= k
-            out: list[np.ndarray] = []
-            for i, p in enumerate(poly):
-                q = poly[(i + 1) % len(poly)]
-                fp, fq = float(d @ (p - o)) - k, float(d @ (q - o)) - k
-                if fp <= 0.0:
-                    out.append(p)
-                if (fp < 0.0 < fq) or (fq < 0.0 < fp):
-                    out.append(p + fp / (fp - fq) * (q - p))
-            return out
+        def normal_angles(poly: np.ndarray) -> np.ndarray:
+            e = np.roll(poly, -1, axis=0) - poly
+            return np.arctan2(-e[:, 0], e[:, 1]) % (2.0 * math.pi)
 
-        band = clip(clip(rect, es, hh), -es, hh)
-        return [clip(rect, -es, -hh), clip(rect, es, -hh), clip(band, -ea, -hw), clip(band, ea, -hw)]
-
-    def _build_mesh(self) -> trimesh.Trimesh:
-        """Closed mesh of the slab minus the window: the four pieces, made conforming, extruded."""
-        tol = 1e-9 * float(self.size.max())
-        points: list[np.ndarray] = []
-
-        def index(p: np.ndarray) -> int:
-            for i, q in enumerate(points):
-                if np.linalg.norm(p - q) <= tol:
-                    return i
-            points.append(p)
-            return len(points) - 1
-
-        polygons = []
-        for piece in self._pieces():
-            ids = [index(p) for p in piece]
-            ids = [k for j, k in enumerate(ids) if k != ids[j - 1]]
-            polygons.append(ids)
-        # insert the vertices of neighbouring pieces that lie inside an edge, so that pieces share edges exactly
-        conforming = []
-        for ids in polygons:
-            out = []
-            for j, i in enumerate(ids):
-                k = ids[(j + 1) % len(ids)]
-                p, e = points[i], points[k] - points[i]
-                length2 = float(e @ e)
-                inside = []
-                for m, g in enumerate(points):
-                    if m in (i, k):
-                        continue
-                    t = float((g - p) @ e) / length2
-                    if 0.0 < t < 1.0 and abs(e[0] * (g - p)[1] - e[1] * (g - p)[0]) <= tol * math.sqrt(length2):
-                        inside.append((t, m))
-                out.append(i)
-                out.extend(m for _, m in sorted(inside))
-            conforming.append(out)
-
+        events = sorted([(a, 0, i) for i, a in enumerate(normal_angles(outer))]
+                        + [(a, 1, j) for j, a in enumerate(normal_angles(hole))])
+        o = next(i for _, kind, i in events if kind == 0)
+        h = next(j for _, kind, j in events if kind == 1)
+        annulus = []
+        for _, kind, i in events:
+            if kind == 0:  # outer edge i -> i+1 with the current window vertex
+                annulus.append((i, (i + 1) % 4, 4 + h))
+                o = (i + 1) % 4
+            else:  # window edge i -> i+1 with the current outer vertex
+                annulus.append((4 + (i + 1) % 4, 4 + i, o))
+                h = (i + 1) % 4
         u, v = self._axes
         half_t = self.thickness / 2 * self.normal
-        n_points = len(points)
-
-        def world(p: np.ndarray) -> np.ndarray:
-            return self.position + p[0] * u + p[1] * v
-
-        vertices = [world(p) + half_t for p in points] + [world(p) - half_t for p in points]
-        faces: list[tuple[int, int, int]] = []
-        edges: set[tuple[int, int]] = set()
-        for ids in conforming:
-            # fan around the piece's centroid: never degenerate, even with collinear vertices
-            centre = np.mean([points[i] for i in ids], axis=0)
-            front, back = len(vertices), len(vertices) + 1
-            vertices += [world(centre) + half_t, world(centre) - half_t]
-            for j, i in enumerate(ids):
-                k = ids[(j + 1) % len(ids)]
-                faces.append((front, i, k))
-                faces.append((back, n_points + k, n_points + i))
-                edges.add((i, k))
-        for i, k in edges:
-            if (k, i) not in edges:  # an outer edge or a window edge: close it with a side quad
-                faces.append((i, n_points + i, n_points + k))
-                faces.append((i, n_points + k, k))
-        return trimesh.Trimesh(np.array(vertices), np.array(faces))
+        mid = self.position + points[:, :1] * u + points[:, 1:] * v
+        vertices = np.vstack([mid + half_t, mid - half_t])  # front (+normal) 0..7, back 8..15
+        faces = annulus + [(8 + a, 8 + c, 8 + b) for a, b, c in annulus]
+        # boundary edges with the solid on their left: outer counter-clockwise, window clockwise
+        boundary = [(i, (i + 1) % 4) for i in range(4)] + [(4 + (j + 1) % 4, 4 + j) for j in range(4)]
+        for i, k in boundary:
+            faces += [(i, 8 + i, 8 + k), (i, 8 + k, k)]
+        return trimesh.Trimesh(vertices, np.array(faces), process=False)
 
     def contains(self, x: float, y: float, z: float) -> bool:
         """Whether the world point is inside the slab and not in the window (boundary included)."""

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from kat_ompl.controllers import quat_to_matrix, tilt_angle
+from kat_ompl.rotations import quat_to_matrix, tilt_angle
 from kat_ompl.errors import DynamicsError
 from kat_ompl.model import QuadrotorModel, derivative, integrate, rk4_step
 from kat_ompl.propagator import QuadrotorPropagator

@@ -30,7 +30,8 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import util as ou
 
-from ..controllers import ControllerGains, GeometricController, tilt_angle
+from ..controllers import ControllerGains, GeometricController
+from ..rotations import tilt_angle, yaw_of
 from ..errors import KATError
 from ..model import QuadrotorModel
 from ..near_hover import NearHoverSet
@@ -38,7 +39,7 @@ from ..options import ConfigurablePlanner, Options, option
 from ..propagator import propagator_of
 from ..rollout import Rollout
 from ..spaces import array_to_state, pose_to_array, state_to_array
-from ..stages.connection import fly_connection, level_pose, state_gap, waypoints, yaw_of
+from ..stages.connection import fly_connection, state_gap, waypoints
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lift, plan_lead, plan_se3
@@ -67,7 +68,7 @@ class KATOptions(Options):
     holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
     simplify_time: float = option(0.3, "time for OMPL's path simplifier per path [s]", 0.0, None)
     path_spacing: float = option(0.02, "spacing of the densified holonomic path [m]", 0.0, 1.0, low_open=True)
-    narrow_offset: float = option(0.15, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True)
+    narrow_offset: float = option(0.25, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True)
     narrow_count: int = option(4, "colliding neighbours that make a narrow point (paper: 4)", 1, 4)
     cluster_gap: float = option(0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True)
     margin_samples: int = option(400, "configurations sampled per passage for the maximum margin", 1, 100000)
@@ -79,13 +80,15 @@ class KATOptions(Options):
     sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m]", 0.0, None)
     speed_min: float = option(0.5, "first escape speed tried [m/s]", 0.0, None, low_open=True)
     speed_step: float = option(0.25, "escape speed increment [m/s]", 0.0, None, low_open=True)
-    speed_max: float = option(16.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
-    hold_scale: float = option(1.2, "attitude hold distance as a multiple of half the passage length (0: paper)", 0.0, 10.0)
-    rollout_time: float = option(6.0, "longest forward or backward rollout [s]", 0.0, None, low_open=True)
+    speed_max: float = option(10.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
+    hold: bool = option(True, "hold the narrow attitude until the hover attitude is free (false: the paper)")
+    release_margin: float = option(0.1, "look-ahead of the hold release test [m]", 0.0, None)
+    rollout_time: float = option(4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True)
     settle_tolerance: float = option(1e-7, "near-hover measure at which a backward end counts as settled", 0.0, 1.0, low_open=True)
     junction_tolerance: float = option(1e-6, "largest state gap where a connection meets a local path", 0.0, 1e-4, low_open=True)
+    connection_time: float = option(3.0, "time limit of one near-hover path search [s]", 0.0, None, low_open=True)
     cruise_speed: float = option(0.4, "peak speed of the near-hover connections [m/s]", 0.0, None, low_open=True)
-    settle_time: float = option(12.0, "longest hold at the end of a connection [s]", 0.0, None, low_open=True)
+    settle_time: float = option(12.0, "longest settling at the end of a backward rollout or a connection [s]", 0.0, None, low_open=True)
     resolution: float = option(0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True)
     body_radius: float = option(0.36, "radius of a sphere containing the robot body [m]", 0.0, None, low_open=True)
     integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
@@ -127,6 +130,12 @@ class KATReport:
         out["escape_speeds"] = ";".join(f"{v:.2f}" for v in self.escape_speeds)
         out["narrow_times"] = ";".join(f"{v:.3f}" for v in self.narrow_times)
         return out
+
+
+def _capped(ptc: ob.PlannerTerminationCondition, seconds: float) -> ob.PlannerTerminationCondition:
+    """``ptc`` or ``seconds`` from now, whichever comes first."""
+    deadline = time.monotonic() + seconds
+    return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(lambda: time.monotonic() > deadline))
 
 
 class _Failed(Exception):
@@ -319,10 +328,7 @@ class _Attempt:
     def run(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         o, view, r = self.o, self.view, self.report
         t0 = time.perf_counter()
-        deadline = time.monotonic() + o.holonomic_time
-        ptc = ob.plannerOrTerminationCondition(
-            self.ptc, ob.PlannerTerminationCondition(lambda: time.monotonic() > deadline)
-        )
+        ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
             lead, planner = plan_lead(self.point_clearance, o.core_radius, o.resolution, self.low, self.high,
@@ -366,8 +372,8 @@ class _Attempt:
                 directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
             local = plan_forward_backward(
                 view, self.model, self.ctrl, self.near_hover, margin.pose, directions, speeds,
-                o.hold_scale * passage.length / 2.0, self.period, self.step, o.rollout_time,
-                o.settle_tolerance, lambda: bool(self.ptc()),
+                o.hold, o.release_margin, self.period, self.step, o.rollout_time,
+                o.settle_tolerance, o.settle_time, lambda: bool(self.ptc()),
             )
             self._timed("dual", t0)
             ou.OMPL_DEBUG(
@@ -427,7 +433,7 @@ class _Attempt:
         o = self.o
         a = np.array([*s[:3], yaw_of(s[3:7])])
         b = np.array([*p[:3], yaw])
-        pts = waypoints(self.view, a, b, self.low, self.high, self.ptc, o.simplify_time)
+        pts = waypoints(self.view, a, b, self.low, self.high, _capped(self.ptc, o.connection_time), o.simplify_time)
         if pts is None:
             raise _Failed(f"no near-hover path {what}")
         conn = fly_connection(self.view, self.model, self.ctrl, s, pts, o.cruise_speed, self.period, self.step,

@@ -26,10 +26,6 @@ from ..rollout import Rollout, fly
 from .view import ProblemView
 
 
-def yaw_of(q: Sequence[float]) -> float:
-    """Heading of a quaternion ``[w, x, y, z]`` [rad] (the direction of ``b1`` projected on the ground)."""
-    w, x, y, z = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def level_pose(p: Sequence[float], yaw: float) -> list[float]:

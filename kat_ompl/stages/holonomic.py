@@ -36,10 +36,10 @@ from ompl import geometric as og
 
 from ..planners.whitelist_rrt import WhitelistRRT
 from ..spaces import array_to_pose, make_se3_space, pose_to_array
-from ..controllers import tilt_angle
-from .max_margin import FLIP_B1, quat_mul
+from ..rotations import quat_mul, slerp, tilt_angle
+from .max_margin import FLIP_B1
 from .narrow_points import densify, perpendicular_basis, tangents
-from .view import ProblemView, slerp
+from .view import ProblemView
 
 HOLONOMIC_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
     "whitelist_rrt": lambda si: WhitelistRRT(si),

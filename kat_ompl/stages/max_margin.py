@@ -21,33 +21,15 @@ import math
 
 import numpy as np
 
-from ..controllers import tilt_angle
+from ..rotations import quat_mul, rotvec_quat, tilt_angle
 from .narrow_points import NarrowPassage, perpendicular_basis
 from .view import ProblemView
 
 FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])  # 180 degrees about body x
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of ``[w, x, y, z]`` quaternions."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
 
 
-def rotvec_quat(v: np.ndarray) -> np.ndarray:
-    """Unit quaternion of a rotation vector [rad]."""
-    a = float(np.linalg.norm(v))
-    if a < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    return np.concatenate([[math.cos(a / 2)], math.sin(a / 2) * v / a])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from .view import ProblemView, slerp
+from ..rotations import slerp
+from .view import ProblemView
 
 
 @dataclasses.dataclass(frozen=True)

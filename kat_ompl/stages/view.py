@@ -16,6 +16,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import control as oc
 
+from ..rotations import slerp
 from ..spaces import array_to_state
 
 ZERO_RATES = (0.0,) * 6
@@ -25,20 +26,6 @@ class PlanningInterrupted(Exception):
     """Raised inside a stage when the planner termination condition fires."""
 
 
-def slerp(q0: Sequence[float], q1: Sequence[float], t: float) -> list[float]:
-    """Spherical interpolation of unit quaternions ``[w, x, y, z]`` along the shorter arc."""
-    dot = sum(a * b for a, b in zip(q0, q1))
-    q1 = list(q1)
-    if dot < 0:
-        dot, q1 = -dot, [-v for v in q1]
-    if dot > 0.9995:
-        out = [a + t * (b - a) for a, b in zip(q0, q1)]
-    else:
-        th = math.acos(dot)
-        s0, s1 = math.sin((1 - t) * th), math.sin(t * th)
-        out = [(s0 * a + s1 * b) / math.sin(th) for a, b in zip(q0, q1)]
-    n = math.sqrt(sum(v * v for v in out))
-    return [v / n for v in out]
 
 
 class ProblemView:

@@ -1,0 +1,117 @@
+"""``kat plan``: plan a scene with KAT, print a summary, write the trajectory files and a plot."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ompl import util as ou
+
+from .errors import KATError
+from .planners.kat import KAT, KATOptions
+from .problem import control_setup
+from .scene import load_scene
+from .trajectory import Trajectory, write_files
+from .verify import check_path
+
+
+def add_plan_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``kat plan``."""
+    p = subparsers.add_parser("plan", help="plan a scene with KAT", description=__doc__)
+    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (OMPL's RNG and KAT's own), default 1")
+    p.add_argument("--time", type=float, default=60.0, help="planning time limit [s], default 60")
+    p.add_argument("--out", type=Path, help="write the trajectory CSV here, and its JSON beside it")
+    p.add_argument("--plot", type=Path, help="write a PNG of the flight here")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a KAT option (repeatable)")
+    p.add_argument("-v", "--verbose", action="store_true", help="show OMPL's and KAT's progress lines")
+    p.set_defaults(func=run_plan)
+
+
+def _options(pairs: list[str]) -> KATOptions:
+    changes: dict[str, Any] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep:
+            raise KATError(f"--set {pair!r}: expected NAME=VALUE")
+        changes[name.strip()] = value
+    return KATOptions().replace(**changes)
+
+
+def _check_output(path: Path | None, flag: str) -> None:
+    if path is not None and not path.parent.resolve().is_dir():
+        raise KATError(f"{flag} {path}: the folder {path.parent} does not exist")
+
+
+def _robot_geometry(scene: Any) -> dict[str, Any]:
+    robot = scene.robot
+    if robot.box_size is not None:
+        return {"type": "box", "size": [float(v) for v in robot.box_size], "frame": "body, centred"}
+    return {"type": "mesh", "file": str(robot.mesh_file), "scale": robot.scale, "frame": "body"}
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """Run ``kat plan``; exit 0 when solved, 1 when not, 2 on bad input."""
+    if not args.time > 0:
+        raise KATError(f"--time: must be > 0, got {args.time}")
+    if not 0 <= args.seed < 2**31:
+        raise KATError(f"--seed: must be in [0, 2^31), got {args.seed}")
+    _check_output(args.out, "--out")
+    _check_output(args.plot, "--plot")
+    options = _options(args.set)
+    ou.setLogLevel(ou.LOG_INFO if args.verbose else ou.LOG_WARN)
+    ou.RNG.setSeed(args.seed)
+    scene = load_scene(args.scene)
+    ss = control_setup(scene)
+    si = ss.getSpaceInformation()
+    planner = KAT(si, options.replace(seed=args.seed))
+    ss.setPlanner(planner)
+    t0 = time.perf_counter()
+    status = ss.solve(args.time)
+    elapsed = time.perf_counter() - t0
+    r = planner.report
+    solved = bool(status) and ss.haveExactSolutionPath()
+    print(f"scene: {scene.name}   seed: {args.seed}   solved: {'yes' if solved else 'no'} ({status.asString()})")
+    print(f"planning time: {elapsed:.2f} s in {r.attempts} attempt(s)")
+    print("stage times [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in r.stage_times.items()))
+    if not solved:
+        print(f"last failure: {r.failure or 'none'}; no files written")
+        return 1
+    path = ss.getSolutionPath()
+    check = check_path(si, path, goal=ss.getProblemDefinition().getGoal())
+    traj = Trajectory.from_path(path)
+    print(f"path: {traj.states.shape[0]} states, duration {r.path_duration:.2f} s, max speed {r.max_speed:.2f} m/s, "
+          f"max tilt {r.max_tilt_deg:.1f} deg, consistency {'ok' if check.ok else check.reason} "
+          f"(max mismatch {check.max_error:.1e})")
+    for i, (v, t) in enumerate(zip(r.escape_speeds, r.narrow_times), start=1):
+        print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s")
+    if args.out is not None:
+        meta = {
+            "scene": str(args.scene),
+            "scene_name": scene.name,
+            "seed": args.seed,
+            "model": scene.model.as_dict(),
+            "robot": _robot_geometry(scene),
+            "stage_times": r.stage_times,
+            "window_passage_times": r.narrow_times,
+            "escape_speeds": r.escape_speeds,
+            "path_duration": r.path_duration,
+            "max_speed": r.max_speed,
+            "max_tilt_deg": r.max_tilt_deg,
+            "consistency_max_mismatch": check.max_error,
+            "kat_options": planner.settings(),
+            "conventions": "SI units; quaternion [w,x,y,z] body to world; v world frame; w body frame; "
+            "z up, gravity -z; f1..f4 held for dt from the row's state",
+        }
+        json_path = write_files(args.out, traj, meta)
+        print(f"wrote {args.out} and {json_path}")
+    if args.plot is not None:
+        from .plot import plot_flight
+
+        plot_flight(scene, traj, r.narrow_times, args.plot)
+        print(f"wrote {args.plot}")
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,72 @@
+"""A picture of a planned flight, like the paper's Fig. 5: the scene with the path and
+the robot drawn at intervals, and rotor thrusts, speed and tilt over time with the
+window passages marked. Uses matplotlib's Agg backend (no screen needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from .rotations import quat_to_matrix, tilt_angle  # noqa: E402
+from .scene import Scene  # noqa: E402
+from .trajectory import Trajectory  # noqa: E402
+
+
+def plot_flight(
+    scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14
+) -> None:
+    """Write a two-panel PNG of ``traj`` in ``scene``; ``passages`` are the window passage times [s]."""
+    fig = plt.figure(figsize=(15, 6.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    mesh = scene.mesh()
+    ax.add_collection3d(Poly3DCollection(mesh.vertices[mesh.faces], facecolor="0.7", edgecolor="none", alpha=0.25))
+    p = traj.states[:, :3]
+    speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
+    sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=speed, cmap="viridis", s=2)
+    fig.colorbar(sc, ax=ax, shrink=0.6, label="speed [m/s]")
+    body = scene.robot.mesh()
+    times = traj.times
+    marks = set(np.linspace(0, len(p) - 1, robots).astype(int))
+    marks |= {int(np.argmin(np.abs(times - t))) for t in passages}
+    for k in sorted(marks):
+        r = quat_to_matrix(traj.states[k, 3:7])
+        verts = body.vertices @ r.T + p[k]
+        color = "tab:red" if any(abs(times[k] - t) < 1e-6 for t in passages) else "tab:blue"
+        ax.add_collection3d(Poly3DCollection(verts[body.faces], facecolor=color, edgecolor="none", alpha=0.6))
+    lo, hi = scene.bounds_low, scene.bounds_high
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]",
+           zlabel="z [m]", title=f"{scene.name}: path coloured by speed, robot at intervals (red: window passages)")
+    ax.set_box_aspect(hi - lo)
+    ax.view_init(elev=22, azim=-70)
+
+    thrust = fig.add_subplot(3, 2, 2)
+    for i in range(4):
+        thrust.plot(times[:-1], traj.controls[:, i], lw=0.8, label=f"f{i + 1}")
+    thrust.set_ylabel("thrust [N]")
+    thrust.axhline(scene.model.max_thrust, color="k", ls=":", lw=0.8)
+    thrust.legend(ncol=4, fontsize=8)
+    vel = fig.add_subplot(3, 2, 4, sharex=thrust)
+    vel.plot(times, speed, color="tab:green")
+    vel.set_ylabel("speed [m/s]")
+    tilt = fig.add_subplot(3, 2, 6, sharex=thrust)
+    tilt.plot(times, [np.degrees(tilt_angle(q)) for q in traj.states[:, 3:7]], color="tab:purple")
+    tilt.set_ylabel("tilt Z [deg]")
+    tilt.set_xlabel("t [s]")
+    for a in (thrust, vel, tilt):
+        for t in passages:
+            a.axvline(t, color="tab:red", ls="--", lw=0.8)
+    fig.tight_layout()
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
