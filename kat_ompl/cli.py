@@ -18,6 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from .plan_command import add_plan_parser
 from .errors import KATError
 from .scene import Scene, load_scene
 
@@ -91,6 +92,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_scene_parser(subparsers)
+    add_plan_parser(subparsers)
     return parser
 
 

@@ -11,9 +11,11 @@ How it works
     two extra point tests make the answer exact for solids: a robot point
     inside an obstacle (the robot entirely inside it), and, for obstacles small
     enough to fit in the robot, an obstacle vertex inside the robot. Box
-    primitives are not used because python-fcl's ``distance`` between boxes
-    is wrong in some aligned configurations (FCL issue #508), whereas
-    mesh-to-mesh distances are exact.
+    primitives are not used: python-fcl's ``distance`` between boxes is wrong
+    by up to 0.5 m in some aligned configurations (FCL issue #508; choosing
+    ``GST_INDEP`` changed nothing in python-fcl 0.7), and ``fcl.Convex`` was
+    wrong as well, whereas mesh-to-mesh distances matched exact values to
+    1e-6 m.
 
 Clearance sign convention
     ``clearance`` is the minimum distance between the robot and the obstacles
@@ -21,25 +23,30 @@ Clearance sign convention
     collision (touching counts as collision); it is never negative: no
     penetration depth is computed. With no obstacles it is ``inf``.
 
-Speed (measured with ``timeit`` on the scene ``two_walls_50``, one call, on the
-noisy shared development machine)
-    A plain Python loop over the obstacles with a bounding-sphere test against
-    each obstacle's bounding box is used rather than FCL's broadphase manager:
-    with a handful of obstacles the manager's per-pair Python callback and the
-    ``CollisionData`` object it needs per query cost more than the loop.
+Speed (``timeit``, best of 5 x 20000 calls, scene ``two_walls_50``, python-fcl 0.7.0.11, on a
+noisy shared machine; the manager column is FCL's ``DynamicAABBTreeCollisionManager`` with
+python-fcl's default callbacks and a new ``CollisionData`` / ``DistanceData`` per query, without
+the two point tests)
 
-    ======================================  =========  =====================================
-    call                                    loop       ``DynamicAABBTreeCollisionManager``
-    ======================================  =========  =====================================
-    ``in_collision``, free space, no wall   0.5 us     4.8 us
-    ``in_collision``, level, at a wall      6.3 us     9.3 us
-    ``in_collision``, rolled, in the window 10.2 us    12.3 us
-    ``clearance``, free space               11.6 us    (not measured)
-    ``clearance``, rolled, in the window    17.8 us    (not measured)
-    ======================================  =========  =====================================
+    ==============================  ============  ========  =========  ========
+    pose                            in_collision  manager   clearance  manager
+                                    (loop)        collide   (loop)     distance
+    ==============================  ============  ========  =========  ========
+    free space, 3 m from the walls  0.2 us        2.5 us    17 us      20 us
+    near a wall (0.1 m), free       2.0 us        2.6 us    17 us      19 us
+    level, at a wall (collides)     4.6 us        6.6 us    4.6 us     9.5 us
+    rolled, in the window (free)    4.1 us        5.4 us    25 us      26 us
+    ==============================  ============  ========  =========  ========
 
-    The robot's ``fcl.CollisionObject`` is kept and moved with
-    ``setTranslation`` / ``setQuatRotation``, only when some obstacle is near.
+    So a plain loop is used: each obstacle's bounding box, grown by the robot's
+    bounding radius, is tested in Python first, and the robot's
+    ``fcl.CollisionObject`` is moved (``setTranslation`` and
+    ``setQuatRotation``, 0.8 us; building an ``fcl.Transform`` costs 1.9 us)
+    only when some obstacle is that close. ``clearance`` skips obstacles whose
+    bounding box is farther than the best distance so far. Its cost is FCL's
+    BVH distance itself, about 10 to 20 us against a wall mesh (32 triangles):
+    the flat faces parallel to the robot's leave FCL's traversal little to
+    prune. ``numpy`` arrays as arguments cost about 1 us more than lists.
 """
 
 from __future__ import annotations
@@ -175,7 +182,10 @@ class CollisionChecker:
         return False
 
     def clearance(self, position: Sequence[float], quaternion: Sequence[float]) -> float:
-        """Minimum distance [m] between the robot and the obstacles; ``0.0`` in collision, ``inf`` without obstacles."""
+        """Minimum distance [m] between the robot and the obstacles.
+
+        ``0.0`` in collision (never negative), ``inf`` without obstacles.
+        """
         if self.in_collision(position, quaternion):
             return 0.0
         return self._distance(position, quaternion)

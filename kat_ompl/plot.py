@@ -27,6 +27,10 @@ def plot_flight(
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     mesh = scene.mesh()
     ax.add_collection3d(Poly3DCollection(mesh.vertices[mesh.faces], facecolor="0.7", edgecolor="none", alpha=0.25))
+    for w in scene.windows:
+        c = [w.center + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis
+             for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))]
+        ax.plot(*np.array(c).T, color="tab:red", lw=1.5)
     p = traj.states[:, :3]
     speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
     sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=speed, cmap="viridis", s=2)
@@ -42,7 +46,7 @@ def plot_flight(
         ax.add_collection3d(Poly3DCollection(verts[body.faces], facecolor=color, edgecolor="none", alpha=0.6))
     lo, hi = scene.bounds_low, scene.bounds_high
     ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]",
-           zlabel="z [m]", title=f"{scene.name}: path coloured by speed, robot at intervals (red: window passages)")
+           zlabel="z [m]", title=f"{scene.name}: path by speed; robot at intervals, red at the windows")
     ax.set_box_aspect(hi - lo)
     ax.view_init(elev=22, azim=-70)
 

@@ -40,6 +40,7 @@ import trimesh
 from .collision import CollisionChecker
 from .errors import DynamicsError, SceneError
 from .model import QuadrotorModel
+from .rotations import quat_mul, quat_to_matrix
 
 __all__ = [
     "BoxObstacle",
@@ -52,7 +53,6 @@ __all__ = [
     "Window",
     "load_scene",
     "quaternion_from_rpy_deg",
-    "rotation_matrix",
 ]
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
@@ -80,6 +80,8 @@ class _FieldError(SceneError):
 
 def _show(value: Any) -> str:
     """Short text for a value in a message."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, float):
         return f"{value:g}"
     text = repr(value)
@@ -121,7 +123,7 @@ def _unit_quaternion(field: str, value: Any) -> np.ndarray:
     q = np.array(_vector(field, value, 4))
     norm = float(np.linalg.norm(q))
     if norm < 1e-9:
-        raise _FieldError(field, f"must not be zero, got {_show(list(value))}")
+        raise _FieldError(field, f"must not be zero, got {_fmt(q)}")
     q /= norm
     q.flags.writeable = False
     return q
@@ -150,43 +152,18 @@ def _table(field: str, value: Any, required: Iterable[str], optional: Iterable[s
 # ---------------------------------------------------------------------------
 
 
-def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
 def quaternion_from_rpy_deg(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Unit quaternion ``[w, x, y, z]`` of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (angles in degrees)."""
     r, p, y = (math.radians(a) / 2.0 for a in (roll, pitch, yaw))
     qx = np.array([math.cos(r), math.sin(r), 0.0, 0.0])
     qy = np.array([math.cos(p), 0.0, math.sin(p), 0.0])
     qz = np.array([math.cos(y), 0.0, 0.0, math.sin(y)])
-    return _quat_multiply(qz, _quat_multiply(qy, qx))
-
-
-def rotation_matrix(quaternion: Iterable[float]) -> np.ndarray:
-    """(3, 3) float rotation matrix of a unit quaternion ``[w, x, y, z]``."""
-    w, x, y, z = quaternion
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return quat_mul(qz, quat_mul(qy, qx))
 
 
 def _transform(quaternion: np.ndarray, position: np.ndarray) -> np.ndarray:
     out = np.eye(4)
-    out[:3, :3] = rotation_matrix(quaternion)
+    out[:3, :3] = quat_to_matrix(quaternion)
     out[:3, 3] = position
     return out
 
@@ -465,7 +442,10 @@ class MeshObstacle(_Solid):
         """One-line summary."""
         name = self.file.name if self.file else "mesh"
         solid = "closed" if self.is_solid else "open"
-        return f"mesh {name} ({len(self._mesh.faces)} triangles, {solid}) at {_fmt(self.position)}, scale {self.scale:g}"
+        return (
+            f"mesh {name} ({len(self._mesh.faces)} triangles, {solid}) at {_fmt(self.position)}, "
+            f"scale {self.scale:g}"
+        )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -552,7 +532,9 @@ class WallObstacle(_Solid):
         n /= np.linalg.norm(n)
         u = np.cross([0.0, 0.0, 1.0], n)
         if np.linalg.norm(u) < 1e-6:
-            raise _FieldError("normal", f"must not be vertical (the wall's horizontal axis is undefined), got {_fmt(self.normal)}")
+            raise _FieldError(
+                "normal", f"must not be vertical (the wall's horizontal axis is undefined), got {_fmt(self.normal)}"
+            )
         u /= np.linalg.norm(u)
         v = np.cross(n, u)
         for vec in (n, u, v):
@@ -601,7 +583,8 @@ class WallObstacle(_Solid):
         ea = np.array([math.cos(a), math.sin(a)])
         es = np.array([-math.sin(a), math.cos(a)])
         hw, hh = self.window_width / 2, self.window_height / 2
-        return np.array([self.window_offset + i * hw * ea + j * hh * es for i, j in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        signs = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        return np.array([self.window_offset + i * hw * ea + j * hh * es for i, j in signs])
 
     def _check_window_fits(self) -> None:
         half = self.size / 2
@@ -612,7 +595,8 @@ class WallObstacle(_Solid):
             raise _FieldError(
                 "window",
                 f"the {self.window_width:g} x {self.window_height:g} m window at {self.window_angle_deg:g} deg "
-                f"(offset {_fmt(self.window_offset)}) does not fit inside the {self.size[0]:g} x {self.size[1]:g} m wall: "
+                f"(offset {_fmt(self.window_offset)}) does not fit inside the "
+                f"{self.size[0]:g} x {self.size[1]:g} m wall: "
                 f"its corner at (u, v) = {_fmt(np.round(worst, 4))} m is on or outside the edge",
             )
 
@@ -738,7 +722,9 @@ class Scene:
         low = _vector("bounds.low", self.bounds_low, 3)
         high = _vector("bounds.high", self.bounds_high, 3)
         if np.any(low >= high):
-            raise _FieldError("bounds.high", f"must be > bounds.low in every component, got low {_fmt(low)}, high {_fmt(high)}")
+            raise _FieldError(
+                "bounds.high", f"must be > bounds.low in every component, got low {_fmt(low)}, high {_fmt(high)}"
+            )
         _set(self, "bounds_low", low)
         _set(self, "bounds_high", high)
         _set(self, "max_speed", _number("bounds.max_speed", self.max_speed, positive=True))
@@ -749,7 +735,9 @@ class Scene:
         for label, pose in (("start", self.start), ("goal", self.goal)):
             p = pose.position
             if np.any(p < low) or np.any(p > high):
-                raise _FieldError(f"{label}.position", f"{_fmt(p)} is outside the bounds {_fmt(low)} .. {_fmt(high)}")
+                raise _FieldError(
+                    f"{label}.position", f"{_fmt(p)} is outside the bounds {_fmt(low)} .. {_fmt(high)}"
+                )
             if self._checker.in_collision(p, pose.quaternion):
                 hits = [
                     f"obstacles[{i}]"

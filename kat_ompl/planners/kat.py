@@ -42,7 +42,7 @@ from ..spaces import array_to_state, pose_to_array, state_to_array
 from ..stages.connection import fly_connection, state_gap, waypoints
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
-from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lift, plan_lead, plan_se3
+from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lead_setup, lift, se3_setup, solve_path
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import cluster, densify, find_narrow_points
 from ..stages.view import PlanningInterrupted, ProblemView
@@ -106,7 +106,11 @@ class KATOptions(Options):
 
 @dataclasses.dataclass
 class KATReport:
-    """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures."""
+    """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures.
+
+    ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.verify.check_path`
+    found on the returned path; ``junction_gap`` the largest gap where a connection meets a local path.
+    """
 
     solved: bool = False
     attempts: int = 0
@@ -119,6 +123,7 @@ class KATReport:
     max_speed: float = 0.0
     max_tilt_deg: float = 0.0
     junction_gap: float = 0.0
+    consistency_error: float = 0.0
     failure: str = ""
 
     def as_dict(self) -> dict[str, Any]:
@@ -213,7 +218,8 @@ class KAT(ob.Planner):
             return self._point_clearance
         return getattr(self._csi.getStateValidityChecker(), "point_clearance", None)
 
-    def _integration_step(self) -> float:
+    def integration_step(self) -> float:
+        """RK4 step used to fly the model [s]: the option, else the attached propagator's."""
         if self.options.integration_step > 0:
             return self.options.integration_step
         prop = propagator_of(self._csi)
@@ -258,14 +264,19 @@ class KAT(ob.Planner):
                     ou.OMPL_INFORM(f"KAT: attempt {self.report.attempts} failed: {exc}")
         except PlanningInterrupted:
             pass
-        self.report.stage_times["total"] = time.perf_counter() - t_start
         if states is None:
+            self.report.stage_times["total"] = time.perf_counter() - t_start
             ou.OMPL_INFORM(f"KAT: no solution after {self.report.attempts} attempt(s)")
             return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+        t0 = time.perf_counter()
         path = self._path_control(states, controls, durations)
         check = check_path(self._csi, path, start=st, goal=goal, near_hover=env.near_hover,
                            resolution=o.resolution)
+        self.report.stage_times["verify"] = time.perf_counter() - t0
+        self.report.stage_times["total"] = time.perf_counter() - t_start
+        self.report.consistency_error = check.max_error
         if not check.ok:
+            self.report.failure = f"consistency check: {check.reason}"
             ou.OMPL_WARN(f"KAT: path failed its consistency check: {check.reason}")
             self.getProblemDefinition().addSolutionPath(path, True, check.goal_distance, self.getName())
             return ob.PlannerStatus(ob.PlannerStatus.APPROXIMATE_SOLUTION)
@@ -315,7 +326,7 @@ class _Attempt:
         bounds = si.getStateSpace().getSubspace(0).getBounds()
         self.low, self.high = list(bounds.low), list(bounds.high)
         self.period = si.getPropagationStepSize()
-        self.step = planner._integration_step()
+        self.step = planner.integration_step()
         self.point_clearance = planner.point_clearance()
         self.lifted = o.holonomic_space == "lifted" or (o.holonomic_space == "auto" and self.point_clearance is not None)
         if self.lifted and self.point_clearance is None:
@@ -331,14 +342,14 @@ class _Attempt:
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
-            lead, planner = plan_lead(self.point_clearance, o.core_radius, o.resolution, self.low, self.high,
-                                      self.start[:3], self.goal_pose[:3], tol, o.holonomic_planner, ptc,
-                                      o.simplify_time)
+            ss = lead_setup(self.point_clearance, o.core_radius, o.resolution, self.low, self.high,
+                            self.start[:3], self.goal_pose[:3], tol)
+            lead, planner = solve_path(ss, o.holonomic_planner, ptc, o.simplify_time)
             dense = None if lead is None else lift(view, lead, self.start[3:7], self.goal_pose[3:7], self.rng,
                                                    o.path_spacing, o.lead_in, o.lift_offset, o.lift_tries)
         else:
-            path, planner = plan_se3(view, self.low, self.high, self.start[:7], self.goal_pose, tol,
-                                     o.holonomic_planner, ptc, o.simplify_time)
+            ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
+            path, planner = solve_path(ss, o.holonomic_planner, ptc, o.simplify_time)
             dense = None if path is None else densify(path, o.path_spacing)
         r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
         self._timed("holonomic", t0)

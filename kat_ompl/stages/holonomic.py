@@ -55,20 +55,10 @@ HOLONOMIC_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
 PointClearance = Callable[[float, float, float], float]
 
 
-def _solve(ss: og.SimpleSetup, planner: str, ptc: ob.PlannerTerminationCondition, simplify_time: float) -> Any:
-    p = HOLONOMIC_PLANNERS[planner](ss.getSpaceInformation())
-    ss.setPlanner(p)
-    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
-        return None, p
-    ss.simplifySolution(simplify_time)
-    return ss.getSolutionPath(), p
-
-
-def plan_se3(
-    view: ProblemView, low: Any, high: Any, start: np.ndarray, goal: np.ndarray, tolerance: float,
-    planner: str, ptc: ob.PlannerTerminationCondition, simplify_time: float,
-) -> tuple[np.ndarray | None, ob.Planner]:
-    """The paper's stage 1: an (n, 7) SE(3) path from ``start`` to within ``tolerance`` of ``goal``."""
+def se3_setup(
+    view: ProblemView, low: Any, high: Any, start: np.ndarray, goal: np.ndarray, tolerance: float
+) -> og.SimpleSetup:
+    """The paper's holonomic problem: SE(3) poses checked by the control problem's validity checker."""
     space = make_se3_space(low, high)
     ss = og.SimpleSetup(space)
     ss.setStateValidityChecker(lambda s: view.pose_valid(pose_to_array(s)))
@@ -77,18 +67,14 @@ def plan_se3(
     array_to_pose(start, s)
     array_to_pose(goal, g)
     ss.setStartAndGoalStates(s, g, tolerance)
-    path, p = _solve(ss, planner, ptc, simplify_time)
-    if path is None:
-        return None, p
-    return np.array([pose_to_array(path.getState(i)) for i in range(path.getStateCount())]), p
+    return ss
 
 
-def plan_lead(
+def lead_setup(
     point_clearance: PointClearance, core_radius: float, resolution: float, low: Any, high: Any,
-    start: np.ndarray, goal: np.ndarray, tolerance: float, planner: str,
-    ptc: ob.PlannerTerminationCondition, simplify_time: float,
-) -> tuple[np.ndarray | None, ob.Planner]:
-    """An (n, 3) lead path in R^3 for the robot's core sphere, or None."""
+    start: np.ndarray, goal: np.ndarray, tolerance: float,
+) -> og.SimpleSetup:
+    """The lead-path problem: points in R^3 whose clearance exceeds ``core_radius``."""
     space = ob.RealVectorStateSpace(3)
     b = ob.RealVectorBounds(3)
     for i in range(3):
@@ -96,16 +82,29 @@ def plan_lead(
         b.setHigh(i, float(high[i]))
     space.setBounds(b)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: point_clearance(s[0], s[1], s[2]) > core_radius)
+    ss.setStateValidityChecker(lambda s: bool(point_clearance(s[0], s[1], s[2]) > core_radius))
     ss.getSpaceInformation().setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
     s, g = space.allocState(), space.allocState()
     for i in range(3):
         s[i], g[i] = float(start[i]), float(goal[i])
     ss.setStartAndGoalStates(s, g, tolerance)
-    path, p = _solve(ss, planner, ptc, simplify_time)
-    if path is None:
+    return ss
+
+
+def solve_path(
+    ss: og.SimpleSetup, planner: str, ptc: ob.PlannerTerminationCondition, simplify_time: float
+) -> tuple[np.ndarray | None, ob.Planner]:
+    """Solve a holonomic setup with a planner named in ``HOLONOMIC_PLANNERS``; the simplified path as (n, d) or None."""
+    p = HOLONOMIC_PLANNERS[planner](ss.getSpaceInformation())
+    ss.setPlanner(p)
+    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None, p
-    return np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())]), p
+    ss.simplifySolution(simplify_time)
+    path = ss.getSolutionPath()
+    states = [path.getState(i) for i in range(path.getStateCount())]
+    if isinstance(ss.getStateSpace(), ob.SE3StateSpace):
+        return np.array([pose_to_array(st) for st in states]), p
+    return np.array([[st[j] for j in range(3)] for st in states]), p
 
 
 def _blocked_runs(ok: np.ndarray) -> list[tuple[int, int]]:

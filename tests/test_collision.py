@@ -1,0 +1,211 @@
+"""Collision checker: known distances, rotations, sign convention, solids, mesh versus box."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.optimize import lsq_linear
+from scipy.spatial.transform import Rotation
+
+from kat_ompl.collision import CollisionChecker, CollisionResult
+from kat_ompl.scene import BoxObstacle, MeshObstacle, RobotGeometry
+
+ROBOT = RobotGeometry(box_size=(0.50, 0.50, 0.12))
+LEVEL = (1.0, 0.0, 0.0, 0.0)
+
+
+def yaw(deg: float) -> tuple[float, float, float, float]:
+    h = math.radians(deg) / 2
+    return (math.cos(h), 0.0, 0.0, math.sin(h))
+
+
+def exact_box_distance(c1, q1, half1, c2, q2, half2) -> float:
+    """Distance between two boxes as a bounded least-squares problem (independent of FCL)."""
+    r1 = Rotation.from_quat(q1, scalar_first=True).as_matrix() * half1
+    r2 = Rotation.from_quat(q2, scalar_first=True).as_matrix() * half2
+    a = np.hstack([r1, -r2])
+    b = np.asarray(c2, float) - np.asarray(c1, float)
+    sol = lsq_linear(a, b, bounds=(-1, 1), tol=1e-12)
+    return float(np.linalg.norm(a @ sol.x - b))
+
+
+@pytest.mark.parametrize(
+    ("position", "expected"),
+    [
+        ((2.0, 0.0, 0.0), 1.25),  # face to face along x: 2 - 0.5 - 0.25
+        ((0.0, 2.0, 0.0), 1.25),
+        ((0.0, 0.0, 2.0), 1.44),  # 2 - 0.5 - 0.06
+        ((2.0, 1.3, 0.0), math.hypot(1.25, 0.55)),  # edge to edge
+        ((2.0, 1.3, -1.0), math.sqrt(1.25**2 + 0.55**2 + 0.44**2)),  # corner to corner
+        ((0.0, 4.0, 0.0), 3.25),
+    ],
+)
+def test_box_to_box_known_distances(position, expected):
+    checker = CollisionChecker([BoxObstacle(size=(1, 1, 1), position=position)], ROBOT)
+    result = checker.check((0.0, 0.0, 0.0), LEVEL)
+    assert result == CollisionResult(False, pytest.approx(expected, abs=1e-9))
+    assert checker.clearance((0.0, 0.0, 0.0), LEVEL) == pytest.approx(expected, abs=1e-9)
+    assert not checker.in_collision((0.0, 0.0, 0.0), LEVEL)
+
+
+def test_fcl_issue_508_configuration_is_exact():
+    # python-fcl's fcl.Box distance gives 3.16228 here instead of 3 (FCL issue #508)
+    unit = RobotGeometry(box_size=(1, 1, 1))
+    checker = CollisionChecker([BoxObstacle(size=(1, 1, 1), position=(0, 0, 0))], unit)
+    assert checker.clearance((0.0, 4.0, 0.0), LEVEL) == pytest.approx(3.0, abs=1e-9)
+
+
+def test_rotated_robot():
+    long_robot = RobotGeometry(box_size=(1.0, 0.2, 0.2))
+    checker = CollisionChecker([BoxObstacle(size=(0.2, 0.2, 0.2), position=(0.0, 1.0, 0.0))], long_robot)
+    assert checker.clearance((0, 0, 0), LEVEL) == pytest.approx(1.0 - 0.1 - 0.1, abs=1e-9)
+    assert checker.clearance((0, 0, 0), yaw(90)) == pytest.approx(1.0 - 0.1 - 0.5, abs=1e-9)
+    assert checker.clearance((0, 0, 0), yaw(-90)) == pytest.approx(0.4, abs=1e-9)
+    # at 45 deg the long axis points at (0.354, 0.354): the nearest point is the robot's end face
+    d45 = exact_box_distance((0, 0, 0), yaw(45), [0.5, 0.1, 0.1], (0, 1, 0), LEVEL, [0.1, 0.1, 0.1])
+    assert checker.clearance((0, 0, 0), yaw(45)) == pytest.approx(d45, abs=1e-9)
+    assert not checker.in_collision((0.0, 0.5, 0.0), LEVEL)
+    assert checker.in_collision((0.0, 0.5, 0.0), yaw(90))
+
+
+def test_rotated_obstacle():
+    q = Rotation.from_euler("z", 45, degrees=True).as_quat(scalar_first=True)
+    checker = CollisionChecker([BoxObstacle(size=(1, 1, 1), position=(2, 0, 0), quaternion=q)], ROBOT)
+    # the obstacle's corner points at the robot: 2 - sqrt(0.5) - 0.25
+    assert checker.clearance((0, 0, 0), LEVEL) == pytest.approx(2 - math.sqrt(0.5) - 0.25, abs=1e-9)
+
+
+def test_random_poses_match_exact_box_distances():
+    rng = np.random.default_rng(5)
+    obstacle = BoxObstacle(size=(1.0, 0.3, 2.0), position=(2.0, 0.1, 0.0), quaternion=yaw(20))
+    checker = CollisionChecker([obstacle], ROBOT)
+    checked = collided = 0
+    for i in range(400):
+        p = rng.uniform([0.0, -1.0, -1.5], [4.0, 1.0, 1.5])
+        if i % 2:
+            q = Rotation.random(random_state=rng).as_quat(scalar_first=True)
+        else:  # aligned poses on a grid: where FCL's box-box distance goes wrong
+            p = np.round(p * 4) / 4
+            q = yaw(90 * rng.integers(4))
+        exact = exact_box_distance(p, q, [0.25, 0.25, 0.06], obstacle.position, obstacle.quaternion, [0.5, 0.15, 1.0])
+        if exact < 1e-5:
+            collided += 1
+            if exact < 1e-9:
+                assert checker.check(p, q) == CollisionResult(True, 0.0)
+            continue
+        checked += 1
+        result = checker.check(p, q)
+        assert not result.collides
+        assert result.distance == pytest.approx(exact, abs=1e-6)
+    assert checked > 200 and collided > 50
+
+
+def test_clearance_sign_convention():
+    checker = CollisionChecker([BoxObstacle(size=(1, 1, 1), position=(0, 0, 0))], ROBOT)
+    deep, touching, free = (0.2, 0.0, 0.0), (0.75, 0.0, 0.0), (0.8, 0.0, 0.0)
+    for position in (deep, touching):
+        assert checker.in_collision(position, LEVEL)
+        assert checker.clearance(position, LEVEL) == 0.0  # never negative: no penetration depth
+        assert checker.check(position, LEVEL) == CollisionResult(True, 0.0)
+    assert checker.clearance(free, LEVEL) == pytest.approx(0.05, abs=1e-12)
+    assert checker.check(free, LEVEL) == CollisionResult(False, pytest.approx(0.05, abs=1e-12))
+
+
+def test_no_obstacles():
+    checker = CollisionChecker([], ROBOT)
+    assert not checker.in_collision((0, 0, 0), LEVEL)
+    assert checker.check((0, 0, 0), LEVEL) == CollisionResult(False, math.inf)
+
+
+def test_robot_inside_an_obstacle_and_obstacle_inside_the_robot():
+    big = BoxObstacle(size=(4, 4, 4), position=(0, 0, 0))
+    pebble = BoxObstacle(size=(0.05, 0.05, 0.05), position=(10, 0, 0))
+    checker = CollisionChecker([big, pebble], ROBOT)
+    assert checker.in_collision((0.3, -0.2, 0.5), yaw(30))  # no surface contact: robot entirely inside
+    assert checker.clearance((0.3, -0.2, 0.5), yaw(30)) == 0.0
+    assert checker.in_collision((10.05, 0.0, 0.0), yaw(10))  # pebble entirely inside the robot
+    assert not checker.in_collision((10.0, 0.0, 0.2), LEVEL)
+    assert checker.clearance((10.0, 0.0, 0.2), LEVEL) == pytest.approx(0.2 - 0.06 - 0.025, abs=1e-9)
+
+
+def test_mesh_obstacle_matches_the_equivalent_box(tmp_path):
+    quaternion = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_quat(scalar_first=True)
+    box = BoxObstacle(size=(1.5, 0.8, 1.2), position=(1.0, 0.5, 0.0), quaternion=quaternion)
+    box.mesh().export(tmp_path / "box.stl")  # through a file, as a scene would load it
+    mesh = MeshObstacle(source_mesh=trimesh.load(tmp_path / "box.stl", force="mesh"))
+    assert mesh.is_solid
+    a, b = CollisionChecker([box], ROBOT), CollisionChecker([mesh], ROBOT)
+    rng = np.random.default_rng(2)
+    answers = []
+    for _ in range(600):
+        p = rng.uniform([0.0, -0.5, -1.0], [2.0, 1.5, 1.0])
+        q = Rotation.random(random_state=rng).as_quat(scalar_first=True)
+        answers.append(a.in_collision(p, q))
+        assert b.in_collision(p, q) == answers[-1]
+        assert b.clearance(p, q) == pytest.approx(a.clearance(p, q), abs=1e-5)  # STL stores float32
+    assert 150 < sum(answers) < 450
+    # aligned with the box at its centre, the robot is entirely inside: no surface contact at all
+    assert a.in_collision(box.position, quaternion) and b.in_collision(box.position, quaternion)
+
+
+def test_open_mesh_is_only_a_surface():
+    cube = trimesh.creation.box(extents=(2, 2, 2))
+    open_cube = trimesh.Trimesh(cube.vertices, cube.faces[2:])  # one face missing
+    obstacle = MeshObstacle(source_mesh=open_cube)
+    assert not obstacle.is_solid
+    checker = CollisionChecker([obstacle], ROBOT)
+    assert checker.in_collision((0.9, 0.0, 0.0), LEVEL)  # crossing a side
+    assert not checker.in_collision((0.0, 0.0, 0.0), LEVEL)  # enclosed, not touching: documented limitation
+
+
+def test_mesh_robot_matches_the_box_robot():
+    offset_mesh = trimesh.creation.box(extents=(0.5, 0.5, 0.12))
+    mesh_robot = RobotGeometry(source_mesh=offset_mesh)
+    # a robot whose body origin lies outside its own mesh: the containment test must use one of its points
+    shifted = offset_mesh.copy()
+    shifted.apply_translation((1.0, 0.0, 0.0))
+    shifted_robot = RobotGeometry(source_mesh=shifted)
+    big = BoxObstacle(size=(3, 3, 3), position=(0, 0, 0))
+    wall = BoxObstacle(size=(0.1, 4, 4), position=(3, 0, 0))
+    reference = CollisionChecker([big, wall], ROBOT)
+    with_mesh = CollisionChecker([big, wall], mesh_robot)
+    with_shifted = CollisionChecker([big, wall], shifted_robot)
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        p = rng.uniform([-2.0, -2.0, -2.0], [4.0, 2.0, 2.0])
+        q = Rotation.random(random_state=rng).as_quat(scalar_first=True)
+        assert with_mesh.in_collision(p, q) == reference.in_collision(p, q)
+        # the shifted robot at p is the box robot at p + R (1, 0, 0)
+        centre = p + Rotation.from_quat(q, scalar_first=True).apply([1.0, 0.0, 0.0])
+        assert with_shifted.in_collision(p, q) == reference.in_collision(centre, q)
+    assert with_shifted.in_collision((0.0, 0.0, 0.0), LEVEL)  # entirely inside the big box
+
+
+@pytest.mark.parametrize(
+    ("position", "quaternion"),
+    [
+        ([0.3, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]),
+        ((0.3, 0.0, 0.0), (1, 0, 0, 0)),
+        (np.array([0.3, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])),
+        (np.array([0.3, 0.0, 0.0], dtype=np.float32), np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)),
+    ],
+)
+def test_accepts_plain_sequences(position, quaternion):
+    checker = CollisionChecker([BoxObstacle(size=(1, 1, 1), position=(1.5, 0, 0))], ROBOT)
+    assert not checker.in_collision(position, quaternion)
+    assert checker.clearance(position, quaternion) == pytest.approx(0.45, abs=1e-6)
+    assert checker.in_collision([0.8, 0.0, 0.0], LEVEL)
+    # the robot object is reused: a later query does not see the previous pose
+    assert checker.clearance(position, quaternion) == pytest.approx(0.45, abs=1e-6)
+
+
+def test_far_obstacles_are_skipped_but_still_counted_for_clearance():
+    near = BoxObstacle(size=(1, 1, 1), position=(2, 0, 0))
+    far = BoxObstacle(size=(1, 1, 1), position=(50, 0, 0))
+    checker = CollisionChecker([far, near], ROBOT)
+    assert checker.clearance((0, 0, 0), LEVEL) == pytest.approx(1.25, abs=1e-9)
+    assert checker.clearance((49, 0, 0), LEVEL) == pytest.approx(0.25, abs=1e-9)
+    assert checker.in_collision((49.4, 0, 0), LEVEL) and not checker.in_collision((25, 0, 0), LEVEL)

@@ -1,0 +1,181 @@
+"""KAT as an OMPL planner: SimpleSetup, Benchmark, termination, options, plain-Python problems."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ompl import control as oc
+from ompl import tools as ot
+
+from kat_ompl.errors import KATError, OptionsError
+from kat_ompl.model import QuadrotorModel
+from kat_ompl.planners.kat import KAT, KATOptions
+from kat_ompl.problem import control_setup
+from kat_ompl.propagator import QuadrotorPropagator, attach
+from kat_ompl.rotations import quat_to_matrix
+from kat_ompl.scene import load_scene
+from kat_ompl.spaces import array_to_state, make_control_space, make_state_space
+from kat_ompl.verify import check_path
+
+from .conftest import SCENES
+
+
+def test_kat_solves_two_walls_50_in_simple_setup() -> None:
+    ss = control_setup(load_scene(SCENES / "two_walls_50.toml"))
+    planner = KAT(ss.getSpaceInformation())
+    ss.setPlanner(planner)
+    status = ss.solve(40.0)
+    assert status.asString() == "Exact solution"
+    assert ss.haveExactSolutionPath()
+    path = ss.getSolutionPath()
+    pdef = ss.getProblemDefinition()
+    check = check_path(ss.getSpaceInformation(), path, goal=pdef.getGoal())
+    assert check.ok, check.reason
+    assert check.max_error < 1e-5
+    r = planner.report
+    assert r.passages == 2 and len(r.escape_speeds) == 2
+    assert r.max_tilt_deg > 40  # it really rolls through the windows
+    assert set(r.stage_times) >= {"holonomic", "narrow", "margin", "escape", "dual", "connection", "total"}
+
+
+def test_check_path_rejects_a_tampered_path() -> None:
+    ss = control_setup(load_scene(SCENES / "one_wall_30.toml"))
+    ss.setPlanner(KAT(ss.getSpaceInformation()))
+    assert ss.solve(40.0) and ss.haveExactSolutionPath()
+    si = ss.getSpaceInformation()
+    path = ss.getSolutionPath()
+    goal = ss.getProblemDefinition().getGoal()
+    assert check_path(si, path, goal=goal).ok
+    k = path.getStateCount() // 2
+    path.getState(k)[1][0] = path.getState(k)[1][0] + 1e-3  # a velocity jump
+    bad = check_path(si, path, goal=goal)
+    assert not bad.ok and f"state {k} " in bad.reason
+    path.getState(k)[1][0] = path.getState(k)[1][0] - 1e-3
+    path.getControl(3)[0] = 99.0  # beyond the rotor bound
+    bad = check_path(si, path, goal=goal)
+    assert not bad.ok and "control 3" in bad.reason
+
+
+def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path) -> None:
+    os.chdir(tmp_path)  # Benchmark writes console files into the working folder
+    ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
+    b = ot.Benchmark(ss, "kat_vs_rrt")
+    b.addPlanner(KAT(ss.getSpaceInformation()))
+    b.addPlanner(oc.RRT(ss.getSpaceInformation()))
+    req = ot.Request()
+    req.maxTime = 8.0
+    req.maxMem = 4096.0
+    req.runCount = 1
+    req.displayProgress = False
+    b.benchmark(req)
+    log = tmp_path / "bench.log"
+    b.saveResultsToFile(str(log))
+    text = log.read_text()
+    assert "KAT" in text and "control_RRT" in text
+    kat_block = text.split("KAT")[1]
+    assert "1 runs" in kat_block or "1 run" in kat_block
+
+
+def test_termination_within_a_short_deadline() -> None:
+    ss = control_setup(load_scene(SCENES / "two_walls_85.toml"))
+    ss.setPlanner(KAT(ss.getSpaceInformation(), holonomic_space="se3"))  # se3 cannot finish this fast
+    t0 = time.perf_counter()
+    status = ss.solve(0.5)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 0.5 + 0.2
+    assert status.asString() in {"Timeout", "Approximate solution"}
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("integration_step", "-0.01", "KAT.integration_step"),
+        ("holonomic_planner", "no_such_planner", "KAT.holonomic_planner"),
+        ("narrow_count", "5", "KAT.narrow_count"),
+        ("epsilon", "0", "KAT.epsilon"),
+        ("speed_step", "abc", "KAT.speed_step"),
+        ("no_such_option", "1", "unknown option"),
+    ],
+)
+def test_bad_options_name_the_option(name: str, value: str, message: str) -> None:
+    with pytest.raises(OptionsError, match=message):
+        KATOptions().replace(**{name: value})
+
+
+def test_options_by_name_as_in_ompl() -> None:
+    ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
+    planner = KAT(ss.getSpaceInformation(), speed_step=0.5)
+    planner.setParam("speed_max", "7.5")
+    assert planner.getParam("speed_max") == "7.5"
+    assert planner.getParam("speed_step") == "0.5"
+    assert planner.settings()["holonomic_planner"] == "whitelist_rrt"
+    with pytest.raises(KATError, match="speed_max"):
+        planner.setParam("speed_max", "0.1")  # below speed_min
+
+
+def test_no_model_is_a_clear_error() -> None:
+    space = make_state_space([-1, -1, 0], [1, 1, 2])
+    si = oc.SpaceInformation(space, make_control_space(space, QuadrotorModel()))
+    with pytest.raises(KATError, match="no quadrotor model"):
+        KAT(si).model()
+
+
+# --- a problem with a plain Python validity function: no FCL, no scene file -------------------
+WALL_X, HALF_T = 3.0, 0.05
+WIN_W, WIN_H, WIN_ANGLE = 0.8, 0.3, math.radians(40)
+BOX = np.array([0.5, 0.5, 0.12])
+CORNERS = np.array([[sx, sy, sz] for sx in (-1, 0, 1) for sy in (-1, -0.5, 0, 0.5, 1) for sz in (-1, 1)]) * BOX / 2
+U = np.array([0.0, math.cos(WIN_ANGLE), math.sin(WIN_ANGLE)])  # window long axis
+V = np.array([0.0, -math.sin(WIN_ANGLE), math.cos(WIN_ANGLE)])
+CENTRE = np.array([WALL_X, 0.0, 1.5])
+
+
+def _in_wall(p: np.ndarray) -> np.ndarray:
+    """Points (n, 3) inside the slab but outside the window."""
+    d = p - CENTRE
+    in_slab = np.abs(d[:, 0]) <= HALF_T
+    in_window = (np.abs(d @ U) < WIN_W / 2) & (np.abs(d @ V) < WIN_H / 2)
+    return in_slab & ~in_window
+
+
+def _point_clearance(x: float, y: float, z: float) -> float:
+    """Distance from a point to the slab with its window (exact for points in front of the opening)."""
+    d = np.array([x, y, z]) - CENTRE
+    edge = min(WIN_W / 2 - abs(d @ U), WIN_H / 2 - abs(d @ V))  # > 0 in front of the opening
+    off = max(0.0, abs(d[0]) - HALF_T)
+    return float(math.hypot(off, edge) if edge > 0 else off)
+
+
+def test_kat_plans_with_a_plain_python_validity_function() -> None:
+    space = make_state_space([-1.0, -2.0, 0.0], [7.0, 2.0, 3.0])
+    model = QuadrotorModel()
+    ss = oc.SimpleSetup(make_control_space(space, model))
+    si = ss.getSpaceInformation()
+    attach(si, QuadrotorPropagator(model))
+
+    def valid(state) -> bool:
+        if not si.satisfiesBounds(state):
+            return False
+        pose = state[0]
+        r = pose.rotation()
+        pts = CORNERS @ quat_to_matrix((r.w, r.x, r.y, r.z)).T + [pose.getX(), pose.getY(), pose.getZ()]
+        return not _in_wall(pts).any()
+
+    ss.setStateValidityChecker(valid)
+    si.setPropagationStepSize(0.02)
+    start, goal = si.allocState(), si.allocState()
+    array_to_state([0.0, 0.0, 1.5, 1, 0, 0, 0] + [0.0] * 6, start)
+    array_to_state([6.0, 0.0, 1.5, 1, 0, 0, 0] + [0.0] * 6, goal)
+    ss.setStartAndGoalStates(start, goal, 0.25)
+    planner = KAT(si, point_clearance=_point_clearance, body_radius=0.36)
+    ss.setPlanner(planner)
+    assert ss.solve(40.0).asString() == "Exact solution"
+    check = check_path(si, ss.getSolutionPath(), start=start, goal=ss.getProblemDefinition().getGoal())
+    assert check.ok, check.reason
+    assert planner.report.passages == 1
+    assert planner.report.max_tilt_deg > 25

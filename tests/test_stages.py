@@ -1,0 +1,152 @@
+"""Each KAT stage on its own, on the bundled two-wall 50 degree scene."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kat_ompl.controllers import GeometricController
+from kat_ompl.near_hover import NearHoverSet
+from kat_ompl.problem import control_setup
+from kat_ompl.rotations import quat_mul, rotvec_quat, tilt_angle
+from kat_ompl.scene import load_scene
+from kat_ompl.stages.dual_direction import plan_forward_backward
+from kat_ompl.stages.escape_velocity import escape_direction
+from kat_ompl.stages.holonomic import lift
+from kat_ompl.stages.max_margin import max_margin_pose
+from kat_ompl.stages.narrow_points import cluster, find_narrow_points
+from kat_ompl.stages.view import ProblemView
+
+from .conftest import SCENES
+
+ANGLE = math.radians(50.0)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    scene = load_scene(SCENES / "two_walls_50.toml")
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, 0.36)
+    view.probe_clearance([0, 0, 2.5, 1, 0, 0, 0])
+    return scene, ss, view
+
+
+def roll(a: float) -> np.ndarray:
+    return np.array([math.cos(a / 2), math.sin(a / 2), 0.0, 0.0])
+
+
+def known_path(dy: float = 0.0, dz: float = 0.0, droll: float = 0.0) -> np.ndarray:
+    """Straight flight along y = dy, z = 2.5 + dz, rolled to +-50 deg (+ droll) within 0.8 m of each wall."""
+    out = []
+    for x in np.linspace(0.0, 16.0, 801):
+        a = 0.0
+        for wall, sign in ((5.0, 1.0), (11.0, -1.0)):
+            d = abs(x - wall)
+            if d < 0.8:
+                a = sign * (ANGLE + droll) * min(1.0, (0.8 - d) / 0.3)
+        out.append(np.concatenate([[x, dy, 2.5 + dz], roll(a)]))
+    return np.array(out)
+
+
+def test_known_path_is_valid(problem) -> None:
+    _, _, view = problem
+    assert view.path_valid(known_path())
+
+
+def test_narrow_points_are_found_at_the_windows(problem) -> None:
+    _, _, view = problem
+    path = known_path()
+    idx = find_narrow_points(path, view, offset=0.25, count=4)
+    passages = cluster(path, idx, gap=0.5)
+    assert len(passages) == 2
+    for p, wall in zip(passages, (5.0, 11.0)):
+        assert abs(p.centre[0] - wall) < 0.1
+        assert abs(p.nearest[0] - wall) < 0.1
+        assert 0.2 < p.length < 1.2
+        assert p.tangent @ [1.0, 0.0, 0.0] > 0.99
+    # free space is not narrow
+    assert all(abs(path[i, 0] - 5.0) < 0.6 or abs(path[i, 0] - 11.0) < 0.6 for i in idx)
+
+
+def test_max_margin_pose_has_more_clearance_than_the_centre(problem) -> None:
+    _, _, view = problem
+    path = known_path(dy=0.03, droll=math.radians(3))
+    assert view.path_valid(path)
+    passages = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)
+    rng = np.random.default_rng(0)
+    for p in passages:
+        result = max_margin_pose(view, p, rng, 400, 0.12, 0.25, 0.05)
+        assert result is not None
+        assert view.pose_valid(result.pose)
+        assert result.clearance == pytest.approx(view.clearance(result.pose))
+        assert result.clearance > view.clearance(p.centre) + 0.01
+        assert result.clearance > 0.02
+        assert math.degrees(tilt_angle(result.pose[3:])) < 90  # upright, not upside down
+
+
+def test_max_margin_prefers_upright_of_symmetric_poses(problem) -> None:
+    _, _, view = problem
+    path = known_path()
+    passage = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)[0]
+    flipped = passage.__class__(
+        centre=np.concatenate([passage.centre[:3], quat_mul(passage.centre[3:], np.array([0.0, 1, 0, 0]))]),
+        nearest=passage.nearest, tangent=passage.tangent, members=passage.members, length=passage.length,
+    )
+    result = max_margin_pose(view, flipped, np.random.default_rng(1), 400, 0.12, 0.25, 0.05)
+    assert result is not None and math.degrees(tilt_angle(result.pose[3:])) < 70
+
+
+def test_escape_direction_points_through_the_window(problem) -> None:
+    _, _, view = problem
+    rng = np.random.default_rng(2)
+    pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
+    slanted = np.array([math.cos(0.5), math.sin(0.5), 0.0])  # a holonomic path crossing at 29 deg
+    esc = escape_direction(view, pose, slanted, rng, 2000, 0.3, 0.1)
+    assert esc.kept > 20
+    assert esc.direction @ [1.0, 0.0, 0.0] > math.cos(math.radians(10))
+    assert np.linalg.norm(esc.direction) == pytest.approx(1.0)
+
+
+def test_dual_direction_rollouts_reach_near_hover_at_both_ends(problem) -> None:
+    scene, ss, view = problem
+    si = ss.getSpaceInformation()
+    model = scene.model
+    holo = NearHoverSet()
+    pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
+    local = plan_forward_backward(
+        view, model, GeometricController(model), holo, pose, [np.array([1.0, 0.0, 0.0])],
+        np.arange(0.5, 8.0, 0.25), True, 0.1, si.getPropagationStepSize(), 0.005, 4.0, 1e-7, 12.0, lambda: False,
+    )
+    assert local is not None
+    states = local.rollout.states
+    assert holo.contains(states[0]) and holo.measure(states[0]) < 1e-7
+    assert holo.contains(states[-1])
+    assert np.allclose(states[local.narrow_index, :7], pose)
+    assert np.linalg.norm(states[local.narrow_index, 7:10]) == pytest.approx(local.speed)
+    assert view.path_valid(states)
+    assert local.speed < 6.4  # the paper needed 6.4 m/s at 50 degrees
+    # without the attitude hold (the paper's scheme) a slow crossing is not possible
+    paper = plan_forward_backward(
+        view, model, GeometricController(model), holo, pose, [np.array([1.0, 0.0, 0.0])],
+        [local.speed], False, 0.1, si.getPropagationStepSize(), 0.005, 4.0, 1e-7, 12.0, lambda: False,
+    )
+    assert paper is None
+
+
+def test_lift_turns_a_lead_path_into_a_valid_se3_path(problem) -> None:
+    _, _, view = problem
+    lead = np.array([[0.0, 0.0, 2.5], [16.0, 0.0, 2.5]])
+    start_q = np.array([1.0, 0.0, 0.0, 0.0])
+    path = lift(view, lead, start_q, start_q, np.random.default_rng(3), 0.02, 0.8, 0.12, 20000)
+    assert path is not None
+    assert view.path_valid(path)
+    for wall in (5.0, 11.0):
+        k = int(np.argmin(np.abs(path[:, 0] - wall)))
+        assert 35 < math.degrees(tilt_angle(path[k, 3:])) < 65
+
+
+def test_rotvec_roundtrip() -> None:
+    q = rotvec_quat(np.array([0.3, 0.0, 0.0]))
+    assert np.allclose(q, roll(0.3))
