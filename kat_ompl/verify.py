@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from ompl import control as oc
@@ -60,6 +60,7 @@ def check_path(
     near_hover: NearHoverSet | None = None,
     resolution: float = 0.02,
     tolerance: float = 1e-4,
+    should_stop: Callable[[], bool] | None = None,
 ) -> PathCheck:
     """Check a control path for dynamic consistency, bounds, validity and goal arrival.
 
@@ -79,6 +80,9 @@ def check_path(
         ``si`` (:func:`~kat_ompl.propagator.attach`), else interpolated.
     tolerance : float
         Largest allowed propagation mismatch.
+    should_stop : callable, optional
+        Polled every 64 states; when it returns true the check ends, not ok,
+        with the reason "interrupted" (a planner's termination condition).
     """
     near_hover = near_hover or NearHoverSet()
     n = path.getStateCount()
@@ -105,6 +109,8 @@ def check_path(
     if not valid(states[0]):
         return bad("state 0 is invalid")
     for k in range(n - 1):
+        if should_stop is not None and not k & 63 and should_stop():
+            return bad("interrupted")
         u = path.getControl(k)
         dur = path.getControlDuration(k)
         thrusts = [u[i] for i in range(4)]

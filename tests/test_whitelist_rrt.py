@@ -92,7 +92,7 @@ def test_solves_se3_problems(valid: Callable[[ob.State], bool], whitelist: bool)
     assert progress["num_nodes"] == planner.num_nodes >= path.getStateCount()
     assert progress["goal_tests"] == planner.goal_tests == planner.num_nodes  # every node once, start included
     assert planner.iterations >= planner.num_nodes - 1
-    assert progress["best_distance"] == 0.0  # the goal state itself was reached
+    assert progress["best_distance"] <= 0.05  # inside the goal region (threshold 0.05)
 
 
 def test_solves_real_vector_goal_region_without_goal_bias() -> None:

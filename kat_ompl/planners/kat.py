@@ -253,33 +253,38 @@ class KAT(ob.Planner):
         view = ProblemView(self._csi, o.resolution, o.body_radius, interrupt=lambda: bool(ptc()))
         view.probe_clearance(start[:7])
         env = _Attempt(self, model, view, rng, start, goal, goal_state, goal_pose, ptc)
-        states = None
+        path, rejected = None, None
         try:
-            while not ptc() and states is None:
+            while not ptc() and path is None:
                 self.report.attempts += 1
                 try:
                     states, controls, durations = env.run()
                 except _Failed as exc:
                     self.report.failure = str(exc)
                     ou.OMPL_INFORM(f"KAT: attempt {self.report.attempts} failed: {exc}")
+                    continue
+                t0 = time.perf_counter()
+                candidate = self._path_control(states, controls, durations)
+                check = check_path(self._csi, candidate, start=st, goal=goal, near_hover=env.near_hover,
+                                   resolution=o.resolution, should_stop=lambda: bool(ptc()))
+                env._timed("verify", t0)
+                if check.ok:
+                    path = candidate
+                else:
+                    rejected = (candidate, check)
+                    self.report.failure = f"consistency check: {check.reason}"
+                    ou.OMPL_WARN(f"KAT: attempt {self.report.attempts}: path failed its consistency check: "
+                                 f"{check.reason}")
         except PlanningInterrupted:
             pass
-        if states is None:
-            self.report.stage_times["total"] = time.perf_counter() - t_start
-            ou.OMPL_INFORM(f"KAT: no solution after {self.report.attempts} attempt(s)")
-            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
-        t0 = time.perf_counter()
-        path = self._path_control(states, controls, durations)
-        check = check_path(self._csi, path, start=st, goal=goal, near_hover=env.near_hover,
-                           resolution=o.resolution)
-        self.report.stage_times["verify"] = time.perf_counter() - t0
         self.report.stage_times["total"] = time.perf_counter() - t_start
-        self.report.consistency_error = check.max_error
-        if not check.ok:
-            self.report.failure = f"consistency check: {check.reason}"
-            ou.OMPL_WARN(f"KAT: path failed its consistency check: {check.reason}")
-            self.getProblemDefinition().addSolutionPath(path, True, check.goal_distance, self.getName())
+        if path is None:
+            ou.OMPL_INFORM(f"KAT: no verified solution after {self.report.attempts} attempt(s)")
+            if rejected is None:
+                return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+            self.getProblemDefinition().addSolutionPath(rejected[0], True, rejected[1].goal_distance, self.getName())
             return ob.PlannerStatus(ob.PlannerStatus.APPROXIMATE_SOLUTION)
+        self.report.consistency_error = check.max_error
         self._record_path(states, durations)
         self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
         ou.OMPL_INFORM(
