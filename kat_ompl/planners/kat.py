@@ -287,9 +287,10 @@ class KAT(ob.Planner):
         self.report.consistency_error = check.max_error
         self._record_path(states, durations)
         self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
+        times = ", ".join(f"{k} {v:.2f}" for k, v in self.report.stage_times.items())
         ou.OMPL_INFORM(
-            f"KAT: solved in {self.report.stage_times['total']:.2f} s, {self.report.passages} passage(s), "
-            f"escape speeds {self.report.escape_speeds} m/s, path {self.report.path_duration:.1f} s"
+            f"KAT: solved in {self.report.stage_times['total']:.2f} s ({times}), {self.report.passages} "
+            f"passage(s), escape speeds {self.report.escape_speeds} m/s, path {self.report.path_duration:.1f} s"
         )
         return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
 
