@@ -19,6 +19,7 @@ import sys
 from collections.abc import Sequence
 
 from .plan_command import add_plan_parser
+from .view_command import add_view_parser
 from .errors import KATError
 from .scene import Scene, load_scene
 
@@ -93,6 +94,7 @@ def _build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_scene_parser(subparsers)
     add_plan_parser(subparsers)
+    add_view_parser(subparsers)
     return parser
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import time
 from pathlib import Path
 
@@ -61,8 +60,8 @@ def test_check_path_rejects_a_tampered_path() -> None:
     assert not bad.ok and "control 3" in bad.reason
 
 
-def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path) -> None:
-    os.chdir(tmp_path)  # Benchmark writes console files into the working folder
+def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # Benchmark writes console files into the working folder
     ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
     b = ot.Benchmark(ss, "kat_vs_rrt")
     b.addPlanner(KAT(ss.getSpaceInformation()))
@@ -76,9 +75,13 @@ def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path) -> None:
     log = tmp_path / "bench.log"
     b.saveResultsToFile(str(log))
     text = log.read_text()
-    assert "KAT" in text and "control_RRT" in text
-    kat_block = text.split("KAT")[1]
-    assert "1 runs" in kat_block or "1 run" in kat_block
+    assert "control_RRT" in text
+    block = text.split("\ncontrol_KAT\n")[1].splitlines()
+    start = next(i for i, ln in enumerate(block) if ln.endswith("properties for each run"))
+    names = [ln.rsplit(" ", 1)[0] for ln in block[start + 1 : block.index("1 runs")]]
+    values = dict(zip(names, block[block.index("1 runs") + 1].split("; ")))
+    assert values["solved"] == "1"
+    assert values["correct solution"] == "1"  # OMPL's own PathControl::check: junctions below float epsilon
 
 
 def test_termination_within_a_short_deadline() -> None:

@@ -1,0 +1,399 @@
+"""One benchmark run in a fresh process, and a shard of such runs.
+
+A run is one planner solving one scene once inside ``ompl.tools.Benchmark``
+(run count 1), with OMPL's generator seeded with ``seed + run``. The bindings
+cannot add run properties from Python (``setPostRunEvent`` sees a copy of the
+run's map), so the post-run event reads the planner's state instead: OMPL's
+own run properties, the solution path, which it re-checks
+(:func:`kat_ompl.verify.check_path` for control paths, validity and goal for
+geometric ones) and measures, ``planner.report`` when the planner has one
+(KAT) and ``planner.settings()`` when it has them (KAT, WhitelistRRT).
+
+:func:`run_isolated` runs one :class:`RunSpec` as
+``python -m kat_ompl.bench.runner SPEC RESULT`` in a private working folder
+(which catches the ``.console`` file OMPL writes into the current folder) and
+returns the result as a JSON-ready dict; :func:`run_shard` runs several, one
+after another, and is what a Dask task executes. A run that crashes or hangs
+gives a failure dict (``{"spec": ..., "error": ...}``) instead of a result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from ompl import base as ob
+from ompl import control as oc
+from ompl import geometric as og
+from ompl import tools as ot
+from ompl import util as ou
+
+from ..errors import KATError
+from ..planners.kat import KAT
+from ..planners.whitelist_rrt import WhitelistRRT
+from ..problem import control_setup, geometric_setup, hover_vector
+from ..rotations import tilt_angle
+from ..scene import Scene, load_scene
+from ..spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
+from ..verify import check_path
+
+PlannerFactory = Callable[[Any], ob.Planner]
+
+
+def _whitelist_off(si: ob.SpaceInformation) -> WhitelistRRT:
+    """The paper's conventional RRT of Table I: WhitelistRRT with ``whitelist = False``, named apart."""
+    planner = WhitelistRRT(si, whitelist=False)
+    planner.setName("WhitelistRRT_off")
+    return planner
+
+
+CONTROL_PLANNERS: dict[str, PlannerFactory] = {
+    "kat": KAT,
+    "rrt": oc.RRT,
+    "kpiece": oc.KPIECE1,
+    "est": oc.EST,
+    "sst": oc.SST,
+    "pdst": oc.PDST,
+}
+"""Planners of the kinodynamic problem (``control_setup``), by ``--planners`` name."""
+
+HOLONOMIC_PLANNERS: dict[str, PlannerFactory] = {
+    "whitelist_rrt": WhitelistRRT,
+    "whitelist_rrt_off": _whitelist_off,
+    "rrt": og.RRT,
+    "rrtconnect": og.RRTConnect,
+    "kpiece": og.KPIECE1,
+}
+"""Planners of the holonomic problem (``geometric_setup``, the paper's Table I), by ``--planners`` name."""
+
+DEFAULT_PLANNERS = {False: ("kat", "rrt", "kpiece", "est"), True: tuple(HOLONOMIC_PLANNERS)}
+"""The planners of a sweep when ``--planners`` is not given, by holonomic mode."""
+
+RECORD_FIELDS: dict[str, str] = {
+    "ompl_status": "TEXT",
+    "ompl_solved": "BOOLEAN",
+    "approximate": "BOOLEAN",
+    "time": "REAL",
+    "verified": "BOOLEAN",
+    "verify_reason": "TEXT",
+    "path_states": "INTEGER",
+    "path_length": "REAL",
+    "path_duration": "REAL",
+    "max_speed": "REAL",
+    "max_tilt_deg": "REAL",
+}
+"""What :func:`run_one` records about every run, with SQLite types, in table and CSV order.
+
+``ompl_*``, ``approximate`` and ``time`` are OMPL's run properties (status, ``solved``,
+``approximate solution``, ``time`` [s]); ``verified`` whether the solution path passed the
+re-check, ``verify_reason`` why not; the path figures are measured on verified paths only:
+number of states, length of the position polyline [m], duration [s] (control paths), largest
+speed [m/s] (control paths) and largest tilt from upright [deg].
+"""
+
+RUN_TIMEOUT_FACTOR = 2.0
+"""A run process gets ``RUN_TIMEOUT_FACTOR * time + RUN_TIMEOUT_EXTRA`` seconds before it is killed."""
+RUN_TIMEOUT_EXTRA = 300.0
+
+
+def ompl_version() -> str:
+    """Version of the installed ``ompl`` Python package."""
+    return version("ompl")
+
+
+def planner_table(holonomic: bool) -> dict[str, PlannerFactory]:
+    """The planners of one mode, by ``--planners`` name."""
+    return HOLONOMIC_PLANNERS if holonomic else CONTROL_PLANNERS
+
+
+def make_planner(key: str, si: Any, holonomic: bool) -> ob.Planner:
+    """Construct the planner named ``key`` on ``si``.
+
+    Raises
+    ------
+    KATError
+        If ``key`` is not a planner of the mode, or the bindings cannot construct it
+        (OMPL 2.0.1's ``oc.SST`` and ``oc.PDST``: tried each time, so an upstream fix is
+        picked up).
+    """
+    table = planner_table(holonomic)
+    if key not in table:
+        mode = "--holonomic" if holonomic else "the control problem (without --holonomic)"
+        raise KATError(f"--planners: unknown planner {key!r} for {mode}; known: {', '.join(table)}")
+    factory = table[key]
+    try:
+        return factory(si)
+    except TypeError as exc:
+        where = f"{factory.__module__.replace('._ompl', '')}.{factory.__name__}"
+        raise KATError(
+            f"--planners {key}: OMPL {ompl_version()}'s Python bindings cannot construct {where} ({exc})"
+        ) from None
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep.
+
+    Attributes
+    ----------
+    scene : str
+        Absolute path of the scene file (a Dask worker must see it at the same path).
+    scene_name : str
+        The scene's name: OMPL's experiment name.
+    planner : str
+        Planner name of :data:`CONTROL_PLANNERS` or :data:`HOLONOMIC_PLANNERS`.
+    run : int
+        Run index, from 0.
+    seed : int
+        Base seed of the sweep; OMPL's generator gets ``seed + run``.
+    time : float
+        Planning time limit [s].
+    holonomic : bool
+        The geometric problem (``geometric_setup``) instead of the control one.
+    """
+
+    scene: str
+    scene_name: str
+    planner: str
+    run: int
+    seed: int
+    time: float
+    holonomic: bool = False
+
+    @property
+    def rng_seed(self) -> int:
+        """The seed given to ``ompl.util.RNG.setSeed``."""
+        return self.seed + self.run
+
+    @property
+    def label(self) -> str:
+        """``scene planner run N``, for progress lines and messages."""
+        return f"{self.scene_name} {self.planner} run {self.run}"
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (JSON)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        """Inverse of :meth:`as_dict`."""
+        return cls(**data)
+
+
+def failure(spec: RunSpec, error: str) -> dict[str, Any]:
+    """The result of a run that gave no result: ``{"spec": ..., "error": error}``."""
+    return {"spec": spec.as_dict(), "error": error}
+
+
+def _start_state(scene: Scene, si: Any, holonomic: bool) -> Any:
+    """The scene's start state in the problem's space (``pdef.getStartState`` segfaults inside Benchmark)."""
+    state = si.allocState()
+    if holonomic:
+        array_to_pose(np.concatenate([scene.start.position, scene.start.quaternion]), state)
+    else:
+        array_to_state(hover_vector(scene.start.position, scene.start.quaternion), state)
+    return state
+
+
+def check_geometric(si: ob.SpaceInformation, path: og.PathGeometric, start: Any, goal: ob.Goal) -> tuple[bool, str]:
+    """Check a geometric path: starts at ``start``, valid states and motions, last state in the goal.
+
+    Returns
+    -------
+    ok : bool
+    reason : str
+        Empty when ``ok``; else the first failure, naming the state index.
+    """
+    n = path.getStateCount()
+    if n == 0:
+        return False, "empty path"
+    if si.distance(path.getState(0), start) > 1e-9:
+        return False, "state 0 is not the start state"
+    for i in range(n):
+        state = path.getState(i)
+        if not (si.satisfiesBounds(state) and si.isValid(state)):
+            return False, f"state {i} is invalid or out of bounds"
+    for i in range(n - 1):
+        if not si.checkMotion(path.getState(i), path.getState(i + 1)):
+            return False, f"the motion from state {i} to {i + 1} is invalid"
+    if not goal.isSatisfied(path.getState(n - 1)):
+        return False, "the last state does not satisfy the goal"
+    return True, ""
+
+
+def path_figures(path: Any, holonomic: bool) -> dict[str, Any]:
+    """Number of states, position length [m], duration [s], largest speed [m/s] and tilt [deg] of a path.
+
+    Duration and speed are ``None`` for a geometric path.
+    """
+    n = path.getStateCount()
+    if holonomic:
+        rows = np.array([pose_to_array(path.getState(i)) for i in range(n)])
+        duration = speed = None
+    else:
+        rows = np.array([state_to_array(path.getState(i)) for i in range(n)])
+        duration = float(sum(path.getControlDuration(k) for k in range(path.getControlCount())))
+        speed = float(np.linalg.norm(rows[:, 7:10], axis=1).max())
+    return {
+        "path_states": n,
+        "path_length": float(np.linalg.norm(np.diff(rows[:, :3], axis=0), axis=1).sum()),
+        "path_duration": duration,
+        "max_speed": speed,
+        "max_tilt_deg": float(max(math.degrees(tilt_angle(r[3:7])) for r in rows)),
+    }
+
+
+def _inspect(planner: ob.Planner, props: dict[str, str], start: Any, holonomic: bool) -> dict[str, Any]:
+    """The record of one finished run (the keys of :data:`RECORD_FIELDS`)."""
+    status = ob.PlannerStatus.PlannerStatusType(int(props["status ENUM"]))
+    record: dict[str, Any] = dict.fromkeys(RECORD_FIELDS)
+    record.update(
+        ompl_status=ob.PlannerStatus(status).asString(),
+        ompl_solved=props.get("solved BOOLEAN") == "1",
+        approximate=props.get("approximate solution BOOLEAN") == "1",
+        time=float(props["time REAL"]),
+        verified=False,
+        verify_reason="no solution path",
+    )
+    pdef = planner.getProblemDefinition()
+    if pdef.hasSolution():
+        si, path, goal = planner.getSpaceInformation(), pdef.getSolutionPath(), pdef.getGoal()
+        if holonomic:
+            ok, reason = check_geometric(si, path, start, goal)
+        else:
+            check = check_path(si, path, start=start, goal=goal)
+            ok, reason = check.ok, check.reason
+        record.update(verified=ok, verify_reason=reason)
+        if ok:
+            record.update(path_figures(path, holonomic))
+    return record
+
+
+def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
+    """Run one benchmark run in this process; OMPL's ``.console`` file goes to the current folder.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    workdir : Path
+        Folder for OMPL's log file of the run.
+
+    Returns
+    -------
+    dict
+        ``spec``, ``planner_name`` (OMPL's), ``log`` (the text ``Benchmark.saveResultsToFile``
+        wrote), ``record`` (:data:`RECORD_FIELDS`), ``kat`` (``planner.report.as_dict()`` or
+        ``None``), ``settings`` (``planner.settings()`` or ``None``) and ``host``.
+    """
+    ou.setLogLevel(ou.LOG_INFO)  # what the planners say goes into the run's console file
+    ou.RNG.setSeed(spec.rng_seed)
+    scene = load_scene(spec.scene)
+    ss = geometric_setup(scene) if spec.holonomic else control_setup(scene)
+    si = ss.getSpaceInformation()
+    planner = make_planner(spec.planner, si, spec.holonomic)
+    start = _start_state(scene, si, spec.holonomic)
+    bench = ot.Benchmark(ss, spec.scene_name)
+    bench.addPlanner(planner)
+    seen: dict[str, Any] = {}
+
+    def post_run(p: ob.Planner, run: Any) -> None:
+        try:  # nothing may be raised back into OMPL's loop
+            seen["record"] = _inspect(p, run.to_dict(), start, spec.holonomic)
+            report = getattr(p, "report", None)
+            seen["kat"] = report.as_dict() if report is not None else None
+        except Exception as exc:  # noqa: BLE001 (reported with the run)
+            seen["error"] = f"{type(exc).__name__}: {exc}"
+
+    bench.setPostRunEvent(post_run)
+    request = ot.Request()
+    request.maxTime = spec.time
+    request.runCount = 1
+    request.displayProgress = False
+    bench.benchmark(request)
+    if "error" in seen or "record" not in seen:
+        raise RuntimeError(f"{spec.label}: reading the run failed: {seen.get('error', 'no post-run event')}")
+    log_file = workdir / "run.log"
+    bench.saveResultsToFile(str(log_file))
+    settings = getattr(planner, "settings", None)
+    return {
+        "spec": spec.as_dict(),
+        "planner_name": planner.getName(),
+        "log": log_file.read_text(),
+        "record": seen["record"],
+        "kat": seen["kat"],
+        "settings": settings() if settings is not None else None,
+        "host": platform.node(),
+    }
+
+
+def _last_error_line(stderr: str) -> str:
+    """The last line of a run process's stderr that is not nanobind's exit-time leak report."""
+    lines = [ln.strip() for ln in stderr.splitlines()]
+    useful = [ln for ln in lines if ln and not ln.startswith(("nanobind:", "- ", "See https://nanobind"))]
+    return useful[-1] if useful else "no message"
+
+
+def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
+    """Run ``spec`` in a fresh Python process; return its result, with ``console`` added, or a failure.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    workroot : Path, optional
+        Where the run's private working folder is made (default: the system's temporary folder);
+        it is removed afterwards.
+    """
+    if workroot is not None:
+        workroot.mkdir(parents=True, exist_ok=True)
+    workdir = Path(tempfile.mkdtemp(prefix="kat-bench-", dir=workroot))
+    try:
+        out = workdir / "result.json"
+        cmd = [sys.executable, "-m", "kat_ompl.bench.runner", json.dumps(spec.as_dict()), str(out)]
+        timeout = RUN_TIMEOUT_FACTOR * spec.time + RUN_TIMEOUT_EXTRA
+        try:
+            proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return failure(spec, f"no result after {timeout:.0f} s")
+        if proc.returncode != 0 or not out.exists():
+            return failure(spec, f"the run process exited with status {proc.returncode}: {_last_error_line(proc.stderr)}")
+        result = json.loads(out.read_text())
+        result["console"] = "".join(p.read_text(errors="replace") for p in sorted(workdir.glob("*.console")))
+        return result
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+
+
+def run_shard(specs: Sequence[RunSpec], workroot: Path | None = None) -> list[dict[str, Any]]:
+    """Run several specs one after another, each with :func:`run_isolated` (a Dask task's body)."""
+    return [run_isolated(spec, workroot) for spec in specs]
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m kat_ompl.bench.runner SPEC_JSON RESULT_FILE``: one run, its result written as JSON."""
+    spec = RunSpec.from_dict(json.loads(argv[0]))
+    target = Path(argv[1])
+    try:
+        result = run_one(spec, target.parent)
+    except KATError as exc:
+        print(f"kat bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(json.dumps(result))
+    os.replace(tmp, target)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

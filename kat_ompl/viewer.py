@@ -1,0 +1,490 @@
+"""An interactive page of a planned flight: one self-contained HTML file (``kat view``).
+
+The page is a plotly figure with plotly.js inlined, so it opens from disk with
+no network. Left, the scene in 3D: the obstacle meshes (walls with their
+windows cut out and outlined in red), the path coloured by speed, start, goal
+and the window passages, and the robot's collision body at the current time.
+Right, the rotor thrusts, the speed and the tilt over time with the window
+passages marked and a time cursor. A slider and play/pause buttons move the
+robot and the cursors together (plotly animation frames at CSV rows spread
+evenly in time, plus the rows of the window passages); clicking a point in a
+time plot jumps there, and ``page.html#t=27.5`` opens at the frame nearest
+27.5 s.
+
+Page state for tests and scripts: after every redraw the page writes what the
+robot trace actually holds into ``<div id="kat-state">``: ``data-t`` (time of
+the shown frame [s]), ``data-x``/``data-y``/``data-z`` (the body origin of that
+frame [m]), ``data-mean`` (mean of the drawn robot vertices, "x,y,z"),
+``data-frame`` (frame index), ``data-frames`` (frame count), ``data-traces``
+(JSON list of ``[type, name]`` of every trace) and ``data-gl`` (1 when the 3D
+scene has a WebGL canvas).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import plotly.graph_objects as go
+import trimesh
+from plotly.subplots import make_subplots
+
+from .errors import KATError
+from .rotations import quat_to_matrix, tilt_angle
+from .scene import Scene, WallObstacle, load_scene
+from .trajectory import HEADER, Trajectory, atomic_write, read_csv
+
+__all__ = ["Flight", "build_figure", "frame_rows", "load_flight", "nearest_rows", "page_html", "write_view"]
+
+MAX_FRAMES = 300
+"""Most animation frames on a page (window passages come on top)."""
+FRAME_VERTEX_BUDGET = 60_000
+"""Most robot vertices over all frames; a detailed robot mesh gets fewer frames."""
+MAX_PATH_POINTS = 2000
+"""Most points of the speed-coloured 3D path."""
+MAX_PLOT_POINTS = 4000
+"""Most points per curve of the time plots."""
+
+_ROBOT_NAME = "robot"
+_FIGURE_DIV = "kat-plot"
+
+
+@dataclasses.dataclass(frozen=True)
+class Flight:
+    """A planned flight as ``kat plan --out`` wrote it, with its scene.
+
+    Attributes
+    ----------
+    json_path : Path
+        The ``traj.json`` read.
+    meta : dict
+        Its contents.
+    scene : Scene
+        The scene the flight was planned in.
+    trajectory : Trajectory
+        The CSV beside the JSON.
+    passages : (m,) float
+        Window passage times [s].
+    """
+
+    json_path: Path
+    meta: dict[str, Any]
+    scene: Scene
+    trajectory: Trajectory
+    passages: np.ndarray
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise KATError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise KATError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(meta, dict):
+        raise KATError(f"{path}: expected a JSON object as written by kat plan --out")
+    for key in ("csv", "scene"):
+        if not isinstance(meta.get(key), str) or not meta[key]:
+            raise KATError(f"{path}: missing field {key!r} (is this a traj.json written by kat plan --out?)")
+    return meta
+
+
+def _read_trajectory(json_path: Path, csv_name: str) -> Trajectory:
+    path = json_path.parent / csv_name
+    try:
+        with open(path, encoding="utf-8") as f:
+            header = f.readline().strip().split(",")
+    except OSError as exc:
+        raise KATError(f"{json_path}: cannot read its trajectory {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise KATError(f"{path}: not a trajectory CSV (not text)") from None
+    if header != HEADER:
+        raise KATError(f"{path}: not a trajectory CSV: expected the header {','.join(HEADER)}")
+    try:
+        traj = read_csv(path)
+    except ValueError as exc:
+        raise KATError(f"{path}: malformed trajectory CSV: {exc}") from None
+    if traj.states.shape[0] < 2 or traj.states.shape[1] != 13:
+        raise KATError(f"{path}: a trajectory needs at least 2 rows of {len(HEADER)} columns")
+    if not np.isfinite(traj.states).all() or not np.isfinite(traj.controls).all():
+        raise KATError(f"{path}: malformed trajectory CSV: non-finite values")
+    if not (traj.durations > 0).all():
+        raise KATError(f"{path}: malformed trajectory CSV: every row but the last needs dt > 0")
+    return traj
+
+
+def _scene_path(json_path: Path, given: str) -> Path:
+    """The scene file named in the JSON: as given (relative to the current folder), else beside the JSON."""
+    path = Path(given)
+    for candidate in (path, json_path.parent / path):
+        if candidate.is_file():
+            return candidate
+    raise KATError(
+        f"{json_path}: scene file {given} not found (looked in the current folder and beside the JSON); "
+        "give it with --scene"
+    )
+
+
+def _check_robot(json_path: Path, meta: dict[str, Any], scene: Scene) -> None:
+    """The JSON's robot must be the scene's robot (the scene file may have changed since planning)."""
+    robot = meta.get("robot")
+    if not isinstance(robot, dict) or robot.get("type") != "box":
+        return
+    size = scene.robot.box_size
+    if size is None or not np.allclose(robot.get("size", []), size):
+        raise KATError(
+            f"{json_path}: the flight's robot (box {robot.get('size')}) is not the scene's robot "
+            f"({scene.robot.describe()}); the scene file changed since planning"
+        )
+
+
+def load_flight(json_path: str | Path, scene_path: str | Path | None = None) -> Flight:
+    """Read ``traj.json``, the CSV it names and the scene.
+
+    Parameters
+    ----------
+    json_path : str or Path
+        A JSON written by ``kat plan --out``.
+    scene_path : str or Path, optional
+        The scene file; default the JSON's ``scene``, looked up relative to
+        the current folder, then to the JSON's folder.
+
+    Raises
+    ------
+    KATError
+        A missing or malformed JSON or CSV, a missing scene, or a scene whose
+        robot is not the flight's.
+    """
+    json_path = Path(json_path)
+    meta = _read_json(json_path)
+    traj = _read_trajectory(json_path, meta["csv"])
+    scene = load_scene(scene_path if scene_path is not None else _scene_path(json_path, meta["scene"]))
+    _check_robot(json_path, meta, scene)
+    raw = meta.get("window_passage_times", [])
+    if not isinstance(raw, list) or not all(isinstance(t, (int, float)) and math.isfinite(t) for t in raw):
+        raise KATError(f"{json_path}: window_passage_times: expected a list of numbers")
+    return Flight(json_path, meta, scene, traj, np.array(raw, dtype=float))
+
+
+def frame_rows(times: np.ndarray, passages: np.ndarray, n_frames: int) -> np.ndarray:
+    """CSV rows shown as animation frames.
+
+    Parameters
+    ----------
+    times : (n,) float
+        Increasing row times [s].
+    passages : (m,) float
+        Window passage times [s]; their nearest rows are always included.
+    n_frames : int
+        Rows spread evenly in time (at least 2).
+
+    Returns
+    -------
+    (k,) int
+        Sorted unique row indices, ``k <= n_frames + m``, first and last row included.
+    """
+    wanted = np.concatenate([np.linspace(times[0], times[-1], max(2, n_frames)), passages])
+    return np.unique(nearest_rows(times, wanted))
+
+
+def nearest_rows(times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(m,) int: for each of ``values`` [s], the index of the nearest of the increasing ``times`` (n >= 2)."""
+    right = np.clip(np.searchsorted(times, values), 1, len(times) - 1)
+    return np.where(values - times[right - 1] < times[right] - values, right - 1, right)
+
+
+def _stride(n: int, most: int) -> np.ndarray:
+    """About ``most`` evenly spread indices of ``range(n)``, first and last included."""
+    return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
+
+
+def _robot_vertices(body: trimesh.Trimesh, state: np.ndarray) -> dict[str, list[float]]:
+    """World vertices of the body mesh at ``state`` (position and quaternion) as plotly's ``x, y, z`` lists.
+
+    Plain lists (not numpy arrays, which plotly sends base64-encoded) so that
+    the page script reads the drawn vertices directly from the trace.
+    """
+    v = np.round(body.vertices @ quat_to_matrix(state[3:7]).T + state[:3], 5)
+    return {"x": v[:, 0].tolist(), "y": v[:, 1].tolist(), "z": v[:, 2].tolist()}
+
+
+def _window_outlines(scene: Scene) -> np.ndarray:
+    """(p, 3) float: both faces' rectangles of every wall's window, NaN rows between them."""
+    points = []
+    for wall in (ob for ob in scene.obstacles if isinstance(ob, WallObstacle)):
+        w = wall.window
+        for side in (-0.5, 0.5):
+            c = w.center + side * w.thickness * w.normal
+            for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)):
+                points.append(c + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis)
+            points.append(np.full(3, np.nan))
+    return np.array(points).reshape(-1, 3)
+
+
+_OVERVIEW = {"eye": {"x": -0.5, "y": -1.6, "z": 0.7}, "center": {"x": 0, "y": 0, "z": 0}, "up": {"x": 0, "y": 0, "z": 1}}
+
+
+def _camera_buttons(scene: Scene) -> list[dict[str, Any]]:
+    """Buttons setting the 3D camera: the overview, and a close look at each wall's window from its front."""
+    lo, hi = scene.bounds_low, scene.bounds_high
+    scale = 2.0 / (hi - lo).max()  # plotly's camera coordinates: the scene box centred, longest side 2
+
+    def at(p: np.ndarray) -> dict[str, float]:
+        return dict(zip("xyz", ((p - (lo + hi) / 2) * scale).tolist()))
+
+    buttons = [{"label": "overview", "method": "relayout", "args": [{"scene.camera": _OVERVIEW}]}]
+    walls = [ob for ob in scene.obstacles if isinstance(ob, WallObstacle)]
+    for i, wall in enumerate(walls, start=1):
+        w = wall.window
+        toward_start = np.sign(np.dot(scene.start.position - w.center, w.normal)) or -1.0
+        eye = w.center + 3.0 * toward_start * w.normal - 1.6 * wall.u_axis + 1.0 * wall.v_axis
+        camera = {"center": at(w.center), "eye": at(eye), "up": {"x": 0, "y": 0, "z": 1}}
+        buttons.append({"label": f"close-up {i}", "method": "relayout", "args": [{"scene.camera": camera}]})
+    return buttons
+
+
+def build_figure(flight: Flight) -> go.Figure:
+    """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
+
+    Trace order: obstacles, window outlines, path, start and goal, window
+    passages, robot (the only trace frames change in 3D), four thrusts,
+    speed, tilt, three time cursors.
+    """
+    scene, traj, passages = flight.scene, flight.trajectory, flight.passages
+    states, times = traj.states, traj.times
+    speed = np.linalg.norm(states[:, 7:10], axis=1)
+    tilt = np.degrees([tilt_angle(q) for q in states[:, 3:7]])
+    body = scene.robot.mesh()
+    n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
+    rows = frame_rows(times, passages, n_frames)
+
+    fig = make_subplots(
+        rows=3,
+        cols=2,
+        column_widths=[0.6, 0.4],
+        specs=[[{"type": "scene", "rowspan": 3}, {"type": "xy"}], [None, {"type": "xy"}], [None, {"type": "xy"}]],
+        shared_xaxes=True,
+        vertical_spacing=0.06,
+        horizontal_spacing=0.07,
+    )
+    mesh = scene.mesh()
+    if len(mesh.faces):
+        v, f = mesh.vertices, mesh.faces
+        fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2], name="obstacles",
+                                color="#9aa0a6", opacity=0.45, flatshading=True, hoverinfo="skip"), 1, 1)
+    outline = _window_outlines(scene)
+    if len(outline):
+        fig.add_trace(go.Scatter3d(x=outline[:, 0], y=outline[:, 1], z=outline[:, 2], mode="lines",
+                                   name="windows", line={"color": "#d62728", "width": 6}, hoverinfo="skip"), 1, 1)
+    k = _stride(len(times), MAX_PATH_POINTS)
+    fig.add_trace(go.Scatter3d(
+        x=states[k, 0], y=states[k, 1], z=states[k, 2], mode="lines", name="path", showlegend=False,
+        line={"color": np.round(speed[k], 3).tolist(), "colorscale": "Viridis", "width": 5,
+              "colorbar": {"title": {"text": "speed<br>[m/s]"}, "x": 0.53, "len": 0.5, "thickness": 14}},
+        customdata=np.column_stack([times[k], speed[k]]),
+        hovertemplate="t %{customdata[0]:.2f} s<br>speed %{customdata[1]:.2f} m/s<extra></extra>"), 1, 1)
+    ends = np.array([scene.start.position, scene.goal.position])
+    fig.add_trace(go.Scatter3d(x=ends[:, 0], y=ends[:, 1], z=ends[:, 2], mode="markers+text", name="start, goal",
+                               text=["start", "goal"], marker={"size": 4, "color": "black"}, hoverinfo="text"), 1, 1)
+    pass_rows = nearest_rows(times, passages)
+    if len(passages):
+        escapes = flight.meta.get("escape_speeds", [])
+        labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s"
+                  + (f" (escape {escapes[i]:g})" if i < len(escapes) and isinstance(escapes[i], (int, float)) else "")
+                  for i, r in enumerate(pass_rows)]
+        fig.add_trace(go.Scatter3d(x=states[pass_rows, 0], y=states[pass_rows, 1], z=states[pass_rows, 2],
+                                   mode="markers", name="window passages", text=labels, hoverinfo="text",
+                                   marker={"size": 5, "color": "#d62728", "symbol": "diamond"}), 1, 1)
+    robot_index = len(fig.data)
+    fig.add_trace(go.Mesh3d(**_robot_vertices(body, states[rows[0]]), i=body.faces[:, 0], j=body.faces[:, 1],
+                            k=body.faces[:, 2], name=_ROBOT_NAME, color="#1f77b4", flatshading=True,
+                            hoverinfo="name", meta=[float(times[rows[0]]), *map(float, states[rows[0], :3]), 0]), 1, 1)
+
+    k = _stride(len(traj.durations), MAX_PLOT_POINTS)
+    for i in range(4):
+        fig.add_trace(go.Scatter(x=times[k], y=traj.controls[k, i], name=f"f{i + 1}", mode="lines", legend="legend2",
+                                 line={"width": 1, "shape": "hv"}), 1, 2)
+    k = _stride(len(times), MAX_PLOT_POINTS)
+    fig.add_trace(go.Scatter(x=times[k], y=speed[k], name="speed", mode="lines", line={"color": "#2ca02c"},
+                             showlegend=False), 2, 2)
+    fig.add_trace(go.Scatter(x=times[k], y=tilt[k], name="tilt", mode="lines", line={"color": "#9467bd"},
+                             showlegend=False), 3, 2)
+    model = scene.model
+    spans = [(model.min_thrust - 0.3, model.max_thrust + 0.3), (0.0, 1.1 * max(float(speed.max()), 0.1)),
+             (0.0, max(95.0, float(tilt.max()) + 5.0))]
+    t0 = float(times[rows[0]])
+    cursor_indices = []
+    for row, (lo, hi) in enumerate(spans, start=1):
+        cursor_indices.append(len(fig.data))
+        fig.add_trace(go.Scatter(x=[t0, t0], y=[lo, hi], mode="lines", name="now", showlegend=False,
+                                 line={"color": "black", "width": 1.5}, hoverinfo="skip"), row, 2)
+        fig.update_yaxes(range=[lo, hi], row=row, col=2)
+        for t in passages:
+            fig.add_vline(x=float(t), line={"color": "#d62728", "dash": "dash", "width": 1}, row=row, col=2)
+    fig.update_yaxes(title_text="thrust [N]", row=1, col=2)
+    fig.update_yaxes(title_text="speed [m/s]", row=2, col=2)
+    fig.update_yaxes(title_text="tilt [deg]", row=3, col=2)
+    fig.update_xaxes(title_text="t [s]", range=[float(times[0]), float(times[-1])], row=3, col=2)
+
+    frames = []
+    for n, r in enumerate(rows):
+        t = float(times[r])
+        data = [go.Mesh3d(**_robot_vertices(body, states[r]), meta=[t, *map(float, states[r, :3]), n])]
+        data += [go.Scatter(x=[t, t]) for _ in cursor_indices]
+        frames.append(go.Frame(name=str(n), data=data, traces=[robot_index, *cursor_indices]))
+    fig.frames = frames
+
+    jump = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
+    real_time_ms = 1000.0 * float(times[-1] - times[0]) / max(1, len(rows) - 1)
+    buttons = [
+        {"label": f"▶ {speed_up}×", "method": "animate",
+         "args": [None, {"mode": "immediate", "fromcurrent": True, "transition": {"duration": 0},
+                         "frame": {"duration": max(30.0, real_time_ms / speed_up), "redraw": True}}]}
+        for speed_up in (1, 4)
+    ]
+    buttons.append({"label": "❚❚", "method": "animate", "args": [[None], jump]})
+    buttons += [{"label": f"window {i + 1}", "method": "animate",
+                 "args": [[str(int(np.searchsorted(rows, r)))], jump]} for i, r in enumerate(pass_rows)]
+    lo, hi = scene.bounds_low, scene.bounds_high
+    extent = hi - lo
+    fig.update_layout(
+        height=760,
+        margin={"l": 10, "r": 10, "t": 30, "b": 10},
+        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
+        legend2={"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
+        scene={
+            "xaxis": {"range": [lo[0], hi[0]], "title": {"text": "x [m]"}},
+            "yaxis": {"range": [lo[1], hi[1]], "title": {"text": "y [m]"}},
+            "zaxis": {"range": [lo[2], hi[2]], "title": {"text": "z [m]"}},
+            "aspectmode": "manual",
+            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist())),
+            "camera": _OVERVIEW,
+        },
+        updatemenus=[
+            {"type": "buttons", "direction": "left", "buttons": buttons, "showactive": False,
+             "x": 0.0, "y": 0.0, "xanchor": "left", "yanchor": "top", "pad": {"t": 8}},
+            {"type": "buttons", "direction": "left", "buttons": _camera_buttons(scene), "showactive": False,
+             "x": 0.56, "y": 1.0, "xanchor": "right", "yanchor": "bottom"},
+        ],
+        sliders=[{
+            "active": 0, "x": 0.0, "len": 0.58, "y": -0.02, "yanchor": "top", "pad": {"t": 40},
+            "currentvalue": {"prefix": "t = ", "suffix": " s"},
+            "steps": [{"label": f"{times[r]:.2f}", "method": "animate", "args": [[str(n)], jump]}
+                      for n, r in enumerate(rows)],
+        }],
+    )
+    return fig
+
+
+_STATE_SCRIPT = """
+var gd = document.getElementById('{plot_id}');
+var state = document.getElementById('kat-state');
+var robot = gd.data.findIndex(function (d) { return d.name === %(robot)s; });
+var times = %(times)s;
+var initialHash = location.hash;
+var jump = {mode: 'immediate', frame: {duration: 0, redraw: true}, transition: {duration: 0}};
+function nearest(t) {
+  var best = 0;
+  for (var i = 1; i < times.length; i++) if (Math.abs(times[i] - t) < Math.abs(times[best] - t)) best = i;
+  return best;
+}
+function show(t) { Plotly.animate(gd, [String(nearest(t))], jump); }
+function write() {
+  var tr = gd.data[robot], m = tr.meta, sum = [0, 0, 0], n = tr.x.length;
+  for (var i = 0; i < n; i++) { sum[0] += tr.x[i]; sum[1] += tr.y[i]; sum[2] += tr.z[i]; }
+  state.dataset.t = m[0]; state.dataset.x = m[1]; state.dataset.y = m[2]; state.dataset.z = m[3];
+  state.dataset.frame = m[4];
+  state.dataset.frames = times.length;
+  state.dataset.mean = sum.map(function (s) { return s / n; }).join(',');
+  state.dataset.traces = JSON.stringify(gd.data.map(function (d) { return [d.type, d.name]; }));
+  state.dataset.gl = gd.querySelector('.gl-container canvas') ? '1' : '0';
+  state.textContent = 't = ' + m[0].toFixed(2) + ' s, robot at (' +
+    [m[1], m[2], m[3]].map(function (v) { return v.toFixed(2); }).join(', ') + ') m';
+  history.replaceState(null, '', '#t=' + m[0].toFixed(3));
+}
+function fromHash(hash) {
+  var match = /t=([-+0-9.eE]+)/.exec(hash);
+  if (match) show(parseFloat(match[1]));
+}
+gd.on('plotly_afterplot', write);
+gd.on('plotly_animated', write);
+gd.on('plotly_click', function (ev) {
+  var p = ev.points[0];
+  if (p && p.xaxis) show(p.x);
+});
+window.addEventListener('hashchange', function () { fromHash(location.hash); });
+write();
+fromHash(initialHash);
+"""
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>%(title)s</title>
+<style>
+body { font-family: sans-serif; margin: 0.5em 1em; }
+h1 { font-size: 1.2em; margin: 0.2em 0; }
+p { margin: 0.2em 0; font-size: 0.9em; color: #333; }
+#kat-state { font-family: monospace; font-size: 0.9em; }
+</style>
+</head>
+<body>
+<h1>%(title)s</h1>
+<p>%(summary)s</p>
+<p>Drag to turn the scene; the slider and the buttons below it move the robot and the black time cursors;
+click a point of a time plot to jump there; the address <code>#t=SECONDS</code> opens at that time.
+Red: the windows and their passages.</p>
+<div id="kat-state"></div>
+%(figure)s
+</body>
+</html>
+"""
+
+
+def page_html(flight: Flight) -> str:
+    """The whole self-contained HTML page of ``flight`` (plotly.js inlined)."""
+    fig = build_figure(flight)
+    times = [float(f.data[0].meta[0]) for f in fig.frames]
+    script = _STATE_SCRIPT % {"robot": json.dumps(_ROBOT_NAME), "times": json.dumps(times)}
+    figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=_FIGURE_DIV, auto_play=False,
+                         post_script=script, config={"responsive": True, "displaylogo": False})
+    meta, traj = flight.meta, flight.trajectory
+    speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
+    tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, 3:7])
+    parts = [f"duration {traj.times[-1]:.2f} s", f"max speed {speed.max():.2f} m/s", f"max tilt {tilt:.1f} deg",
+             f"{traj.states.shape[0]} states, {len(times)} frames"]
+    parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(flight.passages)]
+    title = f"KAT flight: {meta.get('scene_name', flight.scene.name)}, seed {meta.get('seed', '?')}"
+    return _PAGE % {"title": html.escape(title), "summary": html.escape("; ".join(parts)), "figure": figure}
+
+
+def write_view(json_path: str | Path, html_path: str | Path | None = None,
+               scene_path: str | Path | None = None) -> Path:
+    """Write the page of the flight in ``json_path``; return its path.
+
+    Parameters
+    ----------
+    json_path : str or Path
+        A JSON written by ``kat plan --out``, with its CSV beside it.
+    html_path : str or Path, optional
+        Default: ``json_path`` with the suffix ``.html``. Written atomically.
+    scene_path : str or Path, optional
+        See :func:`load_flight`.
+
+    Raises
+    ------
+    KATError
+        Bad input (see :func:`load_flight`) or a missing output folder.
+    """
+    json_path = Path(json_path)
+    out = Path(html_path) if html_path is not None else json_path.with_suffix(".html")
+    if not out.parent.resolve().is_dir():
+        raise KATError(f"{out}: the folder {out.parent} does not exist")
+    atomic_write(out, page_html(load_flight(json_path, scene_path)))
+    return out

@@ -1,0 +1,161 @@
+"""``kat view``: the page's contents, its errors, and the page itself in headless Chromium."""
+
+from __future__ import annotations
+
+import contextlib
+import html.parser
+import io
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kat_ompl.cli import main
+from kat_ompl.trajectory import read_csv
+from kat_ompl.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight
+
+from .conftest import SCENES
+
+CHROMIUM = shutil.which("chromium")
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None, reason="chromium not found on PATH (Debian: apt-get install chromium; .ci/run does this)"
+)
+
+
+def kat(*args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A planned one-wall flight (about 5 s) and its page; returns the folder holding traj.{csv,json,html}."""
+    folder = tmp_path_factory.mktemp("view")
+    code, _, err = kat("plan", str(SCENES / "one_wall_50.toml"), "--out", str(folder / "traj.csv"))
+    assert code == 0, err
+    code, out, err = kat("view", str(folder / "traj.json"))
+    assert code == 0, err
+    assert f"wrote {folder / 'traj.html'}" in out
+    return folder
+
+
+def test_page_is_self_contained_and_small(flight: Path) -> None:
+    page = (flight / "traj.html").read_text(encoding="utf-8")
+    assert not re.search(r"<script[^>]*\bsrc=", page), "every script must be inlined"
+    assert not re.search(r"<link[^>]*\bhref=", page)
+    assert "Plotly.newPlot" in page and "Plotly.addFrames" in page
+    assert 'id="kat-state"' in page
+    assert len(page) < 8_000_000  # plotly.js is about 4.8 MB of it
+    assert not list(flight.glob(".traj.html.*")), "no temporary file left behind"
+
+
+def test_frames_cover_the_flight_and_the_window_passage(flight: Path) -> None:
+    f = load_flight(flight / "traj.json")
+    times = f.trajectory.times
+    assert len(f.passages) == 1
+    rows = frame_rows(times, f.passages, MAX_FRAMES)
+    assert rows[0] == 0 and rows[-1] == len(times) - 1
+    assert len(rows) <= MAX_FRAMES + 1
+    assert np.isclose(times[rows], f.passages[0]).any()
+    fig = build_figure(f)
+    assert len(fig.frames) == len(rows)
+    names = [(t.type, t.name) for t in fig.data]
+    assert ("mesh3d", "obstacles") in names and ("mesh3d", "robot") in names
+    assert ("scatter3d", "windows") in names and ("scatter3d", "path") in names
+
+
+def test_bad_input_is_one_line_and_exit_2(flight: Path, tmp_path: Path) -> None:
+    meta = json.loads((flight / "traj.json").read_text())
+    (tmp_path / "no_csv.json").write_text(json.dumps(meta))  # its traj.csv is not in tmp_path
+    (tmp_path / "broken.json").write_text('{"csv": "traj.csv", ')
+    (tmp_path / "other.json").write_text('{"answer": 42}')
+    (tmp_path / "bad_csv.json").write_text(json.dumps(dict(meta, csv="bad.csv")))
+    (tmp_path / "bad.csv").write_text((flight / "traj.csv").read_text().splitlines()[0] + "\n1,2,x\n")
+    cases = {
+        "missing.json": "cannot read",
+        "no_csv.json": "cannot read its trajectory",
+        "broken.json": "not valid JSON",
+        "other.json": "missing field 'csv'",
+        "bad_csv.json": "malformed trajectory CSV",
+    }
+    for name, message in cases.items():
+        code, out, err = kat("view", str(tmp_path / name))
+        assert code == 2, name
+        assert err.startswith("kat: error: ") and err.count("\n") == 1 and message in err, err
+        assert out == ""
+    assert not list(tmp_path.glob("*.html"))
+    code, _, err = kat("view", str(flight / "traj.json"), "--html", str(tmp_path / "nowhere" / "x.html"))
+    assert code == 2 and "does not exist" in err
+
+
+class _State(html.parser.HTMLParser):
+    """The attributes of ``<div id="kat-state">`` in a dumped DOM."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.attrs: dict[str, str] = {}
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        found = dict(attrs)
+        if found.get("id") == "kat-state":
+            self.attrs = {k: v or "" for k, v in found.items()}
+
+
+def _open_in_chromium(page: Path, t: float, work: Path) -> tuple[dict[str, str], Path]:
+    """Load ``page#t=...`` in headless Chromium; the page's state attributes and a screenshot."""
+    shot = work / f"shot_{t:g}.png"
+    run = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
+         "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         f"--user-data-dir={work / f'profile_{t:g}'}", "--virtual-time-budget=5000", "--window-size=1400,900",
+         f"--screenshot={shot}", "--dump-dom", f"{page.resolve().as_uri()}#t={t}"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    parser = _State()
+    parser.feed(run.stdout)
+    assert parser.attrs.get("data-t"), "the page script did not write its state"
+    return parser.attrs, shot
+
+
+def _pixels(png: Path) -> np.ndarray:
+    from PIL import Image  # matplotlib's dependency
+
+    with Image.open(png) as im:
+        return np.asarray(im.convert("RGB"), dtype=np.int16)
+
+
+@needs_chromium
+def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Path) -> None:
+    f = load_flight(flight / "traj.json")
+    traj = read_csv(flight / "traj.csv")
+    times, positions = traj.times, traj.states[:, :3]
+    spacing = times[-1] / (MAX_FRAMES - 1)
+    seen = []
+    for wanted in (2.0, float(f.passages[0])):
+        state, shot = _open_in_chromium(flight / "traj.html", wanted, tmp_path)
+        traces = [tuple(x) for x in json.loads(state["data-traces"])]
+        assert ("mesh3d", "obstacles") in traces and ("mesh3d", "robot") in traces
+        assert ("scatter3d", "windows") in traces and ("scatter3d", "path") in traces
+        assert state["data-gl"] == "1", "no WebGL canvas: the 3D scene was not drawn"
+        t = float(state["data-t"])
+        assert abs(t - wanted) <= spacing / 2 + 1e-9
+        row = int(np.argmin(np.abs(times - t)))
+        assert times[row] == pytest.approx(t, abs=1e-9)
+        shown = np.array([float(state[f"data-{a}"]) for a in "xyz"])
+        drawn = np.array([float(v) for v in state["data-mean"].split(",")])
+        np.testing.assert_allclose(shown, positions[row], atol=1e-9)
+        np.testing.assert_allclose(drawn, positions[row], atol=1e-4)  # a centred box: vertex mean = centre
+        seen.append((drawn, _pixels(shot)))
+    (a, shot_a), (b, shot_b) = seen
+    assert np.linalg.norm(a - b) > 1.0, "the robot did not move between the two times"
+    assert shot_a.shape == shot_b.shape
+    left = slice(0, shot_a.shape[1] // 2)  # the 3D scene: the robot, not only the time cursors, moved
+    changed = np.abs(shot_a[:, left] - shot_b[:, left]).sum(axis=2) > 60
+    assert changed.sum() > 200, "the 3D view did not change between the two times"
