@@ -18,6 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from .bench.command import add_bench_parser
 from .plan_command import add_plan_parser
 from .view_command import add_view_parser
 from .errors import KATError
@@ -94,6 +95,7 @@ def _build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_scene_parser(subparsers)
     add_plan_parser(subparsers)
+    add_bench_parser(subparsers)
     add_view_parser(subparsers)
     return parser
 

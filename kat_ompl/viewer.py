@@ -43,7 +43,7 @@ __all__ = ["Flight", "build_figure", "frame_rows", "load_flight", "nearest_rows"
 
 MAX_FRAMES = 300
 """Most animation frames on a page (window passages come on top)."""
-FRAME_VERTEX_BUDGET = 60_000
+FRAME_VERTEX_BUDGET = 40_000
 """Most robot vertices over all frames; a detailed robot mesh gets fewer frames."""
 MAX_PATH_POINTS = 2000
 """Most points of the speed-coloured 3D path."""
@@ -209,7 +209,7 @@ def _robot_vertices(body: trimesh.Trimesh, state: np.ndarray) -> dict[str, list[
     Plain lists (not numpy arrays, which plotly sends base64-encoded) so that
     the page script reads the drawn vertices directly from the trace.
     """
-    v = np.round(body.vertices @ quat_to_matrix(state[3:7]).T + state[:3], 5)
+    v = np.round(body.vertices @ quat_to_matrix(state[3:7]).T + state[:3], 4)
     return {"x": v[:, 0].tolist(), "y": v[:, 1].tolist(), "z": v[:, 2].tolist()}
 
 
@@ -226,7 +226,9 @@ def _window_outlines(scene: Scene) -> np.ndarray:
     return np.array(points).reshape(-1, 3)
 
 
-_OVERVIEW = {"eye": {"x": -0.5, "y": -1.6, "z": 0.7}, "center": {"x": 0, "y": 0, "z": 0}, "up": {"x": 0, "y": 0, "z": 1}}
+_OVERVIEW = {"eye": {"x": -0.5, "y": -1.6, "z": 0.7}, "center": {"x": 0, "y": 0, "z": 0},
+             "up": {"x": 0, "y": 0, "z": 1}}
+"""The 3D camera on load: the whole scene from the start's side, a little from above."""
 
 
 def _camera_buttons(scene: Scene) -> list[dict[str, Any]]:
@@ -293,10 +295,10 @@ def build_figure(flight: Flight) -> go.Figure:
                                text=["start", "goal"], marker={"size": 4, "color": "black"}, hoverinfo="text"), 1, 1)
     pass_rows = nearest_rows(times, passages)
     if len(passages):
-        escapes = flight.meta.get("escape_speeds", [])
-        labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s"
-                  + (f" (escape {escapes[i]:g})" if i < len(escapes) and isinstance(escapes[i], (int, float)) else "")
-                  for i, r in enumerate(pass_rows)]
+        escapes = flight.meta.get("escape_speeds")
+        labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s" for i, r in enumerate(pass_rows)]
+        if isinstance(escapes, list) and len(escapes) == len(labels):
+            labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes)]
         fig.add_trace(go.Scatter3d(x=states[pass_rows, 0], y=states[pass_rows, 1], z=states[pass_rows, 2],
                                    mode="markers", name="window passages", text=labels, hoverinfo="text",
                                    marker={"size": 5, "color": "#d62728", "symbol": "diamond"}), 1, 1)

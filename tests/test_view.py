@@ -151,7 +151,7 @@ def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Pa
         shown = np.array([float(state[f"data-{a}"]) for a in "xyz"])
         drawn = np.array([float(v) for v in state["data-mean"].split(",")])
         np.testing.assert_allclose(shown, positions[row], atol=1e-9)
-        np.testing.assert_allclose(drawn, positions[row], atol=1e-4)  # a centred box: vertex mean = centre
+        np.testing.assert_allclose(drawn, positions[row], atol=2e-4)  # a centred box: vertex mean = centre
         seen.append((drawn, _pixels(shot)))
     (a, shot_a), (b, shot_b) = seen
     assert np.linalg.norm(a - b) > 1.0, "the robot did not move between the two times"

@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Sequence
+from typing import Any
 
 from ..errors import KATError
 
@@ -59,6 +60,16 @@ class PlannerLog:
     runs: list[dict[str, str]]
     progress_properties: list[str] | None = None
     progress: list[list[dict[str, str]]] = dataclasses.field(default_factory=list)
+
+    def add_parameters(self, settings: dict[str, Any]) -> None:
+        """Add ``name = value`` lines to the common properties (booleans as 0/1, as OMPL writes them), sorted.
+
+        For Python planners, whose parameters the bindings cannot declare, so that
+        ``plannerConfigs.settings`` and Planner Arena show them.
+        """
+        known = {line.split(" = ")[0] for line in self.common}
+        lines = [f"{k} = {int(v) if isinstance(v, bool) else v}" for k, v in settings.items() if k not in known]
+        self.common = sorted(self.common + lines)
 
 
 @dataclasses.dataclass

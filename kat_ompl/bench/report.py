@@ -122,6 +122,7 @@ def plot_scene(path: Path, scene: str, rows: Sequence[dict[str, Any]], planners:
     """PNG of one scene: time per planner (box plot, verified runs in green) and success rate per planner."""
     from matplotlib.figure import Figure
 
+    planners = [p for p in planners if any(r["planner"] == p for r in rows)]
     fig = Figure(figsize=(11, 4.2))
     ax_time, ax_rate = fig.subplots(1, 2)
     by_planner = [[r for r in rows if r["planner"] == p] for p in planners]
@@ -134,11 +135,9 @@ def plot_scene(path: Path, scene: str, rows: Sequence[dict[str, Any]], planners:
     ax_time.set_ylabel("planning time [s]")
     ax_time.set_title(f"{scene}: time per run (green: verified)")
     x = np.arange(len(planners))
-    n = [max(len(runs), 1) for runs in by_planner]
-    ax_rate.bar(x - 0.2, [sum(bool(r["ompl_solved"]) for r in runs) / k for runs, k in zip(by_planner, n)],
-                0.4, label="solved (OMPL)", color="0.7")
-    ax_rate.bar(x + 0.2, [sum(bool(r["verified"]) for r in runs) / k for runs, k in zip(by_planner, n)],
-                0.4, label="verified", color="tab:green")
+    for shift, key, label, color in ((-0.2, "ompl_solved", "solved (OMPL)", "0.7"), (0.2, "verified", "verified", "tab:green")):
+        rates = [sum(bool(r[key]) for r in runs) / len(runs) for runs in by_planner]
+        ax_rate.bar(x + shift, rates, 0.4, label=label, color=color)
     ax_rate.set_xticks(x, planners)
     ax_rate.set_ylim(0, 1.05)
     ax_rate.set_ylabel("fraction of runs")

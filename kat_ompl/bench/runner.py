@@ -357,7 +357,7 @@ def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
     """
     if workroot is not None:
         workroot.mkdir(parents=True, exist_ok=True)
-    workdir = Path(tempfile.mkdtemp(prefix="kat-bench-", dir=workroot))
+    workdir = Path(tempfile.mkdtemp(prefix="kat-bench-", dir=workroot)).resolve()
     try:
         out = workdir / "result.json"
         cmd = [sys.executable, "-m", "kat_ompl.bench.runner", json.dumps(spec.as_dict()), str(out)]

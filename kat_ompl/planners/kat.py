@@ -348,7 +348,7 @@ class _Attempt:
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
-            ss = lead_setup(self.point_clearance, o.core_radius, o.resolution, self.low, self.high,
+            ss = lead_setup(self.point_clearance, o.core_radius, o.core_radius / 2, self.low, self.high,
                             self.start[:3], self.goal_pose[:3], tol)
             lead, planner = solve_path(ss, o.holonomic_planner, ptc, o.simplify_time)
             dense = None if lead is None else lift(view, lead, self.start[3:7], self.goal_pose[3:7], self.rng,

@@ -74,7 +74,11 @@ def lead_setup(
     point_clearance: PointClearance, core_radius: float, resolution: float, low: Any, high: Any,
     start: np.ndarray, goal: np.ndarray, tolerance: float,
 ) -> og.SimpleSetup:
-    """The lead-path problem: points in R^3 whose clearance exceeds ``core_radius``."""
+    """The lead-path problem: points in R^3 whose clearance exceeds ``core_radius``.
+
+    ``resolution`` spaces the points checked along a motion [m]; KAT uses half
+    the core radius, since the lifted path is checked again in full.
+    """
     space = ob.RealVectorStateSpace(3)
     b = ob.RealVectorBounds(3)
     for i in range(3):
