@@ -23,6 +23,7 @@ from ompl import tools as ot
 
 from kat_ompl.bench.database import EXTRA_TABLES, OMPL_TABLES
 from kat_ompl.bench.logs import format_log, merge_logs, parse_log
+from kat_ompl.bench.runner import RunSpec, run_isolated
 from kat_ompl.cli import main
 
 from .conftest import SCENES
@@ -157,7 +158,8 @@ def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_p
     for table in OMPL_TABLES:  # the order of the runs columns follows the first planner's properties
         assert set(columns(db, table)) == set(columns(plain_db, table)), table
     assert columns(db, "bench_runs")[:4] == ["runid", "experimentid", "plannerid", "run"]
-    assert query(db, "SELECT name, runcount, seed FROM experiments") == [("one_wall_0", 2, "1"), ("one_wall_30", 2, "1")]
+    assert query(db, "SELECT name, runcount, seed FROM experiments") == [
+        ("one_wall_0", 2, "1"), ("one_wall_30", 2, "1")]
     # the views Planner Arena's "best planner" queries use
     assert len(query(db, "SELECT * FROM bestPlannerConfigsPerExperiment")) == 4  # 2 scenes x 2 planners
     assert {p for (p,) in query(db, "SELECT name FROM plannerConfigs")} == {"control_KAT", "control_RRT"}
@@ -182,6 +184,7 @@ def test_kat_figures_and_settings_are_in_the_database(interrupted_sweep: dict) -
     assert "speed_step = 0.25" in kat_config
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside shiny, which plannerarena imports
 def test_planner_arena_loads_the_database(interrupted_sweep: dict) -> None:
     arena = pytest.importorskip("plannerarena.database", reason="plannerarena is not installed")
     data = arena.load_database(interrupted_sweep["out"] / "benchmark.db")
@@ -260,9 +263,27 @@ def test_bad_arguments_are_one_line_and_exit_2(tmp_path: Path, capsys, args: lis
 
 
 def test_a_missing_scene_is_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
-    code = main(["bench", str(SCENES / "one_wall_0.toml"), str(tmp_path / "no_such.toml"), "--out", str(tmp_path / "o")])
+    code = main(["bench", str(SCENES / "one_wall_0.toml"), str(tmp_path / "no_such.toml"),
+                 "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "no_such.toml" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_run_that_gives_no_result_is_a_failure_not_an_exception() -> None:
+    spec = RunSpec(str(SCENES / "one_wall_0.toml"), "one_wall_0", "sst", 0, 1, 1.0)
+    result = run_isolated(spec)
+    assert set(result) == {"spec", "error"} and result["spec"] == spec.as_dict()
+    assert result["error"].startswith("the run process exited with status 2: ")
+    assert "cannot construct" in result["error"]
+
+
+def test_scheduler_without_dask_is_one_line_and_exit_2(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)  # as if dask[distributed] were not installed
+    code = main(["bench", str(SCENES / "one_wall_0.toml"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--scheduler needs Dask: pip install" in err
     assert not (tmp_path / "o").exists()
 
 

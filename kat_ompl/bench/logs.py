@@ -182,7 +182,8 @@ def merge_logs(logs: Sequence[BenchmarkLog], seed: int, runs_per_planner: int) -
     replacements = {
         "is the random seed": f"{seed} is the random seed",
         "runs per planner": f"{runs_per_planner} runs per planner",
-        "seconds spent to collect the data": f"{sum(_total_time(log) for log in logs):g} seconds spent to collect the data",
+        "seconds spent to collect the data":
+            f"{sum(_total_time(log) for log in logs):g} seconds spent to collect the data",
     }
     header = []
     for line in logs[0].header:

@@ -135,7 +135,8 @@ def plot_scene(path: Path, scene: str, rows: Sequence[dict[str, Any]], planners:
     ax_time.set_ylabel("planning time [s]")
     ax_time.set_title(f"{scene}: time per run (green: verified)")
     x = np.arange(len(planners))
-    for shift, key, label, color in ((-0.2, "ompl_solved", "solved (OMPL)", "0.7"), (0.2, "verified", "verified", "tab:green")):
+    bars = ((-0.2, "ompl_solved", "solved (OMPL)", "0.7"), (0.2, "verified", "verified", "tab:green"))
+    for shift, key, label, color in bars:
         rates = [sum(bool(r[key]) for r in runs) / len(runs) for runs in by_planner]
         ax_rate.bar(x + shift, rates, 0.4, label=label, color=color)
     ax_rate.set_xticks(x, planners)

@@ -367,7 +367,8 @@ def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
         except subprocess.TimeoutExpired:
             return failure(spec, f"no result after {timeout:.0f} s")
         if proc.returncode != 0 or not out.exists():
-            return failure(spec, f"the run process exited with status {proc.returncode}: {_last_error_line(proc.stderr)}")
+            why = _last_error_line(proc.stderr)
+            return failure(spec, f"the run process exited with status {proc.returncode}: {why}")
         result = json.loads(out.read_text())
         result["console"] = "".join(p.read_text(errors="replace") for p in sorted(workdir.glob("*.console")))
         return result

@@ -212,7 +212,8 @@ def prepare_out(out: Path, sweep: Sweep, resume: bool) -> None:
             raise KATError(f"--out {out} holds a different sweep (differs in {', '.join(differ)}): "
                            "choose another folder or repeat that sweep's arguments")
         if not resume:
-            raise KATError(f"--out {out} already holds this sweep: pass --resume to finish it, or choose another folder")
+            raise KATError(f"--out {out} already holds this sweep: pass --resume to finish it, "
+                           "or choose another folder")
     elif out.exists() and any(out.iterdir()):
         raise KATError(f"--out {out}: the folder is not empty and holds no kat bench sweep")
     out.mkdir(parents=True, exist_ok=True)
