@@ -97,8 +97,8 @@ RECORD_FIELDS: dict[str, str] = {
 """What :func:`run_one` records about every run, with SQLite types, in table and CSV order.
 
 ``ompl_*``, ``approximate`` and ``time`` are OMPL's run properties (status, ``solved``,
-``approximate solution``, ``time`` [s]); ``verified`` whether the solution path passed the
-re-check, ``verify_reason`` why not; the path figures are measured on verified paths only:
+``approximate solution``, ``time`` [s]); ``verified`` whether the planner's exact solution
+path passed the re-check (approximate solutions never count), ``verify_reason`` why not; the path figures are measured on verified paths only:
 number of states, length of the position polyline [m], duration [s] (control paths), largest
 speed [m/s] (control paths) and largest tilt from upright [deg].
 """
@@ -268,7 +268,9 @@ def _inspect(planner: ob.Planner, props: dict[str, str], start: Any, holonomic: 
         verify_reason="no solution path",
     )
     pdef = planner.getProblemDefinition()
-    if pdef.hasSolution():
+    if pdef.hasSolution() and not pdef.hasExactSolution():
+        record.update(verify_reason="approximate solution: the planner does not claim it")
+    elif pdef.hasSolution():
         si, path, goal = planner.getSpaceInformation(), pdef.getSolutionPath(), pdef.getGoal()
         if holonomic:
             ok, reason = check_geometric(si, path, start, goal)
