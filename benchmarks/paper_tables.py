@@ -8,6 +8,10 @@ path for the robot's core in R^3 (what KAT solves by default) and SE(3)
 directly (the paper's form).
 
     python benchmarks/paper_tables.py [--seeds 20] [--time 60] [--se3-seeds 3] [--se3-time 30]
+                                      [--bench DIR --bench-command "kat bench ..."]
+
+``--bench`` includes the summary table of a finished ``kat bench`` sweep (KAT next to
+OMPL's control planners in one OMPL Benchmark) with the command that made it.
 """
 
 from __future__ import annotations
@@ -99,6 +103,8 @@ def main() -> int:
     ap.add_argument("--time", type=float, default=60.0)
     ap.add_argument("--se3-seeds", type=int, default=3)
     ap.add_argument("--se3-time", type=float, default=30.0)
+    ap.add_argument("--bench", type=Path, help="a finished kat bench --out folder")
+    ap.add_argument("--bench-command", default="", help="the kat bench command that made it")
     a = ap.parse_args()
     t_start = time.time()
     rows2 = []
@@ -147,13 +153,10 @@ def main() -> int:
     lines += [
         "",
         "The paper ran Python with OpenRAVE on an i7-5600U laptop, 30 trials with the fastest and slowest removed.",
-        "OMPL's control planners (RRT, KPIECE1, SST) solved 0 of 18 runs of 60 s on the same two-wall problem at",
-        "0° and 50° (measurement recorded in `shared/notes/ompl-python.md`); a `kat bench` run reproducing that",
-        "comparison in one OMPL Benchmark is the benchmark issue's work.",
         "",
         "## Table I: white-listed RRT against plain RRT on the holonomic problem of two_walls_50",
         "",
-        f"Same machine and command. `lead`: the R^3 lead path of the robot's core (what KAT solves by default);",
+        "Same machine and command. `lead`: the R^3 lead path of the robot's core (what KAT solves by default);",
         "`se3`: SE(3) directly, as in the paper. Medians over the solved runs.",
         "",
         "| form | whitelist | success | limit [s] | median time [s] | median nodes | median path length |",
@@ -163,6 +166,17 @@ def main() -> int:
         lines.append(f"| {form} | {wl} | {n_ok}/{n} | {limit:g} | {t:.2f} | {nodes:.0f} | {length:.2f} |")
     lines += ["", "Paper (Table I, its own scene): " + "; ".join(
         f"{k}: {v[0]} s, {v[1]} nodes, {v[2]}%, length {v[3]}" for k, v in PAPER_I.items()) + ".", ""]
+    if a.bench is not None:
+        lines += [
+            "## KAT against OMPL's control planners in one OMPL Benchmark",
+            "",
+            f"Command: `{a.bench_command}` (same machine). A run counts as solved only when the planner",
+            "reports an exact solution and its path passes `check_path`. Earlier measurement on the same",
+            "problem (`shared/notes/ompl-python.md`): control RRT, KPIECE1 and SST solved 0 of 18 runs of 60 s.",
+            "",
+            (a.bench / "summary.md").read_text().strip(),
+            "",
+        ]
     tmp = DOC.with_suffix(".md.tmp")
     tmp.write_text("\n".join(lines))
     tmp.replace(DOC)
