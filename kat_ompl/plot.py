@@ -12,11 +12,45 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from .rotations import quat_to_matrix, tilt_angle  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
+
+
+def draw_scene(ax: Axes3D, scene: Scene) -> None:
+    """Obstacles (translucent), window outlines (red) and the scene's bounds on a 3D axes."""
+    mesh = scene.mesh()
+    ax.add_collection3d(Poly3DCollection(mesh.vertices[mesh.faces], facecolor="0.7", edgecolor="none", alpha=0.25))
+    for w in scene.windows:
+        c = [w.center + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis
+             for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))]
+        ax.plot(*np.array(c).T, color="tab:red", lw=1.5)
+    lo, hi = scene.bounds_low, scene.bounds_high
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]",
+           zlabel="z [m]")
+    ax.set_box_aspect(hi - lo)
+    ax.view_init(elev=22, azim=-70)
+
+
+def draw_robot(ax: Axes3D, scene: Scene, pose: Sequence[float], color: str, alpha: float = 0.6) -> None:
+    """The robot's collision body at a pose ``[x y z qw qx qy qz]``."""
+    body = scene.robot.mesh()
+    verts = body.vertices @ quat_to_matrix(pose[3:7]).T + np.asarray(pose[:3])
+    ax.add_collection3d(Poly3DCollection(verts[body.faces], facecolor=color, edgecolor="none", alpha=alpha))
+
+
+def save(fig: plt.Figure, out: Path) -> None:
+    """Save a figure through a temporary file, so no half-written PNG is left."""
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
 
 
 def plot_flight(
@@ -25,30 +59,18 @@ def plot_flight(
     """Write a two-panel PNG of ``traj`` in ``scene``; ``passages`` are the window passage times [s]."""
     fig = plt.figure(figsize=(15, 6.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    mesh = scene.mesh()
-    ax.add_collection3d(Poly3DCollection(mesh.vertices[mesh.faces], facecolor="0.7", edgecolor="none", alpha=0.25))
-    for w in scene.windows:
-        c = [w.center + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis
-             for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))]
-        ax.plot(*np.array(c).T, color="tab:red", lw=1.5)
+    draw_scene(ax, scene)
     p = traj.states[:, :3]
     speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
     sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=speed, cmap="viridis", s=2)
     fig.colorbar(sc, ax=ax, shrink=0.6, label="speed [m/s]")
-    body = scene.robot.mesh()
     times = traj.times
     marks = set(np.linspace(0, len(p) - 1, robots).astype(int))
     marks |= {int(np.argmin(np.abs(times - t))) for t in passages}
     for k in sorted(marks):
-        r = quat_to_matrix(traj.states[k, 3:7])
-        verts = body.vertices @ r.T + p[k]
-        color = "tab:red" if any(abs(times[k] - t) < 1e-6 for t in passages) else "tab:blue"
-        ax.add_collection3d(Poly3DCollection(verts[body.faces], facecolor=color, edgecolor="none", alpha=0.6))
-    lo, hi = scene.bounds_low, scene.bounds_high
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]",
-           zlabel="z [m]", title=f"{scene.name}: path by speed; robot at intervals, red at the windows")
-    ax.set_box_aspect(hi - lo)
-    ax.view_init(elev=22, azim=-70)
+        red = any(abs(times[k] - t) < 1e-6 for t in passages)
+        draw_robot(ax, scene, traj.states[k, :7], "tab:red" if red else "tab:blue")
+    ax.set_title(f"{scene.name}: path by speed; robot at intervals, red at the windows")
 
     thrust = fig.add_subplot(3, 2, 2)
     for i in range(4):
@@ -67,10 +89,4 @@ def plot_flight(
         for t in passages:
             a.axvline(t, color="tab:red", ls="--", lw=0.8)
     fig.tight_layout()
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(out)
-    finally:
-        plt.close(fig)
-        tmp.unlink(missing_ok=True)
+    save(fig, out)
