@@ -131,6 +131,8 @@ def main() -> int:
                           statistics.median(r["length"] for r in ok) if ok else float("nan")))
     machine = f"{platform.node()}: {platform.processor() or platform.machine()}, Python {platform.python_version()}"
     cmd = f"python benchmarks/paper_tables.py --seeds {a.seeds} --time {a.time:g} --se3-seeds {a.se3_seeds} --se3-time {a.se3_time:g}"
+    if a.bench is not None:
+        cmd += f" --bench {a.bench} --bench-command '{a.bench_command}'"
     lines = [
         "# Benchmarks",
         "",
@@ -170,7 +172,8 @@ def main() -> int:
         lines += [
             "## KAT against OMPL's control planners in one OMPL Benchmark",
             "",
-            f"Command: `{a.bench_command}` (same machine). A run counts as solved only when the planner",
+            f"Command: `{a.bench_command}` (same machine, run just before the tables above). A run counts as",
+            "solved only when the planner",
             "reports an exact solution and its path passes `check_path`. Earlier measurement on the same",
             "problem (`shared/notes/ompl-python.md`): control RRT, KPIECE1 and SST solved 0 of 18 runs of 60 s.",
             "",

@@ -182,3 +182,21 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
     assert check.ok, check.reason
     assert planner.report.passages == 1
     assert planner.report.max_tilt_deg > 25
+
+
+def test_lifted_stage_without_a_workspace_query_aborts_cleanly() -> None:
+    space = make_state_space([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0])
+    model = QuadrotorModel()
+    ss = oc.SimpleSetup(make_control_space(space, model))
+    si = ss.getSpaceInformation()
+    attach(si, QuadrotorPropagator(model))
+    ss.setStateValidityChecker(lambda s: si.satisfiesBounds(s))
+    start, goal = si.allocState(), si.allocState()
+    array_to_state([0.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, start)
+    array_to_state([2.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, goal)
+    ss.setStartAndGoalStates(start, goal, 0.25)
+    ss.setPlanner(KAT(si, holonomic_space="lifted"))
+    assert ss.solve(5.0).asString() == "Aborted"
+    # with the paper's SE(3) stage the same free-space problem solves
+    ss.setPlanner(KAT(si, holonomic_space="se3"))
+    assert ss.solve(20.0).asString() == "Exact solution"

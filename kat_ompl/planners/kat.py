@@ -252,7 +252,11 @@ class KAT(ob.Planner):
         rng = np.random.default_rng(seed)
         view = ProblemView(self._csi, o.resolution, o.body_radius, interrupt=lambda: bool(ptc()))
         view.probe_clearance(start[:7])
-        env = _Attempt(self, model, view, rng, start, goal, goal_state, goal_pose, ptc)
+        try:
+            env = _Attempt(self, model, view, rng, start, goal, goal_state, goal_pose, ptc)
+        except KATError as exc:
+            ou.OMPL_ERROR(str(exc))
+            return ob.PlannerStatus(ob.PlannerStatus.ABORT)
         path, rejected = None, None
         try:
             while not ptc() and path is None:
