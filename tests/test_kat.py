@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ompl import base as ob
 from ompl import control as oc
 from ompl import tools as ot
 
@@ -184,7 +185,7 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
     assert planner.report.max_tilt_deg > 25
 
 
-def test_lifted_stage_without_a_workspace_query_aborts_cleanly() -> None:
+def test_impossible_configurations_abort_cleanly() -> None:
     space = make_state_space([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0])
     model = QuadrotorModel()
     ss = oc.SimpleSetup(make_control_space(space, model))
@@ -195,8 +196,13 @@ def test_lifted_stage_without_a_workspace_query_aborts_cleanly() -> None:
     array_to_state([0.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, start)
     array_to_state([2.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, goal)
     ss.setStartAndGoalStates(start, goal, 0.25)
+    ss.setPlanner(KAT(si, holonomic_space="se3"))
+    ss.setup()  # OMPL picks a propagation step size of its own, far too coarse for feedback control
+    assert si.getPropagationStepSize() > 0.05
+    assert ss.solve(5.0).getStatus() == ob.PlannerStatus.ABORT  # OMPL spells ABORT "Unknown status"
+    si.setPropagationStepSize(0.02)
     ss.setPlanner(KAT(si, holonomic_space="lifted"))
-    assert ss.solve(5.0).asString() == "Aborted"
+    assert ss.solve(5.0).getStatus() == ob.PlannerStatus.ABORT
     # with the paper's SE(3) stage the same free-space problem solves
     ss.setPlanner(KAT(si, holonomic_space="se3"))
     assert ss.solve(20.0).asString() == "Exact solution"

@@ -92,6 +92,10 @@ class KATOptions(Options):
     resolution: float = option(0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True)
     body_radius: float = option(0.36, "radius of a sphere containing the robot body [m]", 0.0, None, low_open=True)
     integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
+    max_control_period: float = option(
+        0.05, "longest zero-order hold KAT accepts; each control lasts one propagation step [s]", 0.0, 1.0,
+        low_open=True,
+    )
     w_v: float = option(1.0, "S_holo* weight of |v| [s/m]", 0.0, None)
     w_omega: float = option(0.2, "S_holo* weight of |omega| [s/rad]", 0.0, None)
     w_r: float = option(1.0, "S_holo* weight of |r - r0|", 0.0, None)
@@ -336,6 +340,12 @@ class _Attempt:
         bounds = si.getStateSpace().getSubspace(0).getBounds()
         self.low, self.high = list(bounds.low), list(bounds.high)
         self.period = si.getPropagationStepSize()
+        if self.period > o.max_control_period:
+            raise KATError(
+                f"KAT: the propagation step size {self.period:.3g} s is longer than max_control_period "
+                f"({o.max_control_period} s): too coarse for the quadrotor's feedback controllers; "
+                "call si.setPropagationStepSize(0.02)"
+            )
         self.step = planner.integration_step()
         self.point_clearance = planner.point_clearance()
         self.lifted = o.holonomic_space == "lifted" or (o.holonomic_space == "auto" and self.point_clearance is not None)
