@@ -31,6 +31,26 @@ def random_aggressive_state(
     return np.concatenate([rng.uniform(-1, 1, 3), q, v, w])
 
 
+def benchmark_log(ss, planners: list, log: Path, max_time: float, runs: int) -> str:
+    """Run ``ompl.tools.Benchmark`` on a SimpleSetup with these planners; the saved log's text.
+
+    Run it inside a temporary working folder: Benchmark writes console files there.
+    """
+    from ompl import tools as ot
+
+    b = ot.Benchmark(ss, log.stem)
+    for planner in planners:
+        b.addPlanner(planner)
+    req = ot.Request()
+    req.maxTime = max_time
+    req.maxMem = 4096.0
+    req.runCount = runs
+    req.displayProgress = False
+    b.benchmark(req)
+    b.saveResultsToFile(str(log))
+    return log.read_text()
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

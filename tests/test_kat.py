@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from ompl import base as ob
 from ompl import control as oc
-from ompl import tools as ot
 
 from kat_ompl.errors import KATError, OptionsError
 from kat_ompl.model import QuadrotorModel
@@ -22,7 +21,7 @@ from kat_ompl.scene import load_scene
 from kat_ompl.spaces import array_to_state, make_control_space, make_state_space
 from kat_ompl.verify import check_path
 
-from .conftest import SCENES
+from .conftest import SCENES, benchmark_log
 
 
 def test_kat_solves_two_walls_50_in_simple_setup() -> None:
@@ -64,18 +63,8 @@ def test_check_path_rejects_a_tampered_path() -> None:
 def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)  # Benchmark writes console files into the working folder
     ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
-    b = ot.Benchmark(ss, "kat_vs_rrt")
-    b.addPlanner(KAT(ss.getSpaceInformation()))
-    b.addPlanner(oc.RRT(ss.getSpaceInformation()))
-    req = ot.Request()
-    req.maxTime = 8.0
-    req.maxMem = 4096.0
-    req.runCount = 1
-    req.displayProgress = False
-    b.benchmark(req)
-    log = tmp_path / "bench.log"
-    b.saveResultsToFile(str(log))
-    text = log.read_text()
+    si = ss.getSpaceInformation()
+    text = benchmark_log(ss, [KAT(si), oc.RRT(si)], tmp_path / "kat_vs_rrt.log", max_time=8.0, runs=1)
     assert "control_RRT" in text
     block = text.split("\ncontrol_KAT\n")[1].splitlines()
     start = next(i for i, ln in enumerate(block) if ln.endswith("properties for each run"))
@@ -155,12 +144,22 @@ def _point_clearance(x: float, y: float, z: float) -> float:
     return float(math.hypot(off, edge) if edge > 0 else off)
 
 
-def test_kat_plans_with_a_plain_python_validity_function() -> None:
-    space = make_state_space([-1.0, -2.0, 0.0], [7.0, 2.0, 3.0])
+def _hand_made_setup(low: list[float], high: list[float], start_x: float, goal_x: float, z: float):
+    """An ordinary OMPL control setup on the package's spaces, without a scene: hover start and goal."""
+    space = make_state_space(low, high)
     model = QuadrotorModel()
     ss = oc.SimpleSetup(make_control_space(space, model))
     si = ss.getSpaceInformation()
     attach(si, QuadrotorPropagator(model))
+    start, goal = si.allocState(), si.allocState()
+    array_to_state([start_x, 0.0, z, 1, 0, 0, 0] + [0.0] * 6, start)
+    array_to_state([goal_x, 0.0, z, 1, 0, 0, 0] + [0.0] * 6, goal)
+    ss.setStartAndGoalStates(start, goal, 0.25)
+    return ss, si, start
+
+
+def test_kat_plans_with_a_plain_python_validity_function() -> None:
+    ss, si, start = _hand_made_setup([-1.0, -2.0, 0.0], [7.0, 2.0, 3.0], 0.0, 6.0, 1.5)
 
     def valid(state) -> bool:
         if not si.satisfiesBounds(state):
@@ -172,10 +171,6 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
 
     ss.setStateValidityChecker(valid)
     si.setPropagationStepSize(0.02)
-    start, goal = si.allocState(), si.allocState()
-    array_to_state([0.0, 0.0, 1.5, 1, 0, 0, 0] + [0.0] * 6, start)
-    array_to_state([6.0, 0.0, 1.5, 1, 0, 0, 0] + [0.0] * 6, goal)
-    ss.setStartAndGoalStates(start, goal, 0.25)
     planner = KAT(si, point_clearance=_point_clearance, body_radius=0.36)
     ss.setPlanner(planner)
     assert ss.solve(40.0).asString() == "Exact solution"
@@ -186,16 +181,8 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
 
 
 def test_impossible_configurations_abort_cleanly() -> None:
-    space = make_state_space([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0])
-    model = QuadrotorModel()
-    ss = oc.SimpleSetup(make_control_space(space, model))
-    si = ss.getSpaceInformation()
-    attach(si, QuadrotorPropagator(model))
+    ss, si, _ = _hand_made_setup([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0], 0.0, 2.0, 1.0)
     ss.setStateValidityChecker(lambda s: si.satisfiesBounds(s))
-    start, goal = si.allocState(), si.allocState()
-    array_to_state([0.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, start)
-    array_to_state([2.0, 0.0, 1.0, 1, 0, 0, 0] + [0.0] * 6, goal)
-    ss.setStartAndGoalStates(start, goal, 0.25)
     ss.setPlanner(KAT(si, holonomic_space="se3"))
     ss.setup()  # OMPL picks a propagation step size of its own, far too coarse for feedback control
     assert si.getPropagationStepSize() > 0.05

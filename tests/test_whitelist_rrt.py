@@ -10,12 +10,13 @@ from typing import Callable
 
 import ompl.base as ob
 import ompl.geometric as og
-import ompl.tools as ot
 import ompl.util as ou
 import pytest
 
 from kat_ompl.errors import KATError, OptionsError
 from kat_ompl.planners.whitelist_rrt import WhitelistRRT, WhitelistRRTOptions
+
+from .conftest import benchmark_log
 
 Status = ob.PlannerStatus.PlannerStatusType
 START = (-1.5, 0.0, 0.0)
@@ -187,17 +188,8 @@ def test_direct_solve_with_a_time_limit_and_invalid_start() -> None:
 def test_runs_in_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)  # Benchmark writes .console files into the working folder
     ss = se3_setup(box_between)
-    b = ot.Benchmark(ss, "whitelist")
-    b.addPlanner(WhitelistRRT(ss.getSpaceInformation()))
-    b.addPlanner(og.RRT(ss.getSpaceInformation()))
-    req = ot.Request()
-    req.maxTime = 2.0
-    req.runCount = 2
-    req.displayProgress = False
-    b.benchmark(req)
-    log = tmp_path / "log"
-    b.saveResultsToFile(str(log))
-    text = log.read_text()
+    si = ss.getSpaceInformation()
+    text = benchmark_log(ss, [WhitelistRRT(si), og.RRT(si)], tmp_path / "whitelist.log", max_time=2.0, runs=2)
     assert "geometric_WhitelistRRT" in text and "geometric_RRT" in text
     runs = text.split("geometric_WhitelistRRT\n", 1)[1].split("\n.\n", 1)[0]
     run_lines = [line for line in runs.splitlines() if line.count(";") > 10]
