@@ -1,5 +1,7 @@
 """Reproduce the paper's Table I and Table II on the bundled scenes and rewrite docs/benchmarks.md.
 
+Also runs benchmarks/nn_scaling.py and includes its table.
+
 Table II: KAT on the two-wall scenes at 0, 30, 50 and 85 degrees, N seeds each,
 one fresh process per run (so OMPL's RNG.setSeed takes effect), time limit T.
 Table I: the white-listed RRT against the same code with whitelisting off on
@@ -168,6 +170,17 @@ def main() -> int:
         lines.append(f"| {form} | {wl} | {n_ok}/{n} | {limit:g} | {t:.2f} | {nodes:.0f} | {length:.2f} |")
     lines += ["", "Paper (Table I, its own scene): " + "; ".join(
         f"{k}: {v[0]} s, {v[1]} nodes, {v[2]}%, length {v[3]}" for k, v in PAPER_I.items()) + ".", ""]
+    nn = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "nn_scaling.py")], capture_output=True,
+                        text=True, cwd=ROOT, check=True).stdout.strip()
+    lines += [
+        "## WhitelistRRT's nearest-neighbour structure as the tree grows",
+        "",
+        "Same machine. Command: `python benchmarks/nn_scaling.py` (`kat_ompl/nearest.py`: a KD-tree plus a",
+        "scanned buffer of recent nodes, against a brute-force numpy scan).",
+        "",
+        nn,
+        "",
+    ]
     if a.bench is not None:
         lines += [
             "## KAT against OMPL's control planners in one OMPL Benchmark",
