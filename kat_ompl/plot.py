@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
+from .files import replacing  # noqa: E402
 from .rotations import quat_to_matrix, tilt_angle  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
@@ -43,14 +44,12 @@ def draw_robot(ax: Axes3D, scene: Scene, pose: Sequence[float], color: str, alph
 
 
 def save(fig: plt.Figure, out: Path) -> None:
-    """Save a figure through a temporary file, so no half-written PNG is left."""
-    tmp = out.with_name(f".{out.name}.tmp.png")
+    """Save and close a figure, through a temporary file so no half-written PNG is left."""
     try:
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(out)
+        with replacing(out) as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
 
 
 def plot_flight(

@@ -26,8 +26,6 @@ import dataclasses
 import difflib
 import math
 import numbers
-import os
-import tempfile
 import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -39,6 +37,7 @@ import trimesh
 
 from .collision import CollisionChecker
 from .errors import DynamicsError, SceneError
+from .files import write_atomic
 from .model import QuadrotorModel
 from .rotations import quat_mul, quat_to_matrix
 
@@ -791,18 +790,9 @@ class Scene:
         data = self.mesh().export(file_type=ext)
         if isinstance(data, str):
             data = data.encode()
-        tmp_name = None
         try:
-            fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-            with os.fdopen(fd, "wb") as tmp:
-                tmp.write(data)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp_name, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual mode
-            os.replace(tmp_name, path)
+            write_atomic(path, data)
         except OSError as exc:
-            if tmp_name is not None and os.path.exists(tmp_name):
-                os.unlink(tmp_name)
             raise SceneError(f"{path}: cannot export: {exc.strerror or exc}") from None
         return path
 

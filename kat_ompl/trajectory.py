@@ -18,14 +18,13 @@ import csv
 import dataclasses
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from ompl import control as oc
 
+from .files import write_atomic
 from .spaces import state_to_array
 
 HEADER = ["t", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "f1", "f2", "f3", "f4", "dt"]
@@ -63,21 +62,6 @@ class Trajectory:
         return cls(states, controls, durations)
 
 
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual mode
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def csv_text(traj: Trajectory) -> str:
     """The CSV file's text."""
     buf = io.StringIO()
@@ -103,6 +87,6 @@ def write_files(csv_path: Path, traj: Trajectory, meta: dict[str, Any]) -> Path:
     """Write ``csv_path`` and the JSON beside it (same stem); return the JSON path."""
     json_path = csv_path.with_suffix(".json")
     meta = dict(meta, csv=csv_path.name)
-    atomic_write(csv_path, csv_text(traj))
-    atomic_write(json_path, json.dumps(meta, indent=2) + "\n")
+    write_atomic(csv_path, csv_text(traj))
+    write_atomic(json_path, json.dumps(meta, indent=2) + "\n")
     return json_path

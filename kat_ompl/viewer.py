@@ -37,7 +37,8 @@ from plotly.subplots import make_subplots
 from .errors import KATError
 from .rotations import quat_to_matrix, tilt_angle
 from .scene import Scene, WallObstacle, load_scene
-from .trajectory import HEADER, Trajectory, atomic_write, read_csv
+from .files import write_atomic
+from .trajectory import HEADER, Trajectory, read_csv
 
 __all__ = ["Flight", "build_figure", "frame_rows", "load_flight", "nearest_rows", "page_html", "write_view"]
 
@@ -488,5 +489,5 @@ def write_view(json_path: str | Path, html_path: str | Path | None = None,
     out = Path(html_path) if html_path is not None else json_path.with_suffix(".html")
     if not out.parent.resolve().is_dir():
         raise KATError(f"{out}: the folder {out.parent} does not exist")
-    atomic_write(out, page_html(load_flight(json_path, scene_path)))
+    write_atomic(out, page_html(load_flight(json_path, scene_path)))
     return out

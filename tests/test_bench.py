@@ -109,7 +109,7 @@ def test_interrupted_sweep_resumes_without_losing_or_repeating_runs(interrupted_
     assert query(db, "SELECT COUNT(*) FROM runs") == [(RUNS,)]
     assert query(db, "SELECT COUNT(*) FROM runs JOIN bench_runs ON bench_runs.runid = runs.id "
                      "WHERE runs.time = bench_runs.time") == [(RUNS,)]
-    assert not (out / "tmp").exists() and not list(out.rglob("*.tmp"))
+    assert not (out / "tmp").exists() and not list(out.rglob("*.tmp*"))  # temporary files are named .NAME.PID.tmpSUFFIX
     assert not list(interrupted_sweep["root"].glob("*.console"))  # OMPL's console files went into --out
 
 

@@ -116,7 +116,7 @@ def test_unsolved_run_writes_nothing(tmp_path: Path) -> None:
     assert out.returncode == 1
     assert "solved: no" in out.stdout
     assert not (tmp_path / "t.csv").exists() and not (tmp_path / "t.json").exists()
-    assert os.listdir(tmp_path) == [] or all(not p.endswith(".tmp") for p in os.listdir(tmp_path))
+    assert os.listdir(tmp_path) == []  # not even a temporary file
 
 
 def test_readme_main_command_is_the_plan_command() -> None:

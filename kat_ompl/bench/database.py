@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import sqlite3
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 
 from ompl import tools as ot
 
+from ..files import replacing
 from ..planners.kat import KATReport
 from .results import ExperimentRuns, run_row
 from .runner import RECORD_FIELDS
@@ -133,15 +133,10 @@ def build_database(path: Path, logfiles: Sequence[Path], experiments: Sequence[E
     experiments : sequence of ExperimentRuns
         The results behind each log, in the log's run order.
     """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.unlink(missing_ok=True)
-    try:
+    with replacing(path) as tmp:
         with contextlib.redirect_stdout(io.StringIO()):  # readBenchmarkLog prints each file and planner
             ot.readBenchmarkLog(str(tmp), [str(f) for f in logfiles], moveitformat=False)
         ot.computeViews(str(tmp), False)
         with contextlib.closing(sqlite3.connect(tmp)) as conn:
             _add_tables(conn, experiments)
             conn.commit()
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -25,24 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from ..files import write_atomic
+
 SUMMARY_COLUMNS = (
     "scene", "planner", "runs", "ompl_solved", "verified", "success_rate", "time_median", "time_q1", "time_q3",
     "path_duration_median", "max_speed_median", "max_tilt_deg_median", "path_length_median",
 )
 """The columns of :func:`summarize`."""
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write a file through a temporary file beside it and ``os.replace``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        if isinstance(data, bytes):
-            tmp.write_bytes(data)
-        else:
-            tmp.write_text(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], columns: Iterable[str] | None = None) -> None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import platform
 import shutil
 import subprocess
@@ -41,6 +40,7 @@ from ompl import tools as ot
 from ompl import util as ou
 
 from ..errors import KATError
+from ..files import write_atomic
 from ..planners.kat import KAT
 from ..planners.whitelist_rrt import WhitelistRRT
 from ..problem import control_setup, geometric_setup, hover_vector
@@ -392,9 +392,7 @@ def _main(argv: list[str]) -> int:
     except KATError as exc:
         print(f"kat bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(result))
-    os.replace(tmp, target)
+    write_atomic(target, json.dumps(result))
     return 0
 
 

@@ -35,12 +35,13 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import KATError
+from ..files import write_atomic
 from ..problem import control_setup, geometric_setup
 from ..scene import load_scene
 from .database import build_database
 from .logs import format_log, merge_logs, parse_log
 from .report import (
-    SUMMARY_COLUMNS, angle_sweeps, plot_angle_sweep, plot_scene, summarize, summary_markdown, write_atomic, write_csv,
+    SUMMARY_COLUMNS, angle_sweeps, plot_angle_sweep, plot_scene, summarize, summary_markdown, write_csv,
 )
 from .results import ExperimentRuns, run_row
 from .runner import DEFAULT_PLANNERS, RunSpec, failure, make_planner, run_isolated, run_shard
