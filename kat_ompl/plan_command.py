@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -109,5 +108,4 @@ def run_plan(args: argparse.Namespace) -> int:
 
         plot_flight(scene, traj, r.narrow_times, args.plot)
         print(f"wrote {args.plot}")
-    sys.stdout.flush()
     return 0

@@ -19,26 +19,6 @@ def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
     )
 
 
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of a rotation matrix."""
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    out = np.array(q)
-    out /= np.linalg.norm(out)
-    return -out if out[0] < 0 else out
-
-
 def tilt_angle(q: Sequence[float]) -> float:
     """Angle between body ``b3`` and world ``e3`` [rad]."""
     b3z = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])

@@ -13,6 +13,7 @@ its states (or the pose part of a compound state) to ``[x y z qw qx qy qz]``.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import numpy as np
@@ -142,3 +143,11 @@ def array_to_state(vec: Sequence[float], state: Any) -> None:
     v, w = state[1], state[2]
     v[0], v[1], v[2] = float(vec[7]), float(vec[8]), float(vec[9])
     w[0], w[1], w[2] = float(vec[10]), float(vec[11]), float(vec[12])
+
+
+def state_gap(a: Sequence[float], b: Sequence[float]) -> float:
+    """Largest difference between two states: position [m], attitude angle [rad], velocity [m/s], body rate [rad/s]."""
+    dp = math.dist(a[:3], b[:3])
+    dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7]))))
+    return max(dp, 2 * math.acos(dot), math.dist(a[7:10], b[7:10]), math.dist(a[10:13], b[10:13]))
+

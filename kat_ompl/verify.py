@@ -27,8 +27,7 @@ from ompl import control as oc
 
 from .near_hover import NearHoverSet
 from .propagator import propagator_of
-from .spaces import array_to_state, state_to_array
-from .stages.connection import state_gap
+from .spaces import array_to_state, state_gap, state_to_array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +40,7 @@ class PathCheck:
     reason : str
         Empty when ``ok``; else the first failure, naming the state index.
     max_error : float
-        Largest propagation mismatch seen (see :func:`~kat_ompl.stages.connection.state_gap`).
+        Largest propagation mismatch seen (see :func:`~kat_ompl.spaces.state_gap`).
     goal_distance : float
         ``goal.distanceGoal`` of the last state (0 when no goal is given).
     """

@@ -38,8 +38,8 @@ from ..near_hover import NearHoverSet
 from ..options import ConfigurablePlanner, Options, option
 from ..propagator import propagator_of
 from ..rollout import Rollout
-from ..spaces import array_to_state, pose_to_array, state_to_array
-from ..stages.connection import fly_connection, state_gap, waypoints
+from ..spaces import array_to_state, pose_to_array, state_gap, state_to_array
+from ..stages.connection import fly_connection, waypoints
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lead_setup, lift, se3_setup, solve_path

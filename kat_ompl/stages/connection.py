@@ -138,10 +138,3 @@ def fly_connection(
         model, policy, start, control_period, step, ref.duration + settle_time,
         lambda s, t: t >= ref.duration and arrived(s), valid=view.motion_valid,
     )
-
-
-def state_gap(a: Sequence[float], b: Sequence[float]) -> float:
-    """Largest difference between two states: position [m], attitude angle [rad], velocity [m/s], body rate [rad/s]."""
-    dp = math.dist(a[:3], b[:3])
-    dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7]))))
-    return max(dp, 2 * math.acos(dot), math.dist(a[7:10], b[7:10]), math.dist(a[10:13], b[10:13]))

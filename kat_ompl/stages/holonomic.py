@@ -165,7 +165,7 @@ def lift(
             if not view.pose_valid(np.concatenate([pts[mid] + off, q])):
                 continue
             run = np.hstack([pts[a:b] + off, np.tile(q, (b - a, 1))])
-            if all(view.pose_valid(p) for p in run) and view.path_valid(run):
+            if view.path_valid(run):
                 found = (q, off)
                 break
         if found is None:
