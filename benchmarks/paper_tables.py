@@ -38,10 +38,10 @@ import json, sys, time
 from ompl import util as ou
 ou.setLogLevel(ou.LOG_WARN)
 ou.RNG.setSeed(int(sys.argv[2]))
-from kat_ompl.scene import load_scene
+from kat_ompl.world.scene import load_scene
 from kat_ompl.problem import control_setup
 from kat_ompl.planners.kat import KAT
-from kat_ompl.verify import check_path
+from kat_ompl.planning.verify import check_path
 ss = control_setup(load_scene(sys.argv[1]))
 k = KAT(ss.getSpaceInformation(), seed=int(sys.argv[2]))
 ss.setPlanner(k)
@@ -59,12 +59,12 @@ from ompl import util as ou, base as ob
 ou.setLogLevel(ou.LOG_WARN)
 ou.RNG.setSeed(int(sys.argv[2]))
 import numpy as np
-from kat_ompl.scene import load_scene
+from kat_ompl.world.scene import load_scene
 from kat_ompl.problem import control_setup
 from kat_ompl.planners.kat import KATOptions
 from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.stages.holonomic import lead_setup, se3_setup
-from kat_ompl.stages.view import ProblemView
+from kat_ompl.planning.view import ProblemView
 scene = load_scene(sys.argv[1]); o = KATOptions()
 css = control_setup(scene); si = css.getSpaceInformation()
 view = ProblemView(si, o.resolution, o.body_radius)
@@ -118,21 +118,42 @@ def main() -> int:
         ok = [r for r in runs if r["solved"]]
         times = [r["time"] for r in ok]
         q1, med, q3 = quartiles(times) if times else (float("nan"),) * 3
-        rows2.append((angle, len(ok), len(runs), statistics.mean(times) if times else float("nan"), med, q1, q3,
-                      statistics.mean(r["max_speed"] for r in ok) if ok else float("nan"),
-                      statistics.mean(r["duration"] for r in ok) if ok else float("nan")))
+        rows2.append(
+            (
+                angle,
+                len(ok),
+                len(runs),
+                statistics.mean(times) if times else float("nan"),
+                med,
+                q1,
+                q3,
+                statistics.mean(r["max_speed"] for r in ok) if ok else float("nan"),
+                statistics.mean(r["duration"] for r in ok) if ok else float("nan"),
+            )
+        )
     rows1 = []
     for form, seeds, limit in (("lead", a.seeds, a.time), ("se3", a.se3_seeds, a.se3_time)):
         for wl in ("on", "off"):
             runs = [run(ONE_HOLO, "scenes/two_walls_50.toml", s, limit, form, wl) for s in range(1, seeds + 1)]
             print(f"holonomic {form} whitelist {wl}: {runs}", file=sys.stderr, flush=True)
             ok = [r for r in runs if r["solved"]]
-            rows1.append((form, wl, len(ok), len(runs), limit,
-                          statistics.median(r["time"] for r in ok) if ok else float("nan"),
-                          statistics.median(r["nodes"] for r in ok) if ok else float("nan"),
-                          statistics.median(r["length"] for r in ok) if ok else float("nan")))
+            rows1.append(
+                (
+                    form,
+                    wl,
+                    len(ok),
+                    len(runs),
+                    limit,
+                    statistics.median(r["time"] for r in ok) if ok else float("nan"),
+                    statistics.median(r["nodes"] for r in ok) if ok else float("nan"),
+                    statistics.median(r["length"] for r in ok) if ok else float("nan"),
+                )
+            )
     machine = f"{platform.node()}: {platform.processor() or platform.machine()}, Python {platform.python_version()}"
-    cmd = f"python benchmarks/paper_tables.py --seeds {a.seeds} --time {a.time:g} --se3-seeds {a.se3_seeds} --se3-time {a.se3_time:g}"
+    cmd = (
+        f"python benchmarks/paper_tables.py --seeds {a.seeds} --time {a.time:g} "
+        f"--se3-seeds {a.se3_seeds} --se3-time {a.se3_time:g}"
+    )
     if a.bench is not None:
         cmd += f" --bench {a.bench} --bench-command '{a.bench_command}'"
     lines = [
@@ -145,15 +166,18 @@ def main() -> int:
         f"Machine: {machine}, 2 cores, 24 GiB (shared, noisy). Command: `{cmd}`",
         f"(one fresh process per run, seeds 1..{a.seeds}, {a.time:g} s limit; total wall time "
         f"{(time.time() - t_start) / 60:.1f} min). A run counts as solved only when its path passes "
-        "`kat_ompl.verify.check_path`.",
+        "`kat_ompl.planning.verify.check_path`.",
         "",
-        "| opening | KAT success | KAT mean time [s] | median [s] (q1, q3) | KAT mean max speed [m/s] | mean path duration [s] | paper time [s] | paper max speed [m/s] | paper success |",
+        "| opening | KAT success | KAT mean time [s] | median [s] (q1, q3) | KAT mean max speed [m/s] "
+        "| mean path duration [s] | paper time [s] | paper max speed [m/s] | paper success |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for angle, n_ok, n, mean, med, q1, q3, vmax, dur in rows2:
         pt, pv, ps = PAPER_II[angle]
-        lines.append(f"| {angle}° | {100 * n_ok / n:.0f}% ({n_ok}/{n}) | {mean:.2f} | {med:.2f} ({q1:.2f}, {q3:.2f}) | "
-                     f"{vmax:.2f} | {dur:.1f} | {pt} | {pv} | {ps}% |")
+        lines.append(
+            f"| {angle}° | {100 * n_ok / n:.0f}% ({n_ok}/{n}) | {mean:.2f} | {med:.2f} ({q1:.2f}, {q3:.2f}) | "
+            f"{vmax:.2f} | {dur:.1f} | {pt} | {pv} | {ps}% |"
+        )
     lines += [
         "",
         "The paper ran Python with OpenRAVE on an i7-5600U laptop, 30 trials with the fastest and slowest removed.",
@@ -168,10 +192,20 @@ def main() -> int:
     ]
     for form, wl, n_ok, n, limit, t, nodes, length in rows1:
         lines.append(f"| {form} | {wl} | {n_ok}/{n} | {limit:g} | {t:.2f} | {nodes:.0f} | {length:.2f} |")
-    lines += ["", "Paper (Table I, its own scene): " + "; ".join(
-        f"{k}: {v[0]} s, {v[1]} nodes, {v[2]}%, length {v[3]}" for k, v in PAPER_I.items()) + ".", ""]
-    nn = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "nn_scaling.py")], capture_output=True,
-                        text=True, cwd=ROOT, check=True).stdout.strip()
+    lines += [
+        "",
+        "Paper (Table I, its own scene): "
+        + "; ".join(f"{k}: {v[0]} s, {v[1]} nodes, {v[2]}%, length {v[3]}" for k, v in PAPER_I.items())
+        + ".",
+        "",
+    ]
+    nn = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "nn_scaling.py")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=True,
+    ).stdout.strip()
     lines += [
         "## WhitelistRRT's nearest-neighbour structure as the tree grows",
         "",

@@ -17,15 +17,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from ompl import util as ou  # noqa: E402
 
+from kat_ompl.io.trajectory import Trajectory  # noqa: E402
 from kat_ompl.planners.kat import KAT  # noqa: E402
-from kat_ompl.plot import draw_robot, draw_scene, save  # noqa: E402
+from kat_ompl.planning.view import ProblemView  # noqa: E402
 from kat_ompl.problem import control_setup  # noqa: E402
-from kat_ompl.scene import load_scene  # noqa: E402
 from kat_ompl.stages.escape_velocity import escape_direction  # noqa: E402
 from kat_ompl.stages.max_margin import max_margin_pose  # noqa: E402
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points  # noqa: E402
-from kat_ompl.stages.view import ProblemView  # noqa: E402
-from kat_ompl.trajectory import Trajectory  # noqa: E402
+from kat_ompl.viz.plot import draw_robot, draw_scene, save  # noqa: E402
+from kat_ompl.world.scene import load_scene  # noqa: E402
 
 IMG = Path(__file__).resolve().parent / "img"
 
@@ -49,8 +49,9 @@ def main() -> None:
     path = kat.holonomic_path
     rng = np.random.default_rng(a.seed)
     passages = cluster(path, find_narrow_points(path, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
-    margins = [max_margin_pose(view, p, rng, o.margin_samples, o.delta, o.margin_rotation, o.tilt_weight)
-               for p in passages]
+    margins = [
+        max_margin_pose(view, p, rng, o.margin_samples, o.delta, o.margin_rotation, o.tilt_weight) for p in passages
+    ]
     traj = Trajectory.from_path(ss.getSolutionPath())
     IMG.mkdir(exist_ok=True)
 
@@ -77,14 +78,14 @@ def main() -> None:
     save(fig, IMG / "stage2_narrow_points.png")
 
     fig, ax = figure("3. cluster centre (grey) and maximum-margin pose (green)")
-    for p, m in zip(passages, margins):
+    for p, m in zip(passages, margins, strict=True):
         draw_robot(ax, scene, p.centre, "0.3", 0.5)
         if m is not None:
             draw_robot(ax, scene, m.pose, "tab:green", 0.8)
     save(fig, IMG / "stage3_max_margin.png")
 
     fig, ax = figure("4. escape-velocity directions (arrows) at the margin poses")
-    for p, m in zip(passages, margins):
+    for p, m in zip(passages, margins, strict=True):
         if m is None:
             continue
         esc = escape_direction(view, m.pose, p.tangent, rng, o.escape_directions, o.mu_nar, o.sigma_nar)
@@ -96,7 +97,7 @@ def main() -> None:
     for lp in kat.local_paths:
         s = lp.rollout.states
         ax.plot(*s[: lp.narrow_index + 1, :3].T, color="tab:purple")
-        ax.plot(*s[lp.narrow_index:, :3].T, color="tab:orange")
+        ax.plot(*s[lp.narrow_index :, :3].T, color="tab:orange")
         for k in range(0, len(s), 12):
             draw_robot(ax, scene, s[k], "tab:blue", 0.3)
     save(fig, IMG / "stage5_dual_direction.png")

@@ -4,22 +4,34 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kat_ompl.controllers import ControllerGains
-from kat_ompl.near_hover import NearHoverSet
+from kat_ompl.dynamics.controllers import ControllerGains
+from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.options import Options
 from kat_ompl.planners.kat import KATOptions
 from kat_ompl.planners.whitelist_rrt import WhitelistRRTOptions
 
 SECTIONS: list[tuple[str, type[Options], str]] = [
-    ("KAT (`kat_ompl.planners.kat.KATOptions`)", KATOptions,
-     "The paper's symbols: `delta` is δ, `mu_nar`/`sigma_nar` are μ_nar/σ_nar, `w_v`, `w_omega`, `w_r`, `epsilon` "
-     "define S_holo*, `narrow_count` is the count of colliding 4-connected neighbours (the paper: 4)."),
-    ("WhitelistRRT (`kat_ompl.planners.whitelist_rrt.WhitelistRRTOptions`)", WhitelistRRTOptions,
-     "`range` and `goal_bias` have OMPL's RRT meaning."),
-    ("Controller gains (`kat_ompl.controllers.ControllerGains`, `KAT(si, gains=...)`)", ControllerGains,
-     "See `docs/model.md` for how they become `k_R`, `k_W`, `k_v`, `k_x`."),
-    ("The near-holonomic set (`kat_ompl.near_hover.NearHoverSet`)", NearHoverSet,
-     "KAT builds its own from its `w_v`, `w_omega`, `w_r`, `epsilon` options."),
+    (
+        "KAT (`kat_ompl.planners.kat.KATOptions`)",
+        KATOptions,
+        "The paper's symbols: `delta` is δ, `mu_nar`/`sigma_nar` are μ_nar/σ_nar, `w_v`, `w_omega`, `w_r`, `epsilon` "
+        "define S_holo*, `narrow_count` is the count of colliding 4-connected neighbours (the paper: 4).",
+    ),
+    (
+        "WhitelistRRT (`kat_ompl.planners.whitelist_rrt.WhitelistRRTOptions`)",
+        WhitelistRRTOptions,
+        "`range` and `goal_bias` have OMPL's RRT meaning.",
+    ),
+    (
+        "Controller gains (`kat_ompl.dynamics.controllers.ControllerGains`, `KAT(si, gains=...)`)",
+        ControllerGains,
+        "See `docs/model.md` for how they become `k_R`, `k_W`, `k_v`, `k_x`.",
+    ),
+    (
+        "The near-holonomic set (`kat_ompl.dynamics.near_hover.NearHoverSet`)",
+        NearHoverSet,
+        "KAT builds its own from its `w_v`, `w_omega`, `w_r`, `epsilon` options.",
+    ),
 ]
 
 INTRO = """# Parameters

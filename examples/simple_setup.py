@@ -16,9 +16,7 @@ from pathlib import Path
 
 from ompl import util as ou
 
-from kat_ompl.planners.kat import KAT
-from kat_ompl.problem import control_setup
-from kat_ompl.scene import load_scene
+from kat_ompl import KAT, control_setup, load_scene
 
 SCENE = Path(__file__).resolve().parent.parent / "scenes" / "two_walls_50.toml"
 

@@ -126,8 +126,7 @@ class Options:
                 return float(s)
         except ValueError:
             raise OptionsError(
-                f"{cls.owner}.{name}: cannot read {text!r} as {kind.__name__}, "
-                f"allowed: {_range_text(f.metadata)}"
+                f"{cls.owner}.{name}: cannot read {text!r} as {kind.__name__}, allowed: {_range_text(f.metadata)}"
             ) from None
         return s
 
@@ -147,10 +146,7 @@ class Options:
     @classmethod
     def describe(cls) -> list[tuple[str, Any, str, str]]:
         """``(name, default, allowed range, description)`` for every option."""
-        return [
-            (f.name, f.default, _range_text(f.metadata), f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-        ]
+        return [(f.name, f.default, _range_text(f.metadata), f.metadata["doc"]) for f in dataclasses.fields(cls)]
 
 
 class ConfigurablePlanner:

@@ -9,7 +9,7 @@ Run from the repository root: ``python scenes/make_mesh.py``.
 
 from pathlib import Path
 
-from kat_ompl.scene import WallObstacle
+from kat_ompl.world.scene import WallObstacle
 
 
 def main() -> None:

@@ -29,8 +29,16 @@ from kat_ompl.cli import main
 from .conftest import SCENES
 
 KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
-SWEEP = [str(SCENES / "one_wall_0.toml"), str(SCENES / "one_wall_30.toml"),
-         "--planners", "kat,rrt", "--runs", "2", "--time", "6"]
+SWEEP = [
+    str(SCENES / "one_wall_0.toml"),
+    str(SCENES / "one_wall_30.toml"),
+    "--planners",
+    "kat,rrt",
+    "--runs",
+    "2",
+    "--time",
+    "6",
+]
 RUNS = 2 * 2 * 2
 
 PLAIN_BENCHMARK = """
@@ -38,7 +46,7 @@ import contextlib, io, sys
 from ompl import control as oc, tools as ot, util as ou
 from kat_ompl.planners.kat import KAT
 from kat_ompl.problem import control_setup
-from kat_ompl.scene import load_scene
+from kat_ompl.world.scene import load_scene
 ou.setLogLevel(ou.LOG_WARN)
 ss = control_setup(load_scene(sys.argv[1]))
 b = ot.Benchmark(ss, "plain")
@@ -80,8 +88,14 @@ def interrupted_sweep(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """The sweep with 2 local workers, killed (process group, SIGTERM) after 2 runs, then resumed."""
     root = tmp_path_factory.mktemp("bench")
     out = root / "out"
-    first = subprocess.Popen([*KAT, "bench", *SWEEP, "--workers", "2", "--out", str(out)], cwd=root,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    first = subprocess.Popen(
+        [*KAT, "bench", *SWEEP, "--workers", "2", "--out", str(out)],
+        cwd=root,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 300
     while len(result_files(out)) < 2 and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -102,13 +116,18 @@ def test_interrupted_sweep_resumes_without_losing_or_repeating_runs(interrupted_
     assert len(after) == RUNS
     assert all(after[p] == data for p, data in before.items())  # finished runs were kept, not run again
     db = out / "benchmark.db"
-    keys = query(db, "SELECT e.name, p.name, b.run FROM bench_runs b JOIN experiments e ON e.id = b.experimentid "
-                     "JOIN plannerConfigs p ON p.id = b.plannerid")
-    assert sorted(keys) == sorted((s, f"control_{p}", r) for s in ("one_wall_0", "one_wall_30")
-                                  for p in ("KAT", "RRT") for r in (0, 1))
+    keys = query(
+        db,
+        "SELECT e.name, p.name, b.run FROM bench_runs b JOIN experiments e ON e.id = b.experimentid "
+        "JOIN plannerConfigs p ON p.id = b.plannerid",
+    )
+    assert sorted(keys) == sorted(
+        (s, f"control_{p}", r) for s in ("one_wall_0", "one_wall_30") for p in ("KAT", "RRT") for r in (0, 1)
+    )
     assert query(db, "SELECT COUNT(*) FROM runs") == [(RUNS,)]
-    assert query(db, "SELECT COUNT(*) FROM runs JOIN bench_runs ON bench_runs.runid = runs.id "
-                     "WHERE runs.time = bench_runs.time") == [(RUNS,)]
+    assert query(
+        db, "SELECT COUNT(*) FROM runs JOIN bench_runs ON bench_runs.runid = runs.id WHERE runs.time = bench_runs.time"
+    ) == [(RUNS,)]
     assert not (out / "tmp").exists() and not list(out.rglob("*.tmp*"))  # temporary files are named .NAME.PID.tmpSUFFIX
     assert not list(interrupted_sweep["root"].glob("*.console"))  # OMPL's console files went into --out
 
@@ -121,7 +140,8 @@ def test_outputs_of_a_sweep(interrupted_sweep: dict) -> None:
     with open(out / "runs.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted((r["scene"], r["planner"], r["run"], r["seed"]) for r in rows) == sorted(
-        (s, p, str(r), str(1 + r)) for s in ("one_wall_0", "one_wall_30") for p in ("kat", "rrt") for r in (0, 1))
+        (s, p, str(r), str(1 + r)) for s in ("one_wall_0", "one_wall_30") for p in ("kat", "rrt") for r in (0, 1)
+    )
     for r in rows:
         assert r["verified"] in {"0", "1"} and r["ompl_solved"] in {"0", "1"}
         assert r["verified"] == "0" or r["ompl_solved"] == "1"
@@ -131,7 +151,11 @@ def test_outputs_of_a_sweep(interrupted_sweep: dict) -> None:
     with open(out / "summary.csv") as f:
         summary = list(csv.DictReader(f))
     assert [(s["scene"], s["planner"]) for s in summary] == [
-        ("one_wall_0", "kat"), ("one_wall_0", "rrt"), ("one_wall_30", "kat"), ("one_wall_30", "rrt")]
+        ("one_wall_0", "kat"),
+        ("one_wall_0", "rrt"),
+        ("one_wall_30", "kat"),
+        ("one_wall_30", "rrt"),
+    ]
     assert all(float(s["time_q1"]) <= float(s["time_median"]) <= float(s["time_q3"]) for s in summary)
     md = (out / "summary.md").read_text()
     assert md.startswith("| scene | planner | runs |") and md.count("\n") == 6
@@ -146,8 +170,13 @@ def test_outputs_of_a_sweep(interrupted_sweep: dict) -> None:
 
 def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_path: Path) -> None:
     db, here = interrupted_sweep["out"] / "benchmark.db", tmp_path
-    plain = subprocess.run([sys.executable, "-c", PLAIN_BENCHMARK, str(SCENES / "one_wall_0.toml")], cwd=here,
-                           capture_output=True, text=True, timeout=300)
+    plain = subprocess.run(
+        [sys.executable, "-c", PLAIN_BENCHMARK, str(SCENES / "one_wall_0.toml")],
+        cwd=here,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert plain.returncode == 0, plain.stderr
     plain_db = here / "plain.db"
 
@@ -159,7 +188,9 @@ def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_p
         assert set(columns(db, table)) == set(columns(plain_db, table)), table
     assert columns(db, "bench_runs")[:4] == ["runid", "experimentid", "plannerid", "run"]
     assert query(db, "SELECT name, runcount, seed FROM experiments") == [
-        ("one_wall_0", 2, "1"), ("one_wall_30", 2, "1")]
+        ("one_wall_0", 2, "1"),
+        ("one_wall_30", 2, "1"),
+    ]
     # the views Planner Arena's "best planner" queries use
     assert len(query(db, "SELECT * FROM bestPlannerConfigsPerExperiment")) == 4  # 2 scenes x 2 planners
     assert {p for (p,) in query(db, "SELECT name FROM plannerConfigs")} == {"control_KAT", "control_RRT"}
@@ -167,18 +198,29 @@ def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_p
 
 def test_kat_figures_and_settings_are_in_the_database(interrupted_sweep: dict) -> None:
     db = interrupted_sweep["out"] / "benchmark.db"
-    kat_rows = query(db, "SELECT k.passages, k.escape_speeds, k.time_total, k.max_speed, b.max_speed, b.verified, "
-                         "k.solved FROM kat_runs k JOIN bench_runs b ON b.runid = k.runid")
+    kat_rows = query(
+        db,
+        "SELECT k.passages, k.escape_speeds, k.time_total, k.max_speed, b.max_speed, b.verified, "
+        "k.solved FROM kat_runs k JOIN bench_runs b ON b.runid = k.runid",
+    )
     assert len(kat_rows) == 4
     for passages, escape, total, k_speed, b_speed, verified, solved in kat_rows:
         assert total > 0
         if verified:
             assert solved == 1 and passages == 1 and escape
             assert b_speed == pytest.approx(k_speed, rel=1e-9)  # the re-check measures what KAT reported
-    assert query(db, "SELECT COUNT(*) FROM kat_runs k JOIN runs r ON r.id = k.runid "
-                     "JOIN plannerConfigs p ON p.id = r.plannerid WHERE p.name != 'control_KAT'") == [(0,)]
-    settings = dict(query(db, "SELECT s.name, s.value FROM planner_settings s JOIN plannerConfigs p "
-                              "ON p.id = s.plannerid WHERE p.name = 'control_KAT' AND s.experimentid = 1"))
+    assert query(
+        db,
+        "SELECT COUNT(*) FROM kat_runs k JOIN runs r ON r.id = k.runid "
+        "JOIN plannerConfigs p ON p.id = r.plannerid WHERE p.name != 'control_KAT'",
+    ) == [(0,)]
+    settings = dict(
+        query(
+            db,
+            "SELECT s.name, s.value FROM planner_settings s JOIN plannerConfigs p "
+            "ON p.id = s.plannerid WHERE p.name = 'control_KAT' AND s.experimentid = 1",
+        )
+    )
     assert settings["speed_step"] == "0.25" and settings["holonomic_planner"] == "whitelist_rrt"
     (kat_config,) = query(db, "SELECT settings FROM plannerConfigs WHERE name = 'control_KAT'")[0]
     assert "speed_step = 0.25" in kat_config
@@ -211,8 +253,10 @@ def test_the_same_sweep_on_a_dask_cluster(interrupted_sweep: dict, tmp_path: Pat
     assert done.returncode == 0, done.stderr
     assert len(progress_lines(done.stderr)) == RUNS
     db, local_db = tmp_path / "out" / "benchmark.db", interrupted_sweep["out"] / "benchmark.db"
-    sql = "SELECT e.name, p.name, b.run, b.seed FROM bench_runs b JOIN experiments e ON e.id = b.experimentid " \
-          "JOIN plannerConfigs p ON p.id = b.plannerid ORDER BY b.runid"
+    sql = (
+        "SELECT e.name, p.name, b.run, b.seed FROM bench_runs b JOIN experiments e ON e.id = b.experimentid "
+        "JOIN plannerConfigs p ON p.id = b.plannerid ORDER BY b.runid"
+    )
     assert query(db, sql) == query(local_db, sql)
     assert query(db, "SELECT COUNT(*) FROM runs") == [(RUNS,)]
     assert len(list((tmp_path / "out" / "console").glob("*/*/run_*.console"))) == RUNS
@@ -220,17 +264,36 @@ def test_the_same_sweep_on_a_dask_cluster(interrupted_sweep: dict, tmp_path: Pat
 
 
 def test_holonomic_sweep_keeps_the_two_whitelist_variants_apart(tmp_path: Path) -> None:
-    done = kat("bench", str(SCENES / "one_wall_0.toml"), "--holonomic", "--planners", "whitelist_rrt,whitelist_rrt_off",
-               "--runs", "1", "--time", "1", "--workers", "2", "--out", "out", cwd=tmp_path)
+    done = kat(
+        "bench",
+        str(SCENES / "one_wall_0.toml"),
+        "--holonomic",
+        "--planners",
+        "whitelist_rrt,whitelist_rrt_off",
+        "--runs",
+        "1",
+        "--time",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        "out",
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     db = tmp_path / "out" / "benchmark.db"
     assert query(db, "SELECT name FROM plannerConfigs ORDER BY id") == [
-        ("geometric_WhitelistRRT",), ("geometric_WhitelistRRT_off",)]
-    assert query(db, "SELECT p.name, s.value FROM planner_settings s JOIN plannerConfigs p ON p.id = s.plannerid "
-                     "WHERE s.name = 'whitelist' ORDER BY p.id") == [
-        ("geometric_WhitelistRRT", "True"), ("geometric_WhitelistRRT_off", "False")]
-    for verified, ompl_solved, reason, speed in query(db, "SELECT verified, ompl_solved, verify_reason, max_speed "
-                                                          "FROM bench_runs"):
+        ("geometric_WhitelistRRT",),
+        ("geometric_WhitelistRRT_off",),
+    ]
+    assert query(
+        db,
+        "SELECT p.name, s.value FROM planner_settings s JOIN plannerConfigs p ON p.id = s.plannerid "
+        "WHERE s.name = 'whitelist' ORDER BY p.id",
+    ) == [("geometric_WhitelistRRT", "True"), ("geometric_WhitelistRRT_off", "False")]
+    for verified, ompl_solved, reason, speed in query(
+        db, "SELECT verified, ompl_solved, verify_reason, max_speed FROM bench_runs"
+    ):
         assert verified == ompl_solved and speed is None
         assert verified or reason
 
@@ -263,8 +326,9 @@ def test_bad_arguments_are_one_line_and_exit_2(tmp_path: Path, capsys, args: lis
 
 
 def test_a_missing_scene_is_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
-    code = main(["bench", str(SCENES / "one_wall_0.toml"), str(tmp_path / "no_such.toml"),
-                 "--out", str(tmp_path / "o")])
+    code = main(
+        ["bench", str(SCENES / "one_wall_0.toml"), str(tmp_path / "no_such.toml"), "--out", str(tmp_path / "o")]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "no_such.toml" in err
     assert not (tmp_path / "o").exists()
@@ -280,8 +344,9 @@ def test_a_run_that_gives_no_result_is_a_failure_not_an_exception() -> None:
 
 def test_scheduler_without_dask_is_one_line_and_exit_2(tmp_path: Path, capsys, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "dask.distributed", None)  # as if dask[distributed] were not installed
-    code = main(["bench", str(SCENES / "one_wall_0.toml"), "--scheduler", "tcp://127.0.0.1:1",
-                 "--out", str(tmp_path / "o")])
+    code = main(
+        ["bench", str(SCENES / "one_wall_0.toml"), "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "o")]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "--scheduler needs Dask: pip install" in err
     assert not (tmp_path / "o").exists()
@@ -322,10 +387,12 @@ time REAL
 
 
 def test_merging_logs_keeps_every_run_property_and_progress(tmp_path: Path) -> None:
-    a = LOG_WITH_PROGRESS.format(seed=2, total=1.5, nprops=2, props="solved BOOLEAN\ntime REAL", values="1; 0.5; ",
-                                 progress="1,0.1,;2,0.2,;")
-    b = LOG_WITH_PROGRESS.format(seed=3, total=2.5, nprops=2, props="memory REAL\ntime REAL", values="9; 0.7; ",
-                                 progress="5,0.1,;")
+    a = LOG_WITH_PROGRESS.format(
+        seed=2, total=1.5, nprops=2, props="solved BOOLEAN\ntime REAL", values="1; 0.5; ", progress="1,0.1,;2,0.2,;"
+    )
+    b = LOG_WITH_PROGRESS.format(
+        seed=3, total=2.5, nprops=2, props="memory REAL\ntime REAL", values="9; 0.7; ", progress="5,0.1,;"
+    )
     assert format_log(parse_log(a)) == a
     merged = merge_logs([parse_log(a), parse_log(b)], seed=2, runs_per_planner=2)
     text = format_log(merged)
@@ -336,4 +403,7 @@ def test_merging_logs_keeps_every_run_property_and_progress(tmp_path: Path) -> N
         ot.readBenchmarkLog(str(tmp_path / "m.db"), [str(tmp_path / "m.log")], moveitformat=False)
     assert query(tmp_path / "m.db", "SELECT memory, solved, time FROM runs") == [(None, 1, 0.5), (9.0, None, 0.7)]
     assert query(tmp_path / "m.db", "SELECT runid, time, iterations FROM progress ORDER BY runid, time") == [
-        (1, 0.1, 1), (1, 0.2, 2), (2, 0.1, 5)]
+        (1, 0.1, 1),
+        (1, 0.2, 2),
+        (2, 0.1, 5),
+    ]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kat_ompl.trajectory import HEADER
+from kat_ompl.io.trajectory import HEADER
 
 from .conftest import ROOT, SCENES
 
@@ -33,15 +33,24 @@ def _refly_segment(meta: dict, s: np.ndarray, u: np.ndarray, dt: float) -> np.nd
     def f(x: np.ndarray) -> np.ndarray:
         q = x[3:7]
         w, a, b, c = q
-        r = np.array([[1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)],
-                      [2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)],
-                      [2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)]])
+        r = np.array(
+            [
+                [1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)],
+                [2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)],
+                [2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)],
+            ]
+        )
         wrench = mixer @ u
         om = x[10:13]
-        qdot = 0.5 * np.array([-a * om[0] - b * om[1] - c * om[2], w * om[0] + b * om[2] - c * om[1],
-                               w * om[1] + c * om[0] - a * om[2], w * om[2] + a * om[1] - b * om[0]])
-        return np.concatenate([x[7:10], qdot, wrench[0] / mass * r[:, 2] + g,
-                               (wrench[1:] - np.cross(om, j * om)) / j])
+        qdot = 0.5 * np.array(
+            [
+                -a * om[0] - b * om[1] - c * om[2],
+                w * om[0] + b * om[2] - c * om[1],
+                w * om[1] + c * om[0] - a * om[2],
+                w * om[2] + a * om[1] - b * om[0],
+            ]
+        )
+        return np.concatenate([x[7:10], qdot, wrench[0] / mass * r[:, 2] + g, (wrench[1:] - np.cross(om, j * om)) / j])
 
     n = max(1, int(np.ceil(dt / step - 1e-9)))
     h = dt / n
@@ -111,8 +120,17 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], messa
 
 
 def test_unsolved_run_writes_nothing(tmp_path: Path) -> None:
-    out = kat("plan", str(SCENES / "two_walls_85.toml"), "--time", "0.3", "--out", "t.csv",
-              "--set", "holonomic_space=se3", cwd=tmp_path)
+    out = kat(
+        "plan",
+        str(SCENES / "two_walls_85.toml"),
+        "--time",
+        "0.3",
+        "--out",
+        "t.csv",
+        "--set",
+        "holonomic_space=se3",
+        cwd=tmp_path,
+    )
     assert out.returncode == 1
     assert "solved: no" in out.stdout
     assert not (tmp_path / "t.csv").exists() and not (tmp_path / "t.json").exists()

@@ -11,7 +11,8 @@ import pytest
 import trimesh
 
 from kat_ompl.cli import main
-from kat_ompl.scene import load_scene
+from kat_ompl.world.scene import load_scene
+
 from .test_scene import BAD_CASES, BUNDLED, scene_file, write_bad_scene
 
 

@@ -10,8 +10,8 @@ import trimesh
 from scipy.optimize import lsq_linear
 from scipy.spatial.transform import Rotation
 
-from kat_ompl.collision import CollisionChecker, CollisionResult
-from kat_ompl.scene import BoxObstacle, MeshObstacle, RobotGeometry
+from kat_ompl.world.collision import CollisionChecker, CollisionResult
+from kat_ompl.world.scene import BoxObstacle, MeshObstacle, RobotGeometry
 
 ROBOT = RobotGeometry(box_size=(0.50, 0.50, 0.12))
 LEVEL = (1.0, 0.0, 0.0, 0.0)

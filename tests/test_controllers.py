@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from kat_ompl.controllers import ControllerGains, GeometricController, allocate, mirror
+from kat_ompl.dynamics.controllers import ControllerGains, GeometricController, allocate, mirror
+from kat_ompl.dynamics.model import QuadrotorModel
+from kat_ompl.dynamics.near_hover import NearHoverSet
+from kat_ompl.dynamics.rollout import fly
 from kat_ompl.errors import OptionsError
-from kat_ompl.model import QuadrotorModel
-from kat_ompl.near_hover import NearHoverSet
-from kat_ompl.rollout import fly
 
 from .conftest import random_aggressive_state
 
@@ -67,7 +67,7 @@ def test_backward_loop_is_the_mirror_of_the_forward_loop(rng: np.random.Generato
 def test_backward_rollout_replays_forward(rng: np.random.Generator) -> None:
     s = random_aggressive_state(rng)
     bwd = fly(MODEL, lambda x, t: CTRL.backward(x), s, 0.02, 0.005, 1.0, lambda x, t: False, backward=True)
-    from kat_ompl.model import integrate
+    from kat_ompl.dynamics.model import integrate
 
     for k in range(len(bwd.controls)):
         nxt = integrate(MODEL, bwd.states[k], bwd.controls[k], bwd.durations[k], 0.005)

@@ -80,8 +80,13 @@ def test_every_kat_command_in_the_docs_succeeds(page: Path, commands: list[str],
 
 @pytest.mark.slow
 def test_the_example_script_solves(tmp_path: Path) -> None:
-    run = subprocess.run([sys.executable, str(ROOT / "examples" / "simple_setup.py")], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "simple_setup.py")],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stdout + run.stderr[-1500:]
     assert "status: Exact solution" in run.stdout
     assert "final position: (16.00, 0.00, 2.50) m" in run.stdout

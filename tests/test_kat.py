@@ -11,15 +11,15 @@ import pytest
 from ompl import base as ob
 from ompl import control as oc
 
+from kat_ompl.dynamics.model import QuadrotorModel
+from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach
+from kat_ompl.dynamics.rotations import quat_to_matrix
+from kat_ompl.dynamics.spaces import array_to_state, make_control_space, make_state_space
 from kat_ompl.errors import KATError, OptionsError
-from kat_ompl.model import QuadrotorModel
 from kat_ompl.planners.kat import KAT, KATOptions
+from kat_ompl.planning.verify import check_path
 from kat_ompl.problem import control_setup
-from kat_ompl.propagator import QuadrotorPropagator, attach
-from kat_ompl.rotations import quat_to_matrix
-from kat_ompl.scene import load_scene
-from kat_ompl.spaces import array_to_state, make_control_space, make_state_space
-from kat_ompl.verify import check_path
+from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES, benchmark_log
 
@@ -69,7 +69,7 @@ def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pyt
     block = text.split("\ncontrol_KAT\n")[1].splitlines()
     start = next(i for i, ln in enumerate(block) if ln.endswith("properties for each run"))
     names = [ln.rsplit(" ", 1)[0] for ln in block[start + 1 : block.index("1 runs")]]
-    values = dict(zip(names, block[block.index("1 runs") + 1].split("; ")))
+    values = dict(zip(names, block[block.index("1 runs") + 1].split("; ")[:-1], strict=True))
     assert values["solved"] == "1"
     assert values["correct solution"] == "1"  # OMPL's own PathControl::check: junctions below float epsilon
 

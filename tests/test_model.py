@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from kat_ompl.rotations import quat_to_matrix, tilt_angle
+from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate, rk4_step
+from kat_ompl.dynamics.propagator import QuadrotorPropagator
+from kat_ompl.dynamics.rotations import quat_to_matrix, tilt_angle
 from kat_ompl.errors import DynamicsError
-from kat_ompl.model import QuadrotorModel, derivative, integrate, rk4_step
-from kat_ompl.propagator import QuadrotorPropagator
 
 from .conftest import random_aggressive_state
 
@@ -29,7 +29,7 @@ def test_mixer_is_rotor_geometry_and_yaw_reaction() -> None:
     spin = np.array([1.0, -1.0, 1.0, -1.0])
     for _ in range(20):
         f = rng.uniform(0, MODEL.max_thrust, 4)
-        moment = sum(np.cross(r, [0.0, 0.0, fi]) for r, fi in zip(MODEL.rotor_positions, f))
+        moment = sum(np.cross(r, [0.0, 0.0, fi]) for r, fi in zip(MODEL.rotor_positions, f, strict=True))
         moment = moment + np.array([0.0, 0.0, MODEL.torque_coefficient * (spin @ f)])
         expected = np.concatenate([[f.sum()], moment])
         assert np.allclose(MODEL.mixer @ f, expected)
@@ -119,8 +119,15 @@ def test_tilt_angle() -> None:
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("mass", -1.0), ("mass", float("nan")), ("arm_length", 0.0), ("inertia", (0.1, -0.1, 0.1)),
-     ("max_thrust", 1.0), ("min_thrust", 7.0), ("gravity", float("inf"))],
+    [
+        ("mass", -1.0),
+        ("mass", float("nan")),
+        ("arm_length", 0.0),
+        ("inertia", (0.1, -0.1, 0.1)),
+        ("max_thrust", 1.0),
+        ("min_thrust", 7.0),
+        ("gravity", float("inf")),
+    ],
 )
 def test_bad_model_parameters_name_the_field(field: str, value: object) -> None:
     with pytest.raises(DynamicsError, match=f"model.{field}"):

@@ -11,7 +11,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from kat_ompl.errors import SceneError
-from kat_ompl.scene import (
+from kat_ompl.world.scene import (
     MeshObstacle,
     Pose,
     RobotGeometry,
@@ -74,7 +74,7 @@ def test_windows_reported(walls, angle):
     scene = load_scene(scene_file(f"{walls}_{angle}"))
     expected = [(5.0, angle)] + ([(11.0, -angle)] if walls == "two_walls" else [])
     assert len(scene.windows) == len(expected) == len(scene.obstacles)
-    for window, wall, (x, a) in zip(scene.windows, scene.obstacles, expected):
+    for window, wall, (x, a) in zip(scene.windows, scene.obstacles, expected, strict=True):
         assert isinstance(wall, WallObstacle)
         np.testing.assert_allclose(wall.position, [x, 0, 2.5])
         np.testing.assert_allclose(wall.size, [6, 5])
@@ -158,10 +158,11 @@ def test_level_pose_passes_a_horizontal_window(name, yaw):
 
 def test_mesh_wall_matches_the_equivalent_wall_obstacle():
     mesh_scene = load_scene(scene_file("mesh_window"))
-    wall = WallObstacle(position=(6, 0, 2.5), size=(6, 5), thickness=0.1,
-                        window_width=0.7, window_height=0.25, window_angle_deg=40)
+    wall = WallObstacle(
+        position=(6, 0, 2.5), size=(6, 5), thickness=0.1, window_width=0.7, window_height=0.25, window_angle_deg=40
+    )
     robot = mesh_scene.robot
-    from kat_ompl.collision import CollisionChecker
+    from kat_ompl.world.collision import CollisionChecker
 
     a, b = mesh_scene.collision_checker(), CollisionChecker([wall], robot)
     rng = np.random.default_rng(7)
@@ -219,11 +220,56 @@ def ray_parity_inside(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
 
 
 RANDOM_WALLS = [
-    dict(center=(5, 0, 2.5), normal=(1, 0, 0), size=(6, 5), thickness=0.1, width=0.7, height=0.25, angle_deg=50, offset=(0, 0)),
-    dict(center=(5, 0, 2.5), normal=(1, 0, 0), size=(6, 5), thickness=0.1, width=0.7, height=0.25, angle_deg=0, offset=(0, 0)),
-    dict(center=(1, 2, 3), normal=(0.3, -1, 0.4), size=(2, 1.5), thickness=0.3, width=1.2, height=0.4, angle_deg=-123, offset=(0.1, -0.05)),
-    dict(center=(-2, 0, 1), normal=(0, 1, 0), size=(1.2, 3), thickness=0.05, width=2.5, height=0.2, angle_deg=90, offset=(0, 0.1)),
-    dict(center=(0, 0, 0), normal=(-1, -1, -0.2), size=(3, 3), thickness=0.5, width=1.0, height=1.0, angle_deg=45, offset=(0.5, 0.5)),
+    dict(
+        center=(5, 0, 2.5),
+        normal=(1, 0, 0),
+        size=(6, 5),
+        thickness=0.1,
+        width=0.7,
+        height=0.25,
+        angle_deg=50,
+        offset=(0, 0),
+    ),
+    dict(
+        center=(5, 0, 2.5),
+        normal=(1, 0, 0),
+        size=(6, 5),
+        thickness=0.1,
+        width=0.7,
+        height=0.25,
+        angle_deg=0,
+        offset=(0, 0),
+    ),
+    dict(
+        center=(1, 2, 3),
+        normal=(0.3, -1, 0.4),
+        size=(2, 1.5),
+        thickness=0.3,
+        width=1.2,
+        height=0.4,
+        angle_deg=-123,
+        offset=(0.1, -0.05),
+    ),
+    dict(
+        center=(-2, 0, 1),
+        normal=(0, 1, 0),
+        size=(1.2, 3),
+        thickness=0.05,
+        width=2.5,
+        height=0.2,
+        angle_deg=90,
+        offset=(0, 0.1),
+    ),
+    dict(
+        center=(0, 0, 0),
+        normal=(-1, -1, -0.2),
+        size=(3, 3),
+        thickness=0.5,
+        width=1.0,
+        height=1.0,
+        angle_deg=45,
+        offset=(0.5, 0.5),
+    ),
 ]
 
 
@@ -243,9 +289,16 @@ def sample_near_wall(spec: dict, count: int, rng: np.random.Generator) -> np.nda
 
 
 def make_wall(spec: dict) -> WallObstacle:
-    return WallObstacle(position=spec["center"], normal=spec["normal"], size=spec["size"], thickness=spec["thickness"],
-                        window_width=spec["width"], window_height=spec["height"],
-                        window_angle_deg=spec["angle_deg"], window_offset=spec["offset"])
+    return WallObstacle(
+        position=spec["center"],
+        normal=spec["normal"],
+        size=spec["size"],
+        thickness=spec["thickness"],
+        window_width=spec["width"],
+        window_height=spec["height"],
+        window_angle_deg=spec["angle_deg"],
+        window_offset=spec["offset"],
+    )
 
 
 @pytest.mark.parametrize("spec", RANDOM_WALLS)
@@ -265,7 +318,7 @@ def test_wall_mesh_is_the_slab_minus_the_window(spec):
 
 @pytest.mark.parametrize("spec", RANDOM_WALLS)
 def test_collision_checker_sees_the_same_wall_solid(spec):
-    from kat_ompl.collision import CollisionChecker
+    from kat_ompl.world.collision import CollisionChecker
 
     probe = 1e-3
     checker = CollisionChecker([make_wall(spec)], RobotGeometry(box_size=(probe, probe, probe)))
@@ -305,7 +358,7 @@ def test_rpy_is_extrinsic_xyz(rpy):
     expected = Rotation.from_euler("xyz", rpy, degrees=True).as_quat(scalar_first=True)
     assert abs(abs(float(q @ expected)) - 1.0) < 1e-12
     # R = Rz(yaw) Ry(pitch) Rx(roll)
-    r = [Rotation.from_euler(axis, angle, degrees=True).as_matrix() for axis, angle in zip("xyz", rpy)]
+    r = [Rotation.from_euler(axis, angle, degrees=True).as_matrix() for axis, angle in zip("xyz", rpy, strict=True)]
     np.testing.assert_allclose(Rotation.from_quat(q, scalar_first=True).as_matrix(), r[2] @ r[1] @ r[0], atol=1e-12)
 
 
@@ -319,13 +372,16 @@ def test_hover_pose():
 
 
 def test_box_obstacle_orientation_from_rpy(tmp_path):
-    text = BASE.replace('position = [8.0, 2.0, 1.0]', 'position = [8.0, 2.0, 1.0]\nrpy_deg = [0.0, 0.0, 45.0]')
+    text = BASE.replace("position = [8.0, 2.0, 1.0]", "position = [8.0, 2.0, 1.0]\nrpy_deg = [0.0, 0.0, 45.0]")
     scene = write_and_load(tmp_path, text)
     box = scene.obstacles[0]
     np.testing.assert_allclose(box.quaternion, axis_angle([0, 0, 1], 45), atol=1e-12)
     half_diagonal = math.sqrt(0.5)
-    np.testing.assert_allclose(box.bounds, [[8 - half_diagonal, 2 - half_diagonal, 0.5],
-                                            [8 + half_diagonal, 2 + half_diagonal, 1.5]], atol=1e-12)
+    np.testing.assert_allclose(
+        box.bounds,
+        [[8 - half_diagonal, 2 - half_diagonal, 0.5], [8 + half_diagonal, 2 + half_diagonal, 1.5]],
+        atol=1e-12,
+    )
     assert box.contains(8.0, 2.0 + 0.69, 1.0) and not box.contains(8.0 + 0.5, 2.0 + 0.5, 1.0)
 
 
@@ -364,8 +420,7 @@ def test_from_dict_errors_name_the_scene_placeholder():
 
 def test_model_overrides_and_mesh_robot(tmp_path):
     trimesh.creation.box(extents=(0.4, 0.4, 0.1)).export(tmp_path / "drone.stl")
-    data = minimal_dict(model={"mass": 0.5, "inertia": [0.01, 0.01, 0.02]},
-                        robot={"mesh": "drone.stl", "scale": 2.0})
+    data = minimal_dict(model={"mass": 0.5, "inertia": [0.01, 0.01, 0.02]}, robot={"mesh": "drone.stl", "scale": 2.0})
     scene = Scene.from_dict(data, tmp_path / "x.toml")
     assert scene.name == "x"
     assert scene.model.mass == 0.5 and scene.model.inertia == (0.01, 0.01, 0.02)
@@ -464,8 +519,11 @@ BAD_CASES = [
     ("wrong_length", [("box = [0.50, 0.50, 0.12]", "box = [0.50, 0.50]")], "robot.box"),
     ("wrong_type_bool", [("yaw_deg = 0.0", "yaw_deg = true")], "start.yaw_deg: expected a number, got true"),
     ("wrong_type_name", [('name = "base"', "name = 3")], "name"),
-    ("wrong_type_table", [('name = "base"', 'name = "base"\nmodel = "heavy"'), ("[model]\nmass = 0.716\n", "")],
-     "model: expected a table, got 'heavy'"),
+    (
+        "wrong_type_table",
+        [('name = "base"', 'name = "base"\nmodel = "heavy"'), ("[model]\nmass = 0.716\n", "")],
+        "model: expected a table, got 'heavy'",
+    ),
     ("unknown_obstacle_type", [('type = "box"', 'type = "sphere"')], "obstacles[0].type"),
     ("negative_size", [("box = [0.50, 0.50, 0.12]", "box = [0.50, -0.50, 0.12]")], "robot.box[1]"),
     ("zero_thickness", [("thickness = 0.1", "thickness = 0")], "obstacles[1].thickness"),
@@ -484,18 +542,26 @@ BAD_CASES = [
     ("goal_in_collision", [("position = [16.0, 0.0, 2.5]", "position = [8.0, 2.0, 1.0]")], "goal: the robot"),
     ("start_in_wall", [("position = [0.0, 0.0, 2.5]", "position = [5.0, 1.0, 1.0]")], "start: the robot"),
     ("window_larger_than_wall", [("width = 0.70", "width = 7.0")], "obstacles[1].window"),
-    ("rotated_window_outside_wall", [("width = 0.70", "width = 5.2"), ("angle_deg = 50.0", "angle_deg = 90.0")],
-     "obstacles[1].window"),
+    (
+        "rotated_window_outside_wall",
+        [("width = 0.70", "width = 5.2"), ("angle_deg = 50.0", "angle_deg = 90.0")],
+        "obstacles[1].window",
+    ),
     ("model_rejected", [("mass = 0.716", "mass = 10.0")], "model.max_thrust"),
     ("model_negative", [("mass = 0.716", "mass = -1.0")], "model.mass"),
     ("model_wrong_type", [("mass = 0.716", 'mass = "heavy"')], "model.mass"),
     ("model_inertia_length", [("mass = 0.716", "inertia = [0.1, 0.1]")], "model.inertia"),
     ("vertical_normal", [("thickness = 0.1", "thickness = 0.1\nnormal = [0.0, 0.0, 1.0]")], "obstacles[1].normal"),
-    ("both_orientations", [("position = [8.0, 2.0, 1.0]",
-                            "position = [8.0, 2.0, 1.0]\nrpy_deg = [0, 0, 0]\nquaternion = [1, 0, 0, 0]")],
-     "obstacles[0].rpy_deg"),
-    ("zero_quaternion", [("position = [8.0, 2.0, 1.0]", "position = [8.0, 2.0, 1.0]\nquaternion = [0, 0, 0, 0]")],
-     "obstacles[0].quaternion"),
+    (
+        "both_orientations",
+        [("position = [8.0, 2.0, 1.0]", "position = [8.0, 2.0, 1.0]\nrpy_deg = [0, 0, 0]\nquaternion = [1, 0, 0, 0]")],
+        "obstacles[0].rpy_deg",
+    ),
+    (
+        "zero_quaternion",
+        [("position = [8.0, 2.0, 1.0]", "position = [8.0, 2.0, 1.0]\nquaternion = [0, 0, 0, 0]")],
+        "obstacles[0].quaternion",
+    ),
 ]
 
 

@@ -7,11 +7,9 @@ import pytest
 from ompl import control as oc
 from ompl import geometric as og
 
-from kat_ompl.model import QuadrotorModel, integrate
-from kat_ompl.problem import control_setup, geometric_setup
-from kat_ompl.propagator import QuadrotorPropagator, attach, propagator_of
-from kat_ompl.scene import load_scene
-from kat_ompl.spaces import (
+from kat_ompl.dynamics.model import QuadrotorModel, integrate
+from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach, propagator_of
+from kat_ompl.dynamics.spaces import (
     array_to_pose,
     array_to_state,
     make_control_space,
@@ -19,6 +17,8 @@ from kat_ompl.spaces import (
     pose_to_array,
     state_to_array,
 )
+from kat_ompl.problem import control_setup, geometric_setup
+from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES, random_aggressive_state
 

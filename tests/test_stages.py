@@ -7,17 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from kat_ompl.controllers import GeometricController
-from kat_ompl.near_hover import NearHoverSet
+from kat_ompl.dynamics.controllers import GeometricController
+from kat_ompl.dynamics.near_hover import NearHoverSet
+from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
+from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.rotations import quat_mul, rotvec_quat, tilt_angle
-from kat_ompl.scene import load_scene
 from kat_ompl.stages.dual_direction import plan_forward_backward
 from kat_ompl.stages.escape_velocity import escape_direction
 from kat_ompl.stages.holonomic import lift
 from kat_ompl.stages.max_margin import max_margin_pose
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
-from kat_ompl.stages.view import ProblemView
+from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES
 
@@ -61,7 +61,7 @@ def test_narrow_points_are_found_at_the_windows(problem) -> None:
     idx = find_narrow_points(path, view, offset=0.25, count=4)
     passages = cluster(path, idx, gap=0.5)
     assert len(passages) == 2
-    for p, wall in zip(passages, (5.0, 11.0)):
+    for p, wall in zip(passages, (5.0, 11.0), strict=True):
         assert abs(p.centre[0] - wall) < 0.1
         assert abs(p.nearest[0] - wall) < 0.1
         assert 0.2 < p.length < 1.2
@@ -92,7 +92,10 @@ def test_max_margin_prefers_upright_of_symmetric_poses(problem) -> None:
     passage = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)[0]
     flipped = passage.__class__(
         centre=np.concatenate([passage.centre[:3], quat_mul(passage.centre[3:], np.array([0.0, 1, 0, 0]))]),
-        nearest=passage.nearest, tangent=passage.tangent, members=passage.members, length=passage.length,
+        nearest=passage.nearest,
+        tangent=passage.tangent,
+        members=passage.members,
+        length=passage.length,
     )
     result = max_margin_pose(view, flipped, np.random.default_rng(1), 400, 0.12, 0.25, 0.05)
     assert result is not None and math.degrees(tilt_angle(result.pose[3:])) < 70
@@ -116,8 +119,21 @@ def test_dual_direction_rollouts_reach_near_hover_at_both_ends(problem) -> None:
     holo = NearHoverSet()
     pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
     local = plan_forward_backward(
-        view, model, GeometricController(model), holo, pose, [np.array([1.0, 0.0, 0.0])],
-        np.arange(0.5, 8.0, 0.25), True, 0.1, si.getPropagationStepSize(), 0.005, 4.0, 1e-7, 12.0, lambda: False,
+        view,
+        model,
+        GeometricController(model),
+        holo,
+        pose,
+        [np.array([1.0, 0.0, 0.0])],
+        np.arange(0.5, 8.0, 0.25),
+        True,
+        0.1,
+        si.getPropagationStepSize(),
+        0.005,
+        4.0,
+        1e-7,
+        12.0,
+        lambda: False,
     )
     assert local is not None
     states = local.rollout.states
@@ -129,8 +145,21 @@ def test_dual_direction_rollouts_reach_near_hover_at_both_ends(problem) -> None:
     assert local.speed < 6.4  # the paper needed 6.4 m/s at 50 degrees
     # without the attitude hold (the paper's scheme) a slow crossing is not possible
     paper = plan_forward_backward(
-        view, model, GeometricController(model), holo, pose, [np.array([1.0, 0.0, 0.0])],
-        [local.speed], False, 0.1, si.getPropagationStepSize(), 0.005, 4.0, 1e-7, 12.0, lambda: False,
+        view,
+        model,
+        GeometricController(model),
+        holo,
+        pose,
+        [np.array([1.0, 0.0, 0.0])],
+        [local.speed],
+        False,
+        0.1,
+        si.getPropagationStepSize(),
+        0.005,
+        4.0,
+        1e-7,
+        12.0,
+        lambda: False,
     )
     assert paper is None
 

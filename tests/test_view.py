@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from kat_ompl.cli import main
-from kat_ompl.trajectory import read_csv
-from kat_ompl.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight
+from kat_ompl.io.trajectory import read_csv
+from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight
 
 from .conftest import SCENES
 
@@ -111,11 +111,27 @@ def _open_in_chromium(page: Path, t: float, work: Path) -> tuple[dict[str, str],
     """Load ``page#t=...`` in headless Chromium; the page's state attributes and a screenshot."""
     shot = work / f"shot_{t:g}.png"
     run = subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
-         "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         f"--user-data-dir={work / f'profile_{t:g}'}", "--virtual-time-budget=5000", "--window-size=1400,900",
-         f"--screenshot={shot}", "--dump-dom", f"{page.resolve().as_uri()}#t={t}"],
-        capture_output=True, text=True, timeout=120,
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={work / f'profile_{t:g}'}",
+            "--virtual-time-budget=5000",
+            "--window-size=1400,900",
+            f"--screenshot={shot}",
+            "--dump-dom",
+            f"{page.resolve().as_uri()}#t={t}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert run.returncode == 0, run.stderr[-2000:]
     parser = _State()

@@ -117,8 +117,11 @@ def _add_tables(conn: sqlite3.Connection, experiments: Sequence[ExperimentRuns])
                 _insert(conn, "kat_runs", {**keys, **{c: result["kat"].get(c) for c in kat_columns}})
             if k == 0 and result.get("settings"):
                 for key, value in result["settings"].items():
-                    _insert(conn, "planner_settings",
-                            {"experimentid": expid, "plannerid": plannerid, "name": key, "value": str(value)})
+                    _insert(
+                        conn,
+                        "planner_settings",
+                        {"experimentid": expid, "plannerid": plannerid, "name": key, "value": str(value)},
+                    )
 
 
 def build_database(path: Path, logfiles: Sequence[Path], experiments: Sequence[ExperimentRuns]) -> None:

@@ -106,14 +106,20 @@ class _Lines:
         return [self.next() for _ in range(n)]
 
 
-def _values(line: str, names: Sequence[str]) -> dict[str, str]:
+def _fields(values: list[str], names: Sequence[str], source: str, what: str) -> dict[str, str]:
+    if len(values) != len(names):
+        raise KATError(f"{source}: a {what} line has {len(values)} values for {len(names)} properties")
+    return dict(zip(names, values, strict=True))
+
+
+def _values(line: str, names: Sequence[str], source: str) -> dict[str, str]:
     """One run line ``v; v; ...; `` as a dict (split as ``readBenchmarkLog`` splits it)."""
-    return dict(zip(names, line.split("; ")[:-1]))
+    return _fields(line.split("; ")[:-1], names, source, "run")
 
 
-def _samples(line: str, names: Sequence[str]) -> list[dict[str, str]]:
+def _samples(line: str, names: Sequence[str], source: str) -> list[dict[str, str]]:
     """One progress line ``a,b,;a,b,;`` as a list of dicts."""
-    return [dict(zip(names, sample.split(",")[:-1])) for sample in line.split(";")[:-1]]
+    return [_fields(sample.split(",")[:-1], names, source, "progress") for sample in line.split(";")[:-1]]
 
 
 def parse_log(text: str, source: str = "benchmark log") -> BenchmarkLog:
@@ -138,13 +144,13 @@ def parse_log(text: str, source: str = "benchmark log") -> BenchmarkLog:
         name = cur.next()
         common = cur.take(cur.count("common properties"))
         props = [ln.strip() for ln in cur.take(cur.count("properties for each run"))]
-        runs = [_values(ln, props) for ln in cur.take(cur.count("runs"))]
+        runs = [_values(ln, props, source) for ln in cur.take(cur.count("runs"))]
         planner = PlannerLog(name, common, props, runs)
         line = cur.next()
         if line.strip() != ".":
             cur.i -= 1
             planner.progress_properties = [ln.strip() for ln in cur.take(cur.count("progress properties for each run"))]
-            planner.progress = [_samples(ln, planner.progress_properties) for ln in cur.take(cur.count("runs"))]
+            planner.progress = [_samples(ln, planner.progress_properties, source) for ln in cur.take(cur.count("runs"))]
             if cur.next().strip() != ".":
                 raise KATError(f"{source}: line {cur.i}: expected '.' after the progress of {name}")
         planners.append(planner)
@@ -182,8 +188,9 @@ def merge_logs(logs: Sequence[BenchmarkLog], seed: int, runs_per_planner: int) -
     replacements = {
         "is the random seed": f"{seed} is the random seed",
         "runs per planner": f"{runs_per_planner} runs per planner",
-        "seconds spent to collect the data":
-            f"{sum(_total_time(log) for log in logs):g} seconds spent to collect the data",
+        "seconds spent to collect the data": (
+            f"{sum(_total_time(log) for log in logs):g} seconds spent to collect the data"
+        ),
     }
     header = []
     for line in logs[0].header:

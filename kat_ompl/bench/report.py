@@ -27,8 +27,19 @@ import numpy as np
 from ..files import write_atomic
 
 SUMMARY_COLUMNS = (
-    "scene", "planner", "runs", "ompl_solved", "verified", "success_rate", "time_median", "time_q1", "time_q3",
-    "path_duration_median", "max_speed_median", "max_tilt_deg_median", "path_length_median",
+    "scene",
+    "planner",
+    "runs",
+    "ompl_solved",
+    "verified",
+    "success_rate",
+    "time_median",
+    "time_q1",
+    "time_q3",
+    "path_duration_median",
+    "max_speed_median",
+    "max_tilt_deg_median",
+    "path_length_median",
 )
 """The columns of :func:`summarize`."""
 
@@ -61,21 +72,23 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         times = [r["time"] for r in runs]
         good = [r for r in runs if r["verified"]]
         q1, q3 = np.percentile(times, [25, 75])
-        out.append({
-            "scene": scene,
-            "planner": planner,
-            "runs": len(runs),
-            "ompl_solved": sum(bool(r["ompl_solved"]) for r in runs),
-            "verified": len(good),
-            "success_rate": len(good) / len(runs),
-            "time_median": _median(times),
-            "time_q1": float(q1),
-            "time_q3": float(q3),
-            **{
-                f"{key}_median": _median([r[key] for r in good if r[key] is not None])
-                for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length")
-            },
-        })
+        out.append(
+            {
+                "scene": scene,
+                "planner": planner,
+                "runs": len(runs),
+                "ompl_solved": sum(bool(r["ompl_solved"]) for r in runs),
+                "verified": len(good),
+                "success_rate": len(good) / len(runs),
+                "time_median": _median(times),
+                "time_q1": float(q1),
+                "time_q3": float(q3),
+                **{
+                    f"{key}_median": _median([r[key] for r in good if r[key] is not None])
+                    for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length")
+                },
+            }
+        )
     return out
 
 
@@ -149,12 +162,12 @@ def angle_sweeps(scenes: Sequence[tuple[str, float | None]]) -> dict[str, list[s
         m = re.fullmatch(r"(.+)_-?\d+(\.\d+)?", name)
         if m is not None and angle is not None:
             groups.setdefault(m.group(1), []).append((name, angle))
-    return {stem: [n for n, _ in members] for stem, members in groups.items()
-            if len({a for _, a in members}) >= 2}
+    return {stem: [n for n, _ in members] for stem, members in groups.items() if len({a for _, a in members}) >= 2}
 
 
-def plot_angle_sweep(path: Path, stem: str, rows: Sequence[dict[str, Any]], planners: Sequence[str],
-                     holonomic: bool) -> None:
+def plot_angle_sweep(
+    path: Path, stem: str, rows: Sequence[dict[str, Any]], planners: Sequence[str], holonomic: bool
+) -> None:
     """PNG of an angle sweep: median time (q1–q3 bars) and median maximum speed (or path length) per angle."""
     from matplotlib.figure import Figure
 

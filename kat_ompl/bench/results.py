@@ -9,7 +9,15 @@ from typing import Any
 from .runner import RECORD_FIELDS
 
 RUN_COLUMNS = (
-    "scene", "scene_file", "window_angle_deg", "planner", "planner_name", "run", "seed", "host", *RECORD_FIELDS,
+    "scene",
+    "scene_file",
+    "window_angle_deg",
+    "planner",
+    "planner_name",
+    "run",
+    "seed",
+    "host",
+    *RECORD_FIELDS,
 )
 """The columns of :func:`run_row` before the KAT report's (``kat_<field>``)."""
 

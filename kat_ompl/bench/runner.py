@@ -5,7 +5,7 @@ A run is one planner solving one scene once inside ``ompl.tools.Benchmark``
 cannot add run properties from Python (``setPostRunEvent`` sees a copy of the
 run's map), so the post-run event reads the planner's state instead: OMPL's
 own run properties, the solution path, which it re-checks
-(:func:`kat_ompl.verify.check_path` for control paths, validity and goal for
+(:func:`kat_ompl.planning.verify.check_path` for control paths, validity and goal for
 geometric ones) and measures, ``planner.report`` when the planner has one
 (KAT) and ``planner.settings()`` when it has them (KAT, WhitelistRRT).
 
@@ -39,24 +39,17 @@ from ompl import geometric as og
 from ompl import tools as ot
 from ompl import util as ou
 
+from ..dynamics.rotations import tilt_angle
+from ..dynamics.spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..files import write_atomic
 from ..planners.kat import KAT
-from ..planners.whitelist_rrt import WhitelistRRT
+from ..planners.registry import GEOMETRIC_PLANNERS
+from ..planning.verify import check_path
 from ..problem import control_setup, geometric_setup, hover_vector
-from ..rotations import tilt_angle
-from ..scene import Scene, load_scene
-from ..spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
-from ..verify import check_path
+from ..world.scene import Scene, load_scene
 
 PlannerFactory = Callable[[Any], ob.Planner]
-
-
-def _whitelist_off(si: ob.SpaceInformation) -> WhitelistRRT:
-    """The paper's conventional RRT of Table I: WhitelistRRT with ``whitelist = False``, named apart."""
-    planner = WhitelistRRT(si, whitelist=False)
-    planner.setName("WhitelistRRT_off")
-    return planner
 
 
 CONTROL_PLANNERS: dict[str, PlannerFactory] = {
@@ -69,16 +62,13 @@ CONTROL_PLANNERS: dict[str, PlannerFactory] = {
 }
 """Planners of the kinodynamic problem (``control_setup``), by ``--planners`` name."""
 
-HOLONOMIC_PLANNERS: dict[str, PlannerFactory] = {
-    "whitelist_rrt": WhitelistRRT,
-    "whitelist_rrt_off": _whitelist_off,
-    "rrt": og.RRT,
-    "rrtconnect": og.RRTConnect,
-    "kpiece": og.KPIECE1,
-}
+HOLONOMIC_PLANNERS: dict[str, PlannerFactory] = GEOMETRIC_PLANNERS
 """Planners of the holonomic problem (``geometric_setup``, the paper's Table I), by ``--planners`` name."""
 
-DEFAULT_PLANNERS = {False: ("kat", "rrt", "kpiece", "est"), True: tuple(HOLONOMIC_PLANNERS)}
+DEFAULT_PLANNERS = {
+    False: ("kat", "rrt", "kpiece", "est"),
+    True: ("whitelist_rrt", "whitelist_rrt_off", "rrt", "rrtconnect", "kpiece"),
+}
 """The planners of a sweep when ``--planners`` is not given, by holonomic mode."""
 
 RECORD_FIELDS: dict[str, str] = {
@@ -98,7 +88,8 @@ RECORD_FIELDS: dict[str, str] = {
 
 ``ompl_*``, ``approximate`` and ``time`` are OMPL's run properties (status, ``solved``,
 ``approximate solution``, ``time`` [s]); ``verified`` whether the planner's exact solution
-path passed the re-check (approximate solutions never count), ``verify_reason`` why not; the path figures are measured on verified paths only:
+path passed the re-check (approximate solutions never count), ``verify_reason`` why not; the path
+figures are measured on verified paths only:
 number of states, length of the position polyline [m], duration [s] (control paths), largest
 speed [m/s] (control paths) and largest tilt from upright [deg].
 """

@@ -37,11 +37,17 @@ from typing import Any
 from ..errors import KATError
 from ..files import write_atomic
 from ..problem import control_setup, geometric_setup
-from ..scene import load_scene
+from ..world.scene import load_scene
 from .database import build_database
 from .logs import format_log, merge_logs, parse_log
 from .report import (
-    SUMMARY_COLUMNS, angle_sweeps, plot_angle_sweep, plot_scene, summarize, summary_markdown, write_csv,
+    SUMMARY_COLUMNS,
+    angle_sweeps,
+    plot_angle_sweep,
+    plot_scene,
+    summarize,
+    summary_markdown,
+    write_csv,
 )
 from .results import ExperimentRuns, run_row
 from .runner import DEFAULT_PLANNERS, RunSpec, failure, make_planner, run_isolated, run_shard
@@ -89,8 +95,13 @@ class Sweep:
 
     @classmethod
     def create(
-        cls, scenes: Sequence[str | Path], planners: Sequence[str] | None = None, runs: int = 10,
-        time: float = 60.0, seed: int = 1, holonomic: bool = False,
+        cls,
+        scenes: Sequence[str | Path],
+        planners: Sequence[str] | None = None,
+        runs: int = 10,
+        time: float = 60.0,
+        seed: int = 1,
+        holonomic: bool = False,
     ) -> Sweep:
         """Validate a sweep's arguments.
 
@@ -145,7 +156,9 @@ class Sweep:
         """Every run, by scene, planner, run index: the order of the merged logs."""
         return [
             RunSpec(s.path, s.name, p, i, self.seed, self.time, self.holonomic)
-            for s in self.scenes for p in self.planners for i in range(self.runs)
+            for s in self.scenes
+            for p in self.planners
+            for i in range(self.runs)
         ]
 
     def identity(self) -> dict[str, Any]:
@@ -210,11 +223,14 @@ def prepare_out(out: Path, sweep: Sweep, resume: bool) -> None:
             raise KATError(f"--out {out}: cannot read {marker.name}: {exc}") from None
         if old != identity:
             differ = [k for k in identity if old.get(k) != identity[k]] or ["format"]
-            raise KATError(f"--out {out} holds a different sweep (differs in {', '.join(differ)}): "
-                           "choose another folder or repeat that sweep's arguments")
+            raise KATError(
+                f"--out {out} holds a different sweep (differs in {', '.join(differ)}): "
+                "choose another folder or repeat that sweep's arguments"
+            )
         if not resume:
-            raise KATError(f"--out {out} already holds this sweep: pass --resume to finish it, "
-                           "or choose another folder")
+            raise KATError(
+                f"--out {out} already holds this sweep: pass --resume to finish it, or choose another folder"
+            )
     elif out.exists() and any(out.iterdir()):
         raise KATError(f"--out {out}: the folder is not empty and holds no kat bench sweep")
     out.mkdir(parents=True, exist_ok=True)
@@ -301,8 +317,9 @@ def _run_dask(client: Any, pending: Sequence[RunSpec], sink: Sink) -> None:
     from dask.distributed import as_completed as dask_completed
 
     threads = sum(client.nthreads().values()) or 1
-    futures = {client.submit(run_shard, shard, pure=False): shard
-               for shard in shards(pending, SHARDS_PER_THREAD * threads)}
+    futures = {
+        client.submit(run_shard, shard, pure=False): shard for shard in shards(pending, SHARDS_PER_THREAD * threads)
+    }
     for fut in dask_completed(futures):
         try:
             results = fut.result()
@@ -313,7 +330,11 @@ def _run_dask(client: Any, pending: Sequence[RunSpec], sink: Sink) -> None:
 
 
 def run_sweep(
-    sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = None, resume: bool = False,
+    sweep: Sweep,
+    out: Path,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
     progress: Callable[[str], None] = lambda line: None,
 ) -> SweepOutcome:
     """Run the unfinished runs of ``sweep`` into ``out``, then rebuild every output from all finished runs.
@@ -342,8 +363,9 @@ def run_sweep(
             client.close()
 
 
-def _run_sweep(sweep: Sweep, out: Path, workers: int, client: Any, resume: bool,
-               progress: Callable[[str], None]) -> SweepOutcome:
+def _run_sweep(
+    sweep: Sweep, out: Path, workers: int, client: Any, resume: bool, progress: Callable[[str], None]
+) -> SweepOutcome:
     prepare_out(out, sweep, resume)
     specs = sweep.specs()
     done = load_finished(out, specs)
@@ -364,8 +386,10 @@ def _run_sweep(sweep: Sweep, out: Path, workers: int, client: Any, resume: bool,
         finished = outcome.ran + len(outcome.failures)
         elapsed = time.monotonic() - t0
         left = elapsed / finished * (len(pending) - finished)
-        progress(f"kat bench: {outcome.reused + finished}/{outcome.total} runs, elapsed {_hms(elapsed)}, "
-                 f"about {_hms(left)} left; {spec.label}: {_verdict(result)}")
+        progress(
+            f"kat bench: {outcome.reused + finished}/{outcome.total} runs, elapsed {_hms(elapsed)}, "
+            f"about {_hms(left)} left; {spec.label}: {_verdict(result)}"
+        )
 
     if pending:
         if client is not None:
@@ -418,15 +442,23 @@ def write_outputs(out: Path, sweep: Sweep, done: dict[RunSpec, dict[str, Any]]) 
         for r in exp.results:
             for name, value in (r.get("settings") or {}).items():
                 settings.setdefault((exp.name, r["spec"]["planner"], name), value)
-    write_csv(out / "planner_settings.csv",
-              [{"scene": s, "planner": p, "name": n, "value": v} for (s, p, n), v in settings.items()],
-              ("scene", "planner", "name", "value"))
+    write_csv(
+        out / "planner_settings.csv",
+        [{"scene": s, "planner": p, "name": n, "value": v} for (s, p, n), v in settings.items()],
+        ("scene", "planner", "name", "value"),
+    )
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     for exp in experiments:
-        plot_scene(plots / f"{slug(exp.name)}.png", exp.name, [r for r in rows if r["scene"] == exp.name],
-                   sweep.planners)
+        plot_scene(
+            plots / f"{slug(exp.name)}.png", exp.name, [r for r in rows if r["scene"] == exp.name], sweep.planners
+        )
     for stem, names in angle_sweeps([(e.name, e.window_angle_deg) for e in experiments]).items():
-        plot_angle_sweep(plots / f"{slug(stem)}_angles.png", stem, [r for r in rows if r["scene"] in names],
-                         sweep.planners, sweep.holonomic)
+        plot_angle_sweep(
+            plots / f"{slug(stem)}_angles.png",
+            stem,
+            [r for r in rows if r["scene"] in names],
+            sweep.planners,
+            sweep.holonomic,
+        )
     return markdown

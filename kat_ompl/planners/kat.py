@@ -15,7 +15,7 @@ the six stages, each in its own module of :mod:`kat_ompl.stages`:
 If a stage fails (no passage can be flown, a connection cannot be found) the
 attempt is abandoned and a new holonomic path is planned, until the
 termination condition fires. A solution is reported exact only after
-:func:`kat_ompl.verify.check_path` confirms it is dynamically consistent.
+:func:`kat_ompl.planning.verify.check_path` confirms it is dynamically consistent.
 """
 
 from __future__ import annotations
@@ -30,23 +30,25 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import util as ou
 
-from ..controllers import ControllerGains, GeometricController
-from ..rotations import tilt_angle, yaw_of
+from ..dynamics.controllers import ControllerGains, GeometricController
+from ..dynamics.model import QuadrotorModel
+from ..dynamics.near_hover import NearHoverSet
+from ..dynamics.propagator import propagator_of
+from ..dynamics.rollout import Rollout
+from ..dynamics.rotations import tilt_angle, yaw_of
+from ..dynamics.spaces import array_to_state, pose_to_array, state_gap, state_to_array
 from ..errors import KATError
-from ..model import QuadrotorModel
-from ..near_hover import NearHoverSet
 from ..options import ConfigurablePlanner, Options, option
-from ..propagator import propagator_of
-from ..rollout import Rollout
-from ..spaces import array_to_state, pose_to_array, state_gap, state_to_array
+from ..planning.paths import densify
+from ..planning.verify import check_path
+from ..planning.view import PlanningInterrupted, ProblemView
 from ..stages.connection import fly_connection, waypoints
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
-from ..stages.holonomic import HOLONOMIC_PLANNERS, PointClearance, lead_setup, lift, se3_setup, solve_path
+from ..stages.holonomic import PointClearance, lead_setup, lift, se3_setup, solve_path
 from ..stages.max_margin import max_margin_pose
-from ..stages.narrow_points import cluster, densify, find_narrow_points
-from ..stages.view import PlanningInterrupted, ProblemView
-from ..verify import check_path
+from ..stages.narrow_points import cluster, find_narrow_points
+from .registry import GEOMETRIC_PLANNERS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,46 +56,71 @@ class KATOptions(Options):
     """Every parameter of KAT, with OMPL-style names; see ``docs/parameters.md``."""
 
     owner = "KAT"
-    holonomic_planner: str = option(
-        "whitelist_rrt", "geometric planner of stage 1", choices=tuple(HOLONOMIC_PLANNERS)
-    )
+    holonomic_planner: str = option("whitelist_rrt", "geometric planner of stage 1", choices=tuple(GEOMETRIC_PLANNERS))
     holonomic_space: str = option(
-        "auto", "stage 1 in SE(3) directly (se3, the paper) or a lead path lifted to SE(3) (lifted); "
-        "auto: lifted when a point_clearance query exists", choices=("auto", "se3", "lifted")
+        "auto",
+        "stage 1 in SE(3) directly (se3, the paper) or a lead path lifted to SE(3) (lifted); "
+        "auto: lifted when a point_clearance query exists",
+        choices=("auto", "se3", "lifted"),
     )
-    core_radius: float = option(0.05, "radius of the robot's core sphere for the lead path [m]", 0.0, None, low_open=True)
-    lead_in: float = option(0.8, "path length over which a lifted attitude is blended in and out [m]", 0.0, None, low_open=True)
+    core_radius: float = option(
+        0.05, "radius of the robot's core sphere for the lead path [m]", 0.0, None, low_open=True
+    )
+    lead_in: float = option(
+        0.8, "path length over which a lifted attitude is blended in and out [m]", 0.0, None, low_open=True
+    )
     lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m]", 0.0, None)
     lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
     holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
     simplify_time: float = option(0.3, "time for OMPL's path simplifier per path [s]", 0.0, None)
     path_spacing: float = option(0.02, "spacing of the densified holonomic path [m]", 0.0, 1.0, low_open=True)
-    narrow_offset: float = option(0.25, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True)
+    narrow_offset: float = option(
+        0.25, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True
+    )
     narrow_count: int = option(4, "colliding neighbours that make a narrow point (paper: 4)", 1, 4)
-    cluster_gap: float = option(0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True)
+    cluster_gap: float = option(
+        0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True
+    )
     margin_samples: int = option(400, "configurations sampled per passage for the maximum margin", 1, 100000)
-    delta: float = option(0.12, "radius of the maximum-margin sampling disc, the paper's delta [m]", 0.0, None, low_open=True)
+    delta: float = option(
+        0.12, "radius of the maximum-margin sampling disc, the paper's delta [m]", 0.0, None, low_open=True
+    )
     margin_rotation: float = option(0.25, "largest attitude perturbation of a margin sample [rad]", 0.0, math.pi)
     tilt_weight: float = option(0.05, "margin penalty per radian of tilt, to prefer upright poses [m/rad]", 0.0, None)
     escape_directions: int = option(2000, "directions sampled on the sphere for the escape velocity", 1, 100000)
-    mu_nar: float = option(0.3, "mean translation of an escape-direction test, the paper's mu_nar [m]", 0.0, None, low_open=True)
+    mu_nar: float = option(
+        0.3, "mean translation of an escape-direction test, the paper's mu_nar [m]", 0.0, None, low_open=True
+    )
     sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m]", 0.0, None)
     speed_min: float = option(0.5, "first escape speed tried [m/s]", 0.0, None, low_open=True)
     speed_step: float = option(0.25, "escape speed increment [m/s]", 0.0, None, low_open=True)
     speed_max: float = option(10.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
     hold: bool = option(True, "hold the narrow attitude until the hover attitude is free (false: the paper)")
     release_margin: float = option(0.1, "look-ahead of the hold release test [m]", 0.0, None)
-    rollout_time: float = option(4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True)
-    settle_tolerance: float = option(1e-9, "near-hover measure at which a backward end counts as settled", 0.0, 1.0, low_open=True)
-    junction_tolerance: float = option(2e-8, "largest state gap where a connection meets a local path", 0.0, 1e-4, low_open=True)
+    rollout_time: float = option(
+        4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True
+    )
+    settle_tolerance: float = option(
+        1e-9, "near-hover measure at which a backward end counts as settled", 0.0, 1.0, low_open=True
+    )
+    junction_tolerance: float = option(
+        2e-8, "largest state gap where a connection meets a local path", 0.0, 1e-4, low_open=True
+    )
     connection_time: float = option(3.0, "time limit of one near-hover path search [s]", 0.0, None, low_open=True)
     cruise_speed: float = option(0.4, "peak speed of the near-hover connections [m/s]", 0.0, None, low_open=True)
-    settle_time: float = option(12.0, "longest settling at the end of a backward rollout or a connection [s]", 0.0, None, low_open=True)
-    resolution: float = option(0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True)
+    settle_time: float = option(
+        12.0, "longest settling at the end of a backward rollout or a connection [s]", 0.0, None, low_open=True
+    )
+    resolution: float = option(
+        0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True
+    )
     body_radius: float = option(0.36, "radius of a sphere containing the robot body [m]", 0.0, None, low_open=True)
     integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
     max_control_period: float = option(
-        0.05, "longest zero-order hold KAT accepts; each control lasts one propagation step [s]", 0.0, 1.0,
+        0.05,
+        "longest zero-order hold KAT accepts; each control lasts one propagation step [s]",
+        0.0,
+        1.0,
         low_open=True,
     )
     w_v: float = option(1.0, "S_holo* weight of |v| [s/m]", 0.0, None)
@@ -112,7 +139,7 @@ class KATOptions(Options):
 class KATReport:
     """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures.
 
-    ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.verify.check_path`
+    ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.planning.verify.check_path`
     found on the returned path; ``junction_gap`` the largest gap where a connection meets a local path.
     """
 
@@ -157,7 +184,7 @@ class KAT(ob.Planner):
     Parameters
     ----------
     si : ompl.control.SpaceInformation
-        Built on the package's spaces (``kat_ompl.spaces``).
+        Built on the package's spaces (``kat_ompl.dynamics.spaces``).
     options : KATOptions, optional
     model : QuadrotorModel, optional
         The quadrotor; by default the model of the package's propagator set on ``si``.
@@ -212,7 +239,7 @@ class KAT(ob.Planner):
         if prop is None:
             raise KATError(
                 "KAT: no quadrotor model: pass model=... or set a kat_ompl QuadrotorPropagator "
-                "on the SpaceInformation with kat_ompl.propagator.attach"
+                "on the SpaceInformation with kat_ompl.dynamics.propagator.attach"
             )
         return prop.model
 
@@ -273,16 +300,24 @@ class KAT(ob.Planner):
                     continue
                 t0 = time.perf_counter()
                 candidate = self._path_control(states, controls, durations)
-                check = check_path(self._csi, candidate, start=st, goal=goal, near_hover=env.near_hover,
-                                   resolution=o.resolution, should_stop=lambda: bool(ptc()))
+                check = check_path(
+                    self._csi,
+                    candidate,
+                    start=st,
+                    goal=goal,
+                    near_hover=env.near_hover,
+                    resolution=o.resolution,
+                    should_stop=lambda: bool(ptc()),
+                )
                 env._timed("verify", t0)
                 if check.ok:
                     path = candidate
                 else:
                     rejected = (candidate, check)
                     self.report.failure = f"consistency check: {check.reason}"
-                    ou.OMPL_WARN(f"KAT: attempt {self.report.attempts}: path failed its consistency check: "
-                                 f"{check.reason}")
+                    ou.OMPL_WARN(
+                        f"KAT: attempt {self.report.attempts}: path failed its consistency check: {check.reason}"
+                    )
         except PlanningInterrupted:
             pass
         self.report.stage_times["total"] = time.perf_counter() - t_start
@@ -328,8 +363,16 @@ class _Attempt:
     """State shared by the stages of one solve call; ``run`` is one pass of Algorithm 1."""
 
     def __init__(
-        self, planner: KAT, model: QuadrotorModel, view: ProblemView, rng: np.random.Generator,
-        start: np.ndarray, goal: Any, goal_state: Any, goal_pose: np.ndarray, ptc: ob.PlannerTerminationCondition,
+        self,
+        planner: KAT,
+        model: QuadrotorModel,
+        view: ProblemView,
+        rng: np.random.Generator,
+        start: np.ndarray,
+        goal: Any,
+        goal_state: Any,
+        goal_pose: np.ndarray,
+        ptc: ob.PlannerTerminationCondition,
     ) -> None:
         o = planner.options
         self.planner, self.o, self.model, self.view, self.rng = planner, o, model, view, rng
@@ -348,9 +391,13 @@ class _Attempt:
             )
         self.step = planner.integration_step()
         self.point_clearance = planner.point_clearance()
-        self.lifted = o.holonomic_space == "lifted" or (o.holonomic_space == "auto" and self.point_clearance is not None)
+        self.lifted = o.holonomic_space == "lifted" or (
+            o.holonomic_space == "auto" and self.point_clearance is not None
+        )
         if self.lifted and self.point_clearance is None:
-            raise KATError("KAT.holonomic_space: 'lifted' needs a point_clearance query (constructor or validity checker)")
+            raise KATError(
+                "KAT.holonomic_space: 'lifted' needs a point_clearance query (constructor or validity checker)"
+            )
         self.report = planner.report
 
     def _timed(self, name: str, t0: float) -> None:
@@ -362,14 +409,35 @@ class _Attempt:
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
-            ss = lead_setup(self.point_clearance, o.core_radius, o.core_radius / 2, self.low, self.high,
-                            self.start[:3], self.goal_pose[:3], tol)
-            lead, planner = solve_path(ss, o.holonomic_planner, ptc, o.simplify_time)
-            dense = None if lead is None else lift(view, lead, self.start[3:7], self.goal_pose[3:7], self.rng,
-                                                   o.path_spacing, o.lead_in, o.lift_offset, o.lift_tries)
+            ss = lead_setup(
+                self.point_clearance,
+                o.core_radius,
+                o.core_radius / 2,
+                self.low,
+                self.high,
+                self.start[:3],
+                self.goal_pose[:3],
+                tol,
+            )
+            lead, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
+            dense = (
+                None
+                if lead is None
+                else lift(
+                    view,
+                    lead,
+                    self.start[3:7],
+                    self.goal_pose[3:7],
+                    self.rng,
+                    o.path_spacing,
+                    o.lead_in,
+                    o.lift_offset,
+                    o.lift_tries,
+                )
+            )
         else:
             ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
-            path, planner = solve_path(ss, o.holonomic_planner, ptc, o.simplify_time)
+            path, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
             dense = None if path is None else densify(path, o.path_spacing)
         r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
         self._timed("holonomic", t0)
@@ -388,23 +456,37 @@ class _Attempt:
         speeds = np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step)
         for i, passage in enumerate(passages):
             t0 = time.perf_counter()
-            margin = max_margin_pose(view, passage, self.rng, o.margin_samples, o.delta, o.margin_rotation,
-                                     o.tilt_weight)
+            margin = max_margin_pose(
+                view, passage, self.rng, o.margin_samples, o.delta, o.margin_rotation, o.tilt_weight
+            )
             self._timed("margin", t0)
             if margin is None:
                 raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
             t0 = time.perf_counter()
-            esc = escape_direction(view, margin.pose, passage.tangent, self.rng, o.escape_directions, o.mu_nar,
-                                   o.sigma_nar)
+            esc = escape_direction(
+                view, margin.pose, passage.tangent, self.rng, o.escape_directions, o.mu_nar, o.sigma_nar
+            )
             self._timed("escape", t0)
             t0 = time.perf_counter()
             directions = [esc.direction]
             if esc.direction @ passage.tangent < math.cos(math.radians(2.0)):
                 directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
             local = plan_forward_backward(
-                view, self.model, self.ctrl, self.near_hover, margin.pose, directions, speeds,
-                o.hold, o.release_margin, self.period, self.step, o.rollout_time,
-                o.settle_tolerance, o.settle_time, lambda: bool(self.ptc()),
+                view,
+                self.model,
+                self.ctrl,
+                self.near_hover,
+                margin.pose,
+                directions,
+                speeds,
+                o.hold,
+                o.release_margin,
+                self.period,
+                self.step,
+                o.rollout_time,
+                o.settle_tolerance,
+                o.settle_time,
+                lambda: bool(self.ptc()),
             )
             self._timed("dual", t0)
             ou.OMPL_DEBUG(
@@ -441,8 +523,13 @@ class _Attempt:
         gap = 0.0
         for i, lp in enumerate(locals_):
             target = lp.rollout.states[0]
-            conn = self._fly(current, target[:3], yaw_of(target[3:7]),
-                             lambda s, tg=target: state_gap(s, tg) < o.junction_tolerance, f"to passage {i + 1}")
+            conn = self._fly(
+                current,
+                target[:3],
+                yaw_of(target[3:7]),
+                lambda s, tg=target: state_gap(s, tg) < o.junction_tolerance,
+                f"to passage {i + 1}",
+            )
             gap = max(gap, state_gap(conn.states[-1], target))
             conn.states[-1] = target  # the junction: within junction_tolerance
             pieces += [conn, lp.rollout]
@@ -467,8 +554,9 @@ class _Attempt:
         pts = waypoints(self.view, a, b, self.low, self.high, _capped(self.ptc, o.connection_time), o.simplify_time)
         if pts is None:
             raise _Failed(f"no near-hover path {what}")
-        conn = fly_connection(self.view, self.model, self.ctrl, s, pts, o.cruise_speed, self.period, self.step,
-                              arrived, o.settle_time)
+        conn = fly_connection(
+            self.view, self.model, self.ctrl, s, pts, o.cruise_speed, self.period, self.step, arrived, o.settle_time
+        )
         if not conn.reached:
             raise _Failed(f"the near-hover flight {what} collided or did not settle")
         return conn

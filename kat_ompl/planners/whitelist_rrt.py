@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 
-from ..nearest import NearestNeighbors, embedding_for
 from ..options import ConfigurablePlanner, Options, option
+from ..planning.nearest import NearestNeighbors, embedding_for
 
 _NAME = "WhitelistRRT"
 _Status = ob.PlannerStatus.PlannerStatusType
@@ -61,7 +62,7 @@ class WhitelistRRT(ob.Planner):
     uniformly instead.
 
     Nearest neighbours are found in the Euclidean embedding of
-    :mod:`kat_ompl.nearest`, which is close to, but not exactly,
+    :mod:`kat_ompl.planning.nearest`, which is close to, but not exactly,
     ``si.distance`` on SE(3); step lengths, interpolation and motion checks use
     the space's own ``distance`` and ``interpolate``.
 

@@ -14,18 +14,16 @@ state itself, so the only gap in a KAT path is that arrival tolerance.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from ..controllers import GeometricController
-from ..model import QuadrotorModel
-from ..rollout import Rollout, fly
-from .view import ProblemView
-
-
+from ..dynamics.controllers import GeometricController
+from ..dynamics.model import QuadrotorModel
+from ..dynamics.rollout import Rollout, fly
+from ..planning.view import ProblemView
 
 
 def level_pose(p: Sequence[float], yaw: float) -> list[float]:
@@ -91,10 +89,7 @@ class MinJerkReference:
         self.pts = pts
         legs = np.diff(pts, axis=0)
         self.times = np.array(
-            [
-                max(1.875 * np.linalg.norm(d[:3]) / cruise_speed, 1.875 * abs(d[3]) / yaw_rate, min_time)
-                for d in legs
-            ]
+            [max(1.875 * np.linalg.norm(d[:3]) / cruise_speed, 1.875 * abs(d[3]) / yaw_rate, min_time) for d in legs]
         )
         self.starts = np.concatenate([[0.0], np.cumsum(self.times)])
         self.duration = float(self.starts[-1])
@@ -127,7 +122,7 @@ def fly_connection(
     arrived: Callable[[Sequence[float]], bool],
     settle_time: float,
 ) -> Rollout:
-    """Fly the reference through ``pts`` from the state ``start``; ``reached`` when ``arrived`` holds after the reference ends."""
+    """Fly the reference through ``pts`` from ``start``; ``reached`` when ``arrived`` holds after it ends."""
     ref = MinJerkReference(pts, cruise_speed)
 
     def policy(s: Sequence[float], t: float) -> Sequence[float]:
@@ -135,6 +130,12 @@ def fly_connection(
         return ctrl.track(s, p, v, a, yaw)
 
     return fly(
-        model, policy, start, control_period, step, ref.duration + settle_time,
-        lambda s, t: t >= ref.duration and arrived(s), valid=view.motion_valid,
+        model,
+        policy,
+        start,
+        control_period,
+        step,
+        ref.duration + settle_time,
+        lambda s, t: t >= ref.duration and arrived(s),
+        valid=view.motion_valid,
     )

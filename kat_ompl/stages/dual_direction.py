@@ -23,16 +23,16 @@ at it (see ``connection``).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..controllers import GeometricController
-from ..rotations import level_quaternion, quat_to_matrix, slerp
-from ..model import QuadrotorModel
-from ..near_hover import NearHoverSet
-from ..rollout import Rollout, fly
-from .view import ProblemView
+from ..dynamics.controllers import GeometricController
+from ..dynamics.model import QuadrotorModel
+from ..dynamics.near_hover import NearHoverSet
+from ..dynamics.rollout import Rollout, fly
+from ..dynamics.rotations import level_quaternion, quat_to_matrix, slerp
+from ..planning.view import ProblemView
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +64,10 @@ class _HoldThenStabilize:
     """Policy: hold the narrow attitude until ``release(state)``, then ``C_f`` (or ``C_b`` backward)."""
 
     def __init__(
-        self, ctrl: GeometricController, pose: np.ndarray, release: Callable[[Sequence[float]], bool] | None,
+        self,
+        ctrl: GeometricController,
+        pose: np.ndarray,
+        release: Callable[[Sequence[float]], bool] | None,
         backward: bool,
     ) -> None:
         self.ctrl, self.backward = ctrl, backward
@@ -90,14 +93,10 @@ def free_to_level(view: ProblemView, margin: float, backward: bool) -> Callable[
         v = np.asarray(s[7:10])
         ahead = np.asarray(s[:3]) + (-margin if backward else margin) * v / (np.linalg.norm(v) or 1.0)
         return (
-            view.pose_valid([*s[:3], *level])
-            and view.pose_valid([*ahead, *level])
-            and view.pose_valid([*s[:3], *half])
+            view.pose_valid([*s[:3], *level]) and view.pose_valid([*ahead, *level]) and view.pose_valid([*s[:3], *half])
         )
 
     return release
-
-
 
 
 def plan_forward_backward(
@@ -133,16 +132,26 @@ def plan_forward_backward(
         if not view.state_valid(s0):
             return None
         fwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, False) if hold else None, False),
-            s0, control_period, step,
-            max_time, lambda s, t: near_hover.contains(s), valid=view.motion_valid,
+            model,
+            _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, False) if hold else None, False),
+            s0,
+            control_period,
+            step,
+            max_time,
+            lambda s, t: near_hover.contains(s),
+            valid=view.motion_valid,
         )
         if not fwd.reached:
             continue
         bwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, True) if hold else None, True),
-            s0, control_period, step,
-            max_time + settle_time, lambda s, t: near_hover.measure(s) < settle_tolerance, backward=True,
+            model,
+            _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, True) if hold else None, True),
+            s0,
+            control_period,
+            step,
+            max_time + settle_time,
+            lambda s, t: near_hover.measure(s) < settle_tolerance,
+            backward=True,
             valid=view.motion_valid,
         )
         if not bwd.reached:

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from .view import ProblemView
+from ..planning.view import ProblemView
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,7 @@ Two ways to get it, chosen by KAT's ``holonomic_space`` option:
     An ``og.SimpleSetup`` on ``SE3StateSpace`` with the control problem's
     bounds and a validity checker that asks the control problem's own
     checker about the pose at rest, solved by any OMPL geometric planner
-    (``HOLONOMIC_PLANNERS``; default the paper's white-listed RRT).
+    (the planner is handed in; KAT's default is the paper's white-listed RRT).
 
 ``lifted`` (this package's default when a workspace query exists)
     Uniform sampling in SE(3) almost never lands in a window that admits the
@@ -28,29 +28,17 @@ Both simplify with OMPL's ``PathSimplifier``.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from ..planners.whitelist_rrt import WhitelistRRT
-from ..spaces import array_to_pose, make_se3_space, pose_to_array
-from ..rotations import quat_mul, slerp, tilt_angle
-from .max_margin import FLIP_B1
-from .narrow_points import densify, perpendicular_basis, tangents
-from .view import ProblemView
-
-HOLONOMIC_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
-    "whitelist_rrt": lambda si: WhitelistRRT(si),
-    "rrt": og.RRT,
-    "rrtconnect": og.RRTConnect,
-    "kpiece": og.KPIECE1,
-    "bkpiece": og.BKPIECE1,
-    "lbkpiece": og.LBKPIECE1,
-    "prm": og.PRM,
-}
-"""Names accepted by KAT's ``holonomic_planner`` option."""
+from ..dynamics.rotations import FLIP_B1, quat_mul, slerp, tilt_angle
+from ..dynamics.spaces import array_to_pose, make_se3_space, pose_to_array
+from ..planning.paths import densify, perpendicular_basis, tangents
+from ..planning.view import ProblemView
 
 PointClearance = Callable[[float, float, float], float]
 
@@ -71,8 +59,14 @@ def se3_setup(
 
 
 def lead_setup(
-    point_clearance: PointClearance, core_radius: float, resolution: float, low: Any, high: Any,
-    start: np.ndarray, goal: np.ndarray, tolerance: float,
+    point_clearance: PointClearance,
+    core_radius: float,
+    resolution: float,
+    low: Any,
+    high: Any,
+    start: np.ndarray,
+    goal: np.ndarray,
+    tolerance: float,
 ) -> og.SimpleSetup:
     """The lead-path problem: points in R^3 whose clearance exceeds ``core_radius``.
 
@@ -96,10 +90,13 @@ def lead_setup(
 
 
 def solve_path(
-    ss: og.SimpleSetup, planner: str, ptc: ob.PlannerTerminationCondition, simplify_time: float
+    ss: og.SimpleSetup,
+    make_planner: Callable[[ob.SpaceInformation], ob.Planner],
+    ptc: ob.PlannerTerminationCondition,
+    simplify_time: float,
 ) -> tuple[np.ndarray | None, ob.Planner]:
-    """Solve a holonomic setup with a planner named in ``HOLONOMIC_PLANNERS``; the simplified path as (n, d) or None."""
-    p = HOLONOMIC_PLANNERS[planner](ss.getSpaceInformation())
+    """Solve a holonomic setup with ``make_planner(si)``; the simplified path as (n, d) or None."""
+    p = make_planner(ss.getSpaceInformation())
     ss.setPlanner(p)
     if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None, p
@@ -133,8 +130,15 @@ def _random_quaternion(rng: np.random.Generator) -> np.ndarray:
 
 
 def lift(
-    view: ProblemView, lead: np.ndarray, start_q: np.ndarray, goal_q: np.ndarray, rng: np.random.Generator,
-    spacing: float, lead_in: float, offset_radius: float, tries: int,
+    view: ProblemView,
+    lead: np.ndarray,
+    start_q: np.ndarray,
+    goal_q: np.ndarray,
+    rng: np.random.Generator,
+    spacing: float,
+    lead_in: float,
+    offset_radius: float,
+    tries: int,
 ) -> np.ndarray | None:
     """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions, or None.
 
@@ -147,7 +151,7 @@ def lift(
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     total = arc[-1] if arc[-1] > 0 else 1.0
     base_q = np.array([slerp(start_q, goal_q, a / total) for a in arc])
-    ok = np.array([view.pose_valid(np.concatenate([p, q])) for p, q in zip(pts, base_q)])
+    ok = np.array([view.pose_valid(np.concatenate([p, q])) for p, q in zip(pts, base_q, strict=True)])
     poses = np.hstack([pts, base_q])
     tan = tangents(np.hstack([pts, base_q]))
     for a, b in _blocked_runs(ok):

@@ -21,15 +21,10 @@ import math
 
 import numpy as np
 
-from ..rotations import quat_mul, rotvec_quat, tilt_angle
-from .narrow_points import NarrowPassage, perpendicular_basis
-from .view import ProblemView
-
-FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])  # 180 degrees about body x
-
-
-
-
+from ..dynamics.rotations import FLIP_B1, quat_mul, rotvec_quat, tilt_angle
+from ..planning.paths import perpendicular_basis
+from ..planning.view import ProblemView
+from .narrow_points import NarrowPassage
 
 
 @dataclasses.dataclass(frozen=True)

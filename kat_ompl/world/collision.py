@@ -60,9 +60,10 @@ import fcl
 import numpy as np
 
 if TYPE_CHECKING:
-    from .scene import Obstacle, RobotGeometry
+    from .geometry import RobotGeometry
+    from .obstacles import Obstacle
 
-__all__ = ["CollisionChecker", "CollisionResult"]
+__all__ = ["CollisionChecker", "CollisionResult", "PointClearance"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,8 +105,8 @@ class CollisionChecker:
     Parameters
     ----------
     obstacles : iterable of Obstacle
-        :class:`~kat_ompl.scene.BoxObstacle`, :class:`~kat_ompl.scene.MeshObstacle`
-        or :class:`~kat_ompl.scene.WallObstacle` objects (anything with
+        :class:`~kat_ompl.world.scene.BoxObstacle`, :class:`~kat_ompl.world.scene.MeshObstacle`
+        or :class:`~kat_ompl.world.scene.WallObstacle` objects (anything with
         ``mesh()``, ``fcl_object()`` and ``contains(x, y, z)``).
     robot : RobotGeometry
         The robot's collision geometry.
@@ -135,8 +136,23 @@ class CollisionChecker:
             fits_in_robot = robot.is_solid and float(mesh.extents.max()) <= 2.0 * radius
             vertex = tuple(float(v) for v in mesh.vertices[0]) if fits_in_robot else None
             self._entries.append(
-                (ob.fcl_object(), lx - radius, ly - radius, lz - radius, hx + radius, hy + radius, hz + radius,
-                 lx, ly, lz, hx, hy, hz, ob.contains, vertex)
+                (
+                    ob.fcl_object(),
+                    lx - radius,
+                    ly - radius,
+                    lz - radius,
+                    hx + radius,
+                    hy + radius,
+                    hz + radius,
+                    lx,
+                    ly,
+                    lz,
+                    hx,
+                    hy,
+                    hz,
+                    ob.contains,
+                    vertex,
+                )
             )
 
     def _place(self, x: float, y: float, z: float, quaternion: Sequence[float]) -> None:
@@ -210,4 +226,31 @@ class CollisionChecker:
             d = fcl.distance(self._object, obj, self._distance_request, self._distance_result)
             if d < best:
                 best = d
+        return max(best, 0.0)
+
+
+class PointClearance:
+    """Distance [m] from a point to the scene's obstacles (0 inside one): the workspace query of KAT's lifted stage.
+
+    Parameters
+    ----------
+    obstacles : iterable of obstacles
+        Scene obstacles (``fcl_object()`` and ``contains(x, y, z)``).
+    """
+
+    def __init__(self, obstacles: Iterable[Obstacle]) -> None:
+        self._entries = [(ob_.fcl_object(), ob_.contains) for ob_ in obstacles]
+        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
+        self._request = fcl.DistanceRequest()
+        self._t = np.zeros(3)
+
+    def __call__(self, x: float, y: float, z: float) -> float:
+        t = self._t
+        t[0], t[1], t[2] = x, y, z
+        self._point.setTranslation(t)
+        best = math.inf
+        for obj, contains in self._entries:
+            if contains(x, y, z):
+                return 0.0
+            best = min(best, fcl.distance(self._point, obj, self._request, fcl.DistanceResult()))
         return max(best, 0.0)

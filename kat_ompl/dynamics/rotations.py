@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+
+FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])
+"""The rotation by 180 degrees about body ``b1`` (the same box body turned upside down)."""
+
 
 def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
     """(3, 3) rotation matrix of a unit quaternion ``[w, x, y, z]`` (body to world)."""
@@ -49,16 +53,16 @@ def rotvec_quat(v: np.ndarray) -> np.ndarray:
 
 def slerp(q0: Sequence[float], q1: Sequence[float], t: float) -> list[float]:
     """Spherical interpolation of unit quaternions ``[w, x, y, z]`` along the shorter arc."""
-    dot = sum(a * b for a, b in zip(q0, q1))
+    dot = sum(a * b for a, b in zip(q0, q1, strict=True))
     q1 = list(q1)
     if dot < 0:
         dot, q1 = -dot, [-v for v in q1]
     if dot > 0.9995:
-        out = [a + t * (b - a) for a, b in zip(q0, q1)]
+        out = [a + t * (b - a) for a, b in zip(q0, q1, strict=True)]
     else:
         th = math.acos(dot)
         s0, s1 = math.sin((1 - t) * th), math.sin(t * th)
-        out = [(s0 * a + s1 * b) / math.sin(th) for a, b in zip(q0, q1)]
+        out = [(s0 * a + s1 * b) / math.sin(th) for a, b in zip(q0, q1, strict=True)]
     n = math.sqrt(sum(v * v for v in out))
     return [v / n for v in out]
 

@@ -30,12 +30,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
+from ..options import Options, option
 from .model import QuadrotorModel
-from .options import Options, option
 from .rotations import quat_to_matrix
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -52,16 +52,14 @@ class ControllerGains(Options):
     owner = "controller"
     attitude_frequency: float = option(16.0, "attitude loop natural frequency [rad/s]", 0.0, 200.0, low_open=True)
     attitude_damping: float = option(0.9, "attitude loop damping ratio", 0.0, 5.0, low_open=True)
-    velocity_time_constant: float = option(0.35, "velocity loop time constant when stabilizing [s]", 0.0, 10.0, low_open=True)
-    position_frequency: float = option(2.5, "position loop natural frequency when tracking [rad/s]", 0.0, 50.0, low_open=True)
+    velocity_time_constant: float = option(
+        0.35, "velocity loop time constant when stabilizing [s]", 0.0, 10.0, low_open=True
+    )
+    position_frequency: float = option(
+        2.5, "position loop natural frequency when tracking [rad/s]", 0.0, 50.0, low_open=True
+    )
     position_damping: float = option(1.0, "position loop damping ratio when tracking", 0.0, 5.0, low_open=True)
     max_tilt_deg: float = option(60.0, "largest tilt the force command asks for [deg]", 0.0, 89.0, low_open=True)
-
-
-
-
-
-
 
 
 def mirror(s: Sequence[float]) -> list[float]:
@@ -90,11 +88,11 @@ def allocate(model: QuadrotorModel, f: float, moment: Sequence[float]) -> tuple[
     base = [q + v for v in r]
     y = m3 / (4.0 * model.torque_coefficient)
     signs = (1.0, -1.0, 1.0, -1.0)
-    for b, sg in zip(base, signs):
+    for b, sg in zip(base, signs, strict=True):
         # keep lo <= b + sg*y <= hi
         y_lo, y_hi = sorted(((lo - b) * sg, (hi - b) * sg))
         y = min(max(y, y_lo), y_hi)
-    return tuple(float(min(max(b + sg * y, lo), hi)) for b, sg in zip(base, signs))  # type: ignore[return-value]
+    return tuple(float(min(max(b + sg * y, lo), hi)) for b, sg in zip(base, signs, strict=True))  # type: ignore[return-value]
 
 
 class GeometricController:

@@ -52,7 +52,7 @@ import numpy as np
 import ompl.base as ob
 from scipy.spatial import cKDTree
 
-from .errors import KATError
+from ..errors import KATError
 
 _WASTE_PER_ROW = 0.25  # rebuild once queries stepping over dead rows have fetched this many rows per kd-tree row
 
@@ -253,9 +253,7 @@ class NearestNeighbors:
 
     def _set_tree(self, pts: np.ndarray | None, ids: np.ndarray) -> None:
         self._tree = (
-            None
-            if pts is None
-            else cKDTree(pts, leafsize=self._leafsize, compact_nodes=False, balanced_tree=False)
+            None if pts is None else cKDTree(pts, leafsize=self._leafsize, compact_nodes=False, balanced_tree=False)
         )
         self._tree_ids = ids
         self._tree_alive = np.ones(len(ids), dtype=bool)

@@ -14,7 +14,8 @@ its states (or the pose part of a compound state) to ``[x y z qw qx qy qz]``.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
@@ -57,7 +58,7 @@ class PositionProjection(ob.ProjectionEvaluator):
 
 def _bounds(low: Sequence[float], high: Sequence[float]) -> ob.RealVectorBounds:
     b = ob.RealVectorBounds(len(low))
-    for i, (lo, hi) in enumerate(zip(low, high)):
+    for i, (lo, hi) in enumerate(zip(low, high, strict=True)):
         b.setLow(i, float(lo))
         b.setHigh(i, float(hi))
     return b
@@ -132,9 +133,7 @@ def state_to_array(state: Any) -> np.ndarray:
     """(13,) float ``[x y z qw qx qy qz vx vy vz wx wy wz]`` of a compound quadrotor state."""
     pose, v, w = state[0], state[1], state[2]
     r = pose.rotation()
-    return np.array(
-        [pose.getX(), pose.getY(), pose.getZ(), r.w, r.x, r.y, r.z, v[0], v[1], v[2], w[0], w[1], w[2]]
-    )
+    return np.array([pose.getX(), pose.getY(), pose.getZ(), r.w, r.x, r.y, r.z, v[0], v[1], v[2], w[0], w[1], w[2]])
 
 
 def array_to_state(vec: Sequence[float], state: Any) -> None:
@@ -148,6 +147,5 @@ def array_to_state(vec: Sequence[float], state: Any) -> None:
 def state_gap(a: Sequence[float], b: Sequence[float]) -> float:
     """Largest difference between two states: position [m], attitude angle [rad], velocity [m/s], body rate [rad/s]."""
     dp = math.dist(a[:3], b[:3])
-    dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7]))))
+    dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7], strict=True))))
     return max(dp, 2 * math.acos(dot), math.dist(a[7:10], b[7:10]), math.dist(a[10:13], b[10:13]))
-

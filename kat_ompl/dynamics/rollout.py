@@ -9,7 +9,7 @@ segment can be re-propagated through OMPL and gives the same state.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 

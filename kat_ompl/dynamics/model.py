@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import DynamicsError
+from ..errors import DynamicsError
 
 STATE_DIM = 13
 CONTROL_DIM = 4
@@ -106,9 +106,7 @@ class QuadrotorModel:
     def mixer(self) -> np.ndarray:
         """(4, 4) float: ``[f, M1, M2, M3] = mixer @ [f1, f2, f3, f4]`` (z-up body frame)."""
         d, c = self.arm_length, self.torque_coefficient
-        return np.array(
-            [[1.0, 1.0, 1.0, 1.0], [0.0, -d, 0.0, d], [-d, 0.0, d, 0.0], [c, -c, c, -c]]
-        )
+        return np.array([[1.0, 1.0, 1.0, 1.0], [0.0, -d, 0.0, d], [-d, 0.0, d, 0.0], [c, -c, c, -c]])
 
     @property
     def rotor_positions(self) -> np.ndarray:
@@ -185,14 +183,14 @@ def derivative(model: QuadrotorModel, s: Sequence[float], u: Sequence[float]) ->
 def rk4_step(model: QuadrotorModel, s: Sequence[float], u: Sequence[float], h: float) -> list[float]:
     """One classical Runge-Kutta step of length ``h`` (negative for backward time); renormalizes q."""
     k1 = derivative(model, s, u)
-    s2 = [a + 0.5 * h * b for a, b in zip(s, k1)]
+    s2 = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
     k2 = derivative(model, s2, u)
-    s3 = [a + 0.5 * h * b for a, b in zip(s, k2)]
+    s3 = [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)]
     k3 = derivative(model, s3, u)
-    s4 = [a + h * b for a, b in zip(s, k3)]
+    s4 = [a + h * b for a, b in zip(s, k3, strict=True)]
     k4 = derivative(model, s4, u)
     h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)]
     n = math.sqrt(out[3] ** 2 + out[4] ** 2 + out[5] ** 2 + out[6] ** 2)
     out[3] /= n
     out[4] /= n

@@ -10,22 +10,20 @@ whose validity checker is a plain Python function.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
 
-from ..rotations import slerp
-from ..spaces import array_to_state
+from ..dynamics.rotations import slerp
+from ..dynamics.spaces import array_to_state
 
 ZERO_RATES = (0.0,) * 6
 
 
 class PlanningInterrupted(Exception):
     """Raised inside a stage when the planner termination condition fires."""
-
-
 
 
 class ProblemView:
@@ -63,9 +61,7 @@ class ProblemView:
 
     def probe_clearance(self, pose: Sequence[float]) -> None:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
-        self.has_clearance = (
-            type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
-        )
+        self.has_clearance = type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
 
     def _write(self, s: Sequence[float]) -> None:
         array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
@@ -93,12 +89,12 @@ class ProblemView:
         radius.
         """
         dp = math.dist(a[:3], b[:3])
-        dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7]))))
+        dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7], strict=True))))
         sweep = dp + 2.0 * math.acos(dot) * self.body_radius
         n = max(1, math.ceil(sweep / self.resolution))
         for k in range(1, n):
             t = k / n
-            s = [x + t * (y - x) for x, y in zip(a, b)]
+            s = [x + t * (y - x) for x, y in zip(a, b, strict=True)]
             s[3:7] = slerp(a[3:7], b[3:7], t)
             if not self.state_valid(s):
                 return False

@@ -20,14 +20,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from ompl import control as oc
 
-from .near_hover import NearHoverSet
-from .propagator import propagator_of
-from .spaces import array_to_state, state_gap, state_to_array
+from ..dynamics.near_hover import NearHoverSet
+from ..dynamics.propagator import propagator_of
+from ..dynamics.spaces import array_to_state, state_gap, state_to_array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +41,7 @@ class PathCheck:
     reason : str
         Empty when ``ok``; else the first failure, naming the state index.
     max_error : float
-        Largest propagation mismatch seen (see :func:`~kat_ompl.spaces.state_gap`).
+        Largest propagation mismatch seen (see :func:`~kat_ompl.dynamics.spaces.state_gap`).
     goal_distance : float
         ``goal.distanceGoal`` of the last state (0 when no goal is given).
     """
@@ -76,7 +77,7 @@ def check_path(
     resolution : float
         Largest spacing [m] of the states checked along each motion. They are
         propagated with the package's propagator when one is attached to
-        ``si`` (:func:`~kat_ompl.propagator.attach`), else interpolated.
+        ``si`` (:func:`~kat_ompl.dynamics.propagator.attach`), else interpolated.
     tolerance : float
         Largest allowed propagation mismatch.
     should_stop : callable, optional

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from ompl import control as oc
 
-from .files import write_atomic
-from .spaces import state_to_array
+from ..dynamics.spaces import state_to_array
+from ..files import write_atomic
 
 HEADER = ["t", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "f1", "f2", "f3", "f4", "dt"]
 

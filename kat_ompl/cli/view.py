@@ -23,7 +23,7 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run_view(args: argparse.Namespace) -> int:
     """Run ``kat view``; exit 0 when the page is written, 2 on bad input."""
-    from .viewer import write_view  # plotly is only imported by the command that needs it
+    from ..viz.viewer import write_view  # plotly is only imported by the command that needs it
 
     out = write_view(args.json, args.html, args.scene)
     size = out.stat().st_size / 1e6

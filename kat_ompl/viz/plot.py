@@ -4,8 +4,8 @@ window passages marked. Uses matplotlib's Agg backend (no screen needed)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
@@ -15,10 +15,10 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
-from .files import replacing  # noqa: E402
-from .rotations import quat_to_matrix, tilt_angle  # noqa: E402
-from .scene import Scene  # noqa: E402
-from .trajectory import Trajectory  # noqa: E402
+from ..dynamics.rotations import quat_to_matrix, tilt_angle  # noqa: E402
+from ..files import replacing  # noqa: E402
+from ..io.trajectory import Trajectory  # noqa: E402
+from ..world.scene import Scene  # noqa: E402
 
 
 def draw_scene(ax: Axes3D, scene: Scene) -> None:
@@ -26,12 +26,15 @@ def draw_scene(ax: Axes3D, scene: Scene) -> None:
     mesh = scene.mesh()
     ax.add_collection3d(Poly3DCollection(mesh.vertices[mesh.faces], facecolor="0.7", edgecolor="none", alpha=0.25))
     for w in scene.windows:
-        c = [w.center + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis
-             for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))]
+        c = [
+            w.center + sa * w.width / 2 * w.long_axis + sb * w.height / 2 * w.short_axis
+            for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))
+        ]
         ax.plot(*np.array(c).T, color="tab:red", lw=1.5)
     lo, hi = scene.bounds_low, scene.bounds_high
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]",
-           zlabel="z [m]")
+    ax.set(
+        xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]"
+    )
     ax.set_box_aspect(hi - lo)
     ax.view_init(elev=22, azim=-70)
 
@@ -52,9 +55,7 @@ def save(fig: plt.Figure, out: Path) -> None:
         plt.close(fig)
 
 
-def plot_flight(
-    scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14
-) -> None:
+def plot_flight(scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14) -> None:
     """Write a two-panel PNG of ``traj`` in ``scene``; ``passages`` are the window passage times [s]."""
     fig = plt.figure(figsize=(15, 6.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")

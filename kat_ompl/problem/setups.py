@@ -15,18 +15,18 @@ stage on ``SE3StateSpace``.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
-import fcl
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
 from ompl import geometric as og
 
-from .collision import CollisionChecker
-from .propagator import QuadrotorPropagator, attach
-from .scene import Scene
-from .spaces import array_to_pose, array_to_state, make_control_space, make_se3_space, make_state_space
+from ..dynamics.propagator import QuadrotorPropagator, attach
+from ..dynamics.spaces import array_to_pose, array_to_state, make_control_space, make_se3_space, make_state_space
+from ..world.collision import CollisionChecker, PointClearance
+from ..world.scene import Scene
 
 DEFAULT_PROPAGATION_STEP = 0.02
 """Control period of the control setups [s]; KAT uses it as the zero-order-hold period."""
@@ -34,33 +34,6 @@ DEFAULT_INTEGRATION_STEP = 0.005
 """RK4 step of the propagator [s]."""
 MOTION_CHECK_STEP = 0.01
 """Spacing of the states checked along a geometric motion, in SE(3) distance (about metres)."""
-
-
-class PointClearance:
-    """Distance [m] from a point to the scene's obstacles (0 inside one): the workspace query of KAT's lifted stage.
-
-    Parameters
-    ----------
-    obstacles : iterable of obstacles
-        Scene obstacles (``fcl_object()`` and ``contains(x, y, z)``).
-    """
-
-    def __init__(self, obstacles: Any) -> None:
-        self._entries = [(ob_.fcl_object(), ob_.contains) for ob_ in obstacles]
-        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
-        self._request = fcl.DistanceRequest()
-        self._t = np.zeros(3)
-
-    def __call__(self, x: float, y: float, z: float) -> float:
-        t = self._t
-        t[0], t[1], t[2] = x, y, z
-        self._point.setTranslation(t)
-        best = math.inf
-        for obj, contains in self._entries:
-            if contains(x, y, z):
-                return 0.0
-            best = min(best, fcl.distance(self._point, obj, self._request, fcl.DistanceResult()))
-        return max(best, 0.0)
 
 
 class SceneValidityChecker(ob.StateValidityChecker):

@@ -34,11 +34,11 @@ import plotly.graph_objects as go
 import trimesh
 from plotly.subplots import make_subplots
 
-from .errors import KATError
-from .rotations import quat_to_matrix, tilt_angle
-from .scene import Scene, WallObstacle, load_scene
-from .files import write_atomic
-from .trajectory import HEADER, Trajectory, read_csv
+from ..dynamics.rotations import quat_to_matrix, tilt_angle
+from ..errors import KATError
+from ..files import write_atomic
+from ..io.trajectory import HEADER, Trajectory, read_csv
+from ..world.scene import Scene, WallObstacle, load_scene
 
 __all__ = ["Flight", "build_figure", "frame_rows", "load_flight", "nearest_rows", "page_html", "write_view"]
 
@@ -227,8 +227,11 @@ def _window_outlines(scene: Scene) -> np.ndarray:
     return np.array(points).reshape(-1, 3)
 
 
-_OVERVIEW = {"eye": {"x": -0.5, "y": -1.6, "z": 0.7}, "center": {"x": 0, "y": 0, "z": 0},
-             "up": {"x": 0, "y": 0, "z": 1}}
+_OVERVIEW = {
+    "eye": {"x": -0.5, "y": -1.6, "z": 0.7},
+    "center": {"x": 0, "y": 0, "z": 0},
+    "up": {"x": 0, "y": 0, "z": 1},
+}
 """The 3D camera on load: the whole scene from the start's side, a little from above."""
 
 
@@ -238,7 +241,7 @@ def _camera_buttons(scene: Scene) -> list[dict[str, Any]]:
     scale = 2.0 / (hi - lo).max()  # plotly's camera coordinates: the scene box centred, longest side 2
 
     def at(p: np.ndarray) -> dict[str, float]:
-        return dict(zip("xyz", ((p - (lo + hi) / 2) * scale).tolist()))
+        return dict(zip("xyz", ((p - (lo + hi) / 2) * scale).tolist(), strict=True))
 
     buttons = [{"label": "overview", "method": "relayout", "args": [{"scene.camera": _OVERVIEW}]}]
     walls = [ob for ob in scene.obstacles if isinstance(ob, WallObstacle)]
@@ -278,54 +281,157 @@ def build_figure(flight: Flight) -> go.Figure:
     mesh = scene.mesh()
     if len(mesh.faces):
         v, f = mesh.vertices, mesh.faces
-        fig.add_trace(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2], name="obstacles",
-                                color="#9aa0a6", opacity=0.45, flatshading=True, hoverinfo="skip"), 1, 1)
+        fig.add_trace(
+            go.Mesh3d(
+                x=v[:, 0],
+                y=v[:, 1],
+                z=v[:, 2],
+                i=f[:, 0],
+                j=f[:, 1],
+                k=f[:, 2],
+                name="obstacles",
+                color="#9aa0a6",
+                opacity=0.45,
+                flatshading=True,
+                hoverinfo="skip",
+            ),
+            1,
+            1,
+        )
     outline = _window_outlines(scene)
     if len(outline):
-        fig.add_trace(go.Scatter3d(x=outline[:, 0], y=outline[:, 1], z=outline[:, 2], mode="lines",
-                                   name="windows", line={"color": "#d62728", "width": 6}, hoverinfo="skip"), 1, 1)
+        fig.add_trace(
+            go.Scatter3d(
+                x=outline[:, 0],
+                y=outline[:, 1],
+                z=outline[:, 2],
+                mode="lines",
+                name="windows",
+                line={"color": "#d62728", "width": 6},
+                hoverinfo="skip",
+            ),
+            1,
+            1,
+        )
     k = _stride(len(times), MAX_PATH_POINTS)
-    fig.add_trace(go.Scatter3d(
-        x=states[k, 0], y=states[k, 1], z=states[k, 2], mode="lines", name="path", showlegend=False,
-        line={"color": np.round(speed[k], 3).tolist(), "colorscale": "Viridis", "width": 5,
-              "colorbar": {"title": {"text": "speed<br>[m/s]"}, "x": 0.53, "len": 0.5, "thickness": 14}},
-        customdata=np.column_stack([times[k], speed[k]]),
-        hovertemplate="t %{customdata[0]:.2f} s<br>speed %{customdata[1]:.2f} m/s<extra></extra>"), 1, 1)
+    fig.add_trace(
+        go.Scatter3d(
+            x=states[k, 0],
+            y=states[k, 1],
+            z=states[k, 2],
+            mode="lines",
+            name="path",
+            showlegend=False,
+            line={
+                "color": np.round(speed[k], 3).tolist(),
+                "colorscale": "Viridis",
+                "width": 5,
+                "colorbar": {"title": {"text": "speed<br>[m/s]"}, "x": 0.53, "len": 0.5, "thickness": 14},
+            },
+            customdata=np.column_stack([times[k], speed[k]]),
+            hovertemplate="t %{customdata[0]:.2f} s<br>speed %{customdata[1]:.2f} m/s<extra></extra>",
+        ),
+        1,
+        1,
+    )
     ends = np.array([scene.start.position, scene.goal.position])
-    fig.add_trace(go.Scatter3d(x=ends[:, 0], y=ends[:, 1], z=ends[:, 2], mode="markers+text", name="start, goal",
-                               text=["start", "goal"], marker={"size": 4, "color": "black"}, hoverinfo="text"), 1, 1)
+    fig.add_trace(
+        go.Scatter3d(
+            x=ends[:, 0],
+            y=ends[:, 1],
+            z=ends[:, 2],
+            mode="markers+text",
+            name="start, goal",
+            text=["start", "goal"],
+            marker={"size": 4, "color": "black"},
+            hoverinfo="text",
+        ),
+        1,
+        1,
+    )
     pass_rows = nearest_rows(times, passages)
     if len(passages):
         escapes = flight.meta.get("escape_speeds")
         labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s" for i, r in enumerate(pass_rows)]
         if isinstance(escapes, list) and len(escapes) == len(labels):
-            labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes)]
-        fig.add_trace(go.Scatter3d(x=states[pass_rows, 0], y=states[pass_rows, 1], z=states[pass_rows, 2],
-                                   mode="markers", name="window passages", text=labels, hoverinfo="text",
-                                   marker={"size": 5, "color": "#d62728", "symbol": "diamond"}), 1, 1)
+            labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
+        fig.add_trace(
+            go.Scatter3d(
+                x=states[pass_rows, 0],
+                y=states[pass_rows, 1],
+                z=states[pass_rows, 2],
+                mode="markers",
+                name="window passages",
+                text=labels,
+                hoverinfo="text",
+                marker={"size": 5, "color": "#d62728", "symbol": "diamond"},
+            ),
+            1,
+            1,
+        )
     robot_index = len(fig.data)
-    fig.add_trace(go.Mesh3d(**_robot_vertices(body, states[rows[0]]), i=body.faces[:, 0], j=body.faces[:, 1],
-                            k=body.faces[:, 2], name=_ROBOT_NAME, color="#1f77b4", flatshading=True,
-                            hoverinfo="name", meta=[float(times[rows[0]]), *map(float, states[rows[0], :3]), 0]), 1, 1)
+    fig.add_trace(
+        go.Mesh3d(
+            **_robot_vertices(body, states[rows[0]]),
+            i=body.faces[:, 0],
+            j=body.faces[:, 1],
+            k=body.faces[:, 2],
+            name=_ROBOT_NAME,
+            color="#1f77b4",
+            flatshading=True,
+            hoverinfo="name",
+            meta=[float(times[rows[0]]), *map(float, states[rows[0], :3]), 0],
+        ),
+        1,
+        1,
+    )
 
     k = _stride(len(traj.durations), MAX_PLOT_POINTS)
     for i in range(4):
-        fig.add_trace(go.Scatter(x=times[k], y=traj.controls[k, i], name=f"f{i + 1}", mode="lines", legend="legend2",
-                                 line={"width": 1, "shape": "hv"}), 1, 2)
+        fig.add_trace(
+            go.Scatter(
+                x=times[k],
+                y=traj.controls[k, i],
+                name=f"f{i + 1}",
+                mode="lines",
+                legend="legend2",
+                line={"width": 1, "shape": "hv"},
+            ),
+            1,
+            2,
+        )
     k = _stride(len(times), MAX_PLOT_POINTS)
-    fig.add_trace(go.Scatter(x=times[k], y=speed[k], name="speed", mode="lines", line={"color": "#2ca02c"},
-                             showlegend=False), 2, 2)
-    fig.add_trace(go.Scatter(x=times[k], y=tilt[k], name="tilt", mode="lines", line={"color": "#9467bd"},
-                             showlegend=False), 3, 2)
+    fig.add_trace(
+        go.Scatter(x=times[k], y=speed[k], name="speed", mode="lines", line={"color": "#2ca02c"}, showlegend=False),
+        2,
+        2,
+    )
+    fig.add_trace(
+        go.Scatter(x=times[k], y=tilt[k], name="tilt", mode="lines", line={"color": "#9467bd"}, showlegend=False), 3, 2
+    )
     model = scene.model
-    spans = [(model.min_thrust - 0.3, model.max_thrust + 0.3), (0.0, 1.1 * max(float(speed.max()), 0.1)),
-             (0.0, max(95.0, float(tilt.max()) + 5.0))]
+    spans = [
+        (model.min_thrust - 0.3, model.max_thrust + 0.3),
+        (0.0, 1.1 * max(float(speed.max()), 0.1)),
+        (0.0, max(95.0, float(tilt.max()) + 5.0)),
+    ]
     t0 = float(times[rows[0]])
     cursor_indices = []
     for row, (lo, hi) in enumerate(spans, start=1):
         cursor_indices.append(len(fig.data))
-        fig.add_trace(go.Scatter(x=[t0, t0], y=[lo, hi], mode="lines", name="now", showlegend=False,
-                                 line={"color": "black", "width": 1.5}, hoverinfo="skip"), row, 2)
+        fig.add_trace(
+            go.Scatter(
+                x=[t0, t0],
+                y=[lo, hi],
+                mode="lines",
+                name="now",
+                showlegend=False,
+                line={"color": "black", "width": 1.5},
+                hoverinfo="skip",
+            ),
+            row,
+            2,
+        )
         fig.update_yaxes(range=[lo, hi], row=row, col=2)
         for t in passages:
             fig.add_vline(x=float(t), line={"color": "#d62728", "dash": "dash", "width": 1}, row=row, col=2)
@@ -345,14 +451,26 @@ def build_figure(flight: Flight) -> go.Figure:
     jump = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
     real_time_ms = 1000.0 * float(times[-1] - times[0]) / max(1, len(rows) - 1)
     buttons = [
-        {"label": f"▶ {speed_up}×", "method": "animate",
-         "args": [None, {"mode": "immediate", "fromcurrent": True, "transition": {"duration": 0},
-                         "frame": {"duration": max(30.0, real_time_ms / speed_up), "redraw": True}}]}
+        {
+            "label": f"▶ {speed_up}×",
+            "method": "animate",
+            "args": [
+                None,
+                {
+                    "mode": "immediate",
+                    "fromcurrent": True,
+                    "transition": {"duration": 0},
+                    "frame": {"duration": max(30.0, real_time_ms / speed_up), "redraw": True},
+                },
+            ],
+        }
         for speed_up in (1, 4)
     ]
     buttons.append({"label": "❚❚", "method": "animate", "args": [[None], jump]})
-    buttons += [{"label": f"window {i + 1}", "method": "animate",
-                 "args": [[str(int(np.searchsorted(rows, r)))], jump]} for i, r in enumerate(pass_rows)]
+    buttons += [
+        {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(rows, r)))], jump]}
+        for i, r in enumerate(pass_rows)
+    ]
     lo, hi = scene.bounds_low, scene.bounds_high
     extent = hi - lo
     fig.update_layout(
@@ -365,21 +483,47 @@ def build_figure(flight: Flight) -> go.Figure:
             "yaxis": {"range": [lo[1], hi[1]], "title": {"text": "y [m]"}},
             "zaxis": {"range": [lo[2], hi[2]], "title": {"text": "z [m]"}},
             "aspectmode": "manual",
-            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist())),
+            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
             "camera": _OVERVIEW,
         },
         updatemenus=[
-            {"type": "buttons", "direction": "left", "buttons": buttons, "showactive": False,
-             "x": 0.0, "y": 0.0, "xanchor": "left", "yanchor": "top", "pad": {"t": 8}},
-            {"type": "buttons", "direction": "left", "buttons": _camera_buttons(scene), "showactive": False,
-             "x": 0.56, "y": 1.0, "xanchor": "right", "yanchor": "bottom"},
+            {
+                "type": "buttons",
+                "direction": "left",
+                "buttons": buttons,
+                "showactive": False,
+                "x": 0.0,
+                "y": 0.0,
+                "xanchor": "left",
+                "yanchor": "top",
+                "pad": {"t": 8},
+            },
+            {
+                "type": "buttons",
+                "direction": "left",
+                "buttons": _camera_buttons(scene),
+                "showactive": False,
+                "x": 0.56,
+                "y": 1.0,
+                "xanchor": "right",
+                "yanchor": "bottom",
+            },
         ],
-        sliders=[{
-            "active": 0, "x": 0.0, "len": 0.58, "y": -0.02, "yanchor": "top", "pad": {"t": 40},
-            "currentvalue": {"prefix": "t = ", "suffix": " s"},
-            "steps": [{"label": f"{times[r]:.2f}", "method": "animate", "args": [[str(n)], jump]}
-                      for n, r in enumerate(rows)],
-        }],
+        sliders=[
+            {
+                "active": 0,
+                "x": 0.0,
+                "len": 0.58,
+                "y": -0.02,
+                "yanchor": "top",
+                "pad": {"t": 40},
+                "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                "steps": [
+                    {"label": f"{times[r]:.2f}", "method": "animate", "args": [[str(n)], jump]}
+                    for n, r in enumerate(rows)
+                ],
+            }
+        ],
     )
     return fig
 
@@ -455,20 +599,31 @@ def page_html(flight: Flight) -> str:
     fig = build_figure(flight)
     times = [float(f.data[0].meta[0]) for f in fig.frames]
     script = _STATE_SCRIPT % {"robot": json.dumps(_ROBOT_NAME), "times": json.dumps(times)}
-    figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=_FIGURE_DIV, auto_play=False,
-                         post_script=script, config={"responsive": True, "displaylogo": False})
+    figure = fig.to_html(
+        full_html=False,
+        include_plotlyjs=True,
+        div_id=_FIGURE_DIV,
+        auto_play=False,
+        post_script=script,
+        config={"responsive": True, "displaylogo": False},
+    )
     meta, traj = flight.meta, flight.trajectory
     speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
     tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, 3:7])
-    parts = [f"duration {traj.times[-1]:.2f} s", f"max speed {speed.max():.2f} m/s", f"max tilt {tilt:.1f} deg",
-             f"{traj.states.shape[0]} states, {len(times)} frames"]
+    parts = [
+        f"duration {traj.times[-1]:.2f} s",
+        f"max speed {speed.max():.2f} m/s",
+        f"max tilt {tilt:.1f} deg",
+        f"{traj.states.shape[0]} states, {len(times)} frames",
+    ]
     parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(flight.passages)]
     title = f"KAT flight: {meta.get('scene_name', flight.scene.name)}, seed {meta.get('seed', '?')}"
     return _PAGE % {"title": html.escape(title), "summary": html.escape("; ".join(parts)), "figure": figure}
 
 
-def write_view(json_path: str | Path, html_path: str | Path | None = None,
-               scene_path: str | Path | None = None) -> Path:
+def write_view(
+    json_path: str | Path, html_path: str | Path | None = None, scene_path: str | Path | None = None
+) -> Path:
     """Write the page of the flight in ``json_path``; return its path.
 
     Parameters

@@ -18,11 +18,11 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .bench.command import add_bench_parser
-from .plan_command import add_plan_parser
-from .view_command import add_view_parser
-from .errors import KATError
-from .scene import Scene, load_scene
+from ..bench.command import add_bench_parser
+from ..errors import KATError
+from ..world.scene import Scene, load_scene
+from .plan import add_plan_parser
+from .view import add_view_parser
 
 
 def _fmt(values: Sequence[float]) -> str:
@@ -37,7 +37,7 @@ def scene_summary(scene: Scene) -> list[str]:
     their clearance [m].
     """
     low, high = scene.bounds_low, scene.bounds_high
-    extent = ", ".join(f"{axis} [{lo:g}, {hi:g}]" for axis, lo, hi in zip("xyz", low, high))
+    extent = ", ".join(f"{axis} [{lo:g}, {hi:g}]" for axis, lo, hi in zip("xyz", low, high, strict=True))
     where = f" ({scene.path})" if scene.path is not None else ""
     lines = [
         f"scene: {scene.name}{where}",

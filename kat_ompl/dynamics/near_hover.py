@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
+from ..options import Options, option
 from .rotations import tilt_angle
-from .options import Options, option
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,11 +9,11 @@ from typing import Any
 
 from ompl import util as ou
 
-from .errors import KATError
-from .planners.kat import KAT, KATOptions
-from .problem import control_setup
-from .scene import load_scene
-from .trajectory import Trajectory, write_files
+from ..errors import KATError
+from ..io.trajectory import Trajectory, write_files
+from ..planners.kat import KAT, KATOptions
+from ..problem import control_setup
+from ..world.scene import load_scene
 
 
 def add_plan_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -78,9 +78,11 @@ def run_plan(args: argparse.Namespace) -> int:
         print(f"last failure: {r.failure or 'none'}; no files written")
         return 1
     traj = Trajectory.from_path(ss.getSolutionPath())
-    print(f"path: {traj.states.shape[0]} states, duration {r.path_duration:.2f} s, max speed {r.max_speed:.2f} m/s, "
-          f"max tilt {r.max_tilt_deg:.1f} deg, dynamically consistent (largest mismatch {r.consistency_error:.1e})")
-    for i, (v, t) in enumerate(zip(r.escape_speeds, r.narrow_times), start=1):
+    print(
+        f"path: {traj.states.shape[0]} states, duration {r.path_duration:.2f} s, max speed {r.max_speed:.2f} m/s, "
+        f"max tilt {r.max_tilt_deg:.1f} deg, dynamically consistent (largest mismatch {r.consistency_error:.1e})"
+    )
+    for i, (v, t) in enumerate(zip(r.escape_speeds, r.narrow_times, strict=True), start=1):
         print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s")
     if args.out is not None:
         meta = {
@@ -104,7 +106,7 @@ def run_plan(args: argparse.Namespace) -> int:
         json_path = write_files(args.out, traj, meta)
         print(f"wrote {args.out} and {json_path}")
     if args.plot is not None:
-        from .plot import plot_flight
+        from ..viz.plot import plot_flight
 
         plot_flight(scene, traj, r.narrow_times, args.plot)
         print(f"wrote {args.plot}")

@@ -15,11 +15,11 @@ from typing import Any
 
 from ompl import control as oc
 
-from .errors import KATError
+from ..errors import KATError
 from .model import QuadrotorModel, integrate
 from .spaces import array_to_state, state_to_array
 
-_ATTACHED: dict[int, tuple[Any, "QuadrotorPropagator"]] = {}
+_ATTACHED: dict[int, tuple[Any, QuadrotorPropagator]] = {}
 
 
 class QuadrotorPropagator:

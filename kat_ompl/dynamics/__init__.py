@@ -1,0 +1,1 @@
+"""Dynamics: rotations, the quadrotor model, controllers, rollouts, S_holo*, and the OMPL spaces and propagator."""

@@ -1,0 +1,1 @@
+"""What planners share: the problem view, path geometry, nearest neighbours and the path check."""

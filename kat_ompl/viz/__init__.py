@@ -1,0 +1,1 @@
+"""Pictures: the static plot (matplotlib) and the interactive viewer (plotly)."""

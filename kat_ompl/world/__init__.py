@@ -1,0 +1,1 @@
+"""The world: scene files, obstacles, robot geometry, collision and clearance queries."""

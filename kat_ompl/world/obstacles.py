@@ -1,0 +1,392 @@
+"""Obstacles: boxes, triangle meshes and walls with one window, each a closed solid with a mesh and an exact point test.
+
+A wall's mesh is the slab with its window cut out, triangulated here by hand (trimesh boolean
+operations would need ``manifold3d``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import ClassVar
+
+import fcl
+import numpy as np
+import trimesh
+
+from .fields import (
+    _FieldError,
+    _fmt,
+    _number,
+    _set,
+    _unit_quaternion,
+    _vector,
+)
+from .geometry import (
+    _IDENTITY,
+    _bvh,
+    _transform,
+    _winding_number,
+)
+
+
+class _Solid:
+    """Shared part of the obstacle types: a cached world-frame mesh."""
+
+    kind: ClassVar[str]
+    _mesh: trimesh.Trimesh
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The obstacle as a closed triangle mesh in the world frame (a copy)."""
+        return self._mesh.copy()
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float: axis-aligned bounding box ``[low, high]`` in the world [m]."""
+        return np.array(self._mesh.bounds)
+
+    def fcl_object(self) -> fcl.CollisionObject:
+        """FCL collision object: a BVH of :meth:`mesh` at the identity transform (see :meth:`contains`)."""
+        return fcl.CollisionObject(_bvh(self._mesh))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BoxObstacle(_Solid):
+    """A box.
+
+    Attributes
+    ----------
+    size : (3,) float
+        Full sizes along the box's own axes [m].
+    position : (3,) float
+        Centre in the world [m].
+    quaternion : (4,) float
+        Orientation ``[w, x, y, z]`` (box to world).
+    """
+
+    kind: ClassVar[str] = "box"
+    size: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_IDENTITY))
+    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _frame: tuple[float, ...] = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "size", _vector("size", self.size, 3, positive=True))
+        _set(self, "position", _vector("position", self.position, 3))
+        _set(self, "quaternion", _unit_quaternion("quaternion", self.quaternion))
+        transform = _transform(self.quaternion, self.position)
+        _set(self, "_mesh", trimesh.creation.box(extents=self.size, transform=transform))
+        frame = (*self.position, *transform[:3, :3].T.ravel(), *(self.size / 2))
+        _set(self, "_frame", tuple(float(v) for v in frame))
+
+    def contains(self, x: float, y: float, z: float) -> bool:
+        """Whether the world point ``(x, y, z)`` is inside the box (boundary included)."""
+        px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22, hx, hy, hz = self._frame
+        dx, dy, dz = x - px, y - py, z - pz
+        return (
+            abs(r00 * dx + r01 * dy + r02 * dz) <= hx
+            and abs(r10 * dx + r11 * dy + r12 * dz) <= hy
+            and abs(r20 * dx + r21 * dy + r22 * dz) <= hz
+        )
+
+    def describe(self) -> str:
+        """One-line summary."""
+        return f"box {' x '.join(f'{v:g}' for v in self.size)} m at {_fmt(self.position)}"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MeshObstacle(_Solid):
+    """A triangle mesh placed in the world.
+
+    A closed (watertight) mesh is a solid: a robot entirely inside it is in
+    collision. An open mesh is only a surface, and a robot enclosed by it
+    without touching it is not reported.
+
+    Attributes
+    ----------
+    source_mesh : trimesh.Trimesh
+        The mesh in its own coordinates, before scaling.
+    position : (3,) float
+        Translation applied after scaling and rotation [m].
+    quaternion : (4,) float
+        Rotation ``[w, x, y, z]`` applied after scaling.
+    scale : float
+        Uniform scale factor.
+    file : Path or None
+        File the mesh came from.
+    """
+
+    kind: ClassVar[str] = "mesh"
+    source_mesh: trimesh.Trimesh = dataclasses.field(repr=False)
+    position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    quaternion: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_IDENTITY))
+    scale: float = 1.0
+    file: Path | None = None
+    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "position", _vector("position", self.position, 3))
+        _set(self, "quaternion", _unit_quaternion("quaternion", self.quaternion))
+        _set(self, "scale", _number("scale", self.scale, positive=True))
+        if len(self.source_mesh.faces) == 0:
+            raise _FieldError("file", "the mesh has no triangles")
+        mesh = self.source_mesh.copy()
+        mesh.apply_scale(self.scale)
+        mesh.apply_transform(_transform(self.quaternion, self.position))
+        _set(self, "_mesh", mesh)
+        _set(self, "_triangles", np.array(mesh.triangles) if mesh.is_watertight else None)
+
+    @property
+    def is_solid(self) -> bool:
+        """True when the mesh is watertight, so that it encloses a volume."""
+        return self._triangles is not None
+
+    def contains(self, x: float, y: float, z: float) -> bool:
+        """Whether the world point is inside the mesh (winding number; always False for an open mesh)."""
+        return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
+
+    def describe(self) -> str:
+        """One-line summary."""
+        name = self.file.name if self.file else "mesh"
+        solid = "closed" if self.is_solid else "open"
+        return (
+            f"mesh {name} ({len(self._mesh.faces)} triangles, {solid}) at {_fmt(self.position)}, scale {self.scale:g}"
+        )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Window:
+    """The window of a wall, in world coordinates.
+
+    Attributes
+    ----------
+    center : (3,) float
+        Centre of the window (mid-plane of the slab) [m].
+    normal : (3,) float
+        Unit normal of the wall.
+    long_axis, short_axis : (3,) float
+        Unit vectors along the window's width and height;
+        ``long_axis x short_axis = normal``.
+    width, height : float
+        Lengths along the long and short axes [m].
+    angle_deg : float
+        Inclination of the long axis from the wall's horizontal axis, right-handed about the normal [deg].
+    thickness : float
+        Thickness of the wall, i.e. depth of the window [m].
+    """
+
+    center: np.ndarray
+    normal: np.ndarray
+    long_axis: np.ndarray
+    short_axis: np.ndarray
+    width: float
+    height: float
+    angle_deg: float
+    thickness: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class WallObstacle(_Solid):
+    """A rectangular slab with one rectangular window through it.
+
+    The in-plane axes are ``u = normalize(z x normal)`` (horizontal) and
+    ``v = normal x u`` ("up"); for ``normal = +x`` they are ``+y`` and ``+z``.
+    The window's long axis is ``cos(a) u + sin(a) v`` with ``a`` = ``window_angle_deg``.
+
+    Attributes
+    ----------
+    position : (3,) float
+        Centre of the slab [m].
+    size : (2,) float
+        Extent of the slab along ``u`` and ``v`` [m].
+    thickness : float
+        Extent along the normal [m].
+    window_width, window_height : float
+        Window lengths along its long and short axes [m].
+    window_angle_deg : float
+        Inclination of the window's long axis [deg].
+    normal : (3,) float
+        Slab normal (normalised on construction; must not be vertical).
+    window_offset : (2,) float
+        Window centre relative to the slab centre, along ``u`` and ``v`` [m].
+    """
+
+    kind: ClassVar[str] = "wall"
+    position: np.ndarray
+    size: np.ndarray
+    thickness: float
+    window_width: float
+    window_height: float
+    window_angle_deg: float
+    normal: np.ndarray = dataclasses.field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    window_offset: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    _axes: tuple[np.ndarray, np.ndarray] = dataclasses.field(init=False, repr=False)
+    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _frame: tuple[float, ...] = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "position", _vector("position", self.position, 3))
+        _set(self, "size", _vector("size", self.size, 2, positive=True))
+        _set(self, "thickness", _number("thickness", self.thickness, positive=True))
+        _set(self, "window_width", _number("window.width", self.window_width, positive=True))
+        _set(self, "window_height", _number("window.height", self.window_height, positive=True))
+        _set(self, "window_angle_deg", _number("window.angle_deg", self.window_angle_deg))
+        _set(self, "window_offset", _vector("window.offset", self.window_offset, 2))
+        n = np.array(_vector("normal", self.normal, 3))
+        if np.linalg.norm(n) < 1e-9:
+            raise _FieldError("normal", "must not be zero")
+        n /= np.linalg.norm(n)
+        u = np.cross([0.0, 0.0, 1.0], n)
+        if np.linalg.norm(u) < 1e-6:
+            raise _FieldError(
+                "normal", f"must not be vertical (the wall's horizontal axis is undefined), got {_fmt(self.normal)}"
+            )
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        for vec in (n, u, v):
+            vec.flags.writeable = False
+        _set(self, "normal", n)
+        _set(self, "_axes", (u, v))
+        self._check_window_fits()
+        _set(self, "_mesh", self._build_mesh())
+        a = math.radians(self.window_angle_deg)
+        frame = (
+            *self.position,
+            *n,
+            *u,
+            *v,
+            self.thickness / 2,
+            *(self.size / 2),
+            *self.window_offset,
+            math.cos(a),
+            math.sin(a),
+            self.window_width / 2,
+            self.window_height / 2,
+        )
+        _set(self, "_frame", tuple(float(x) for x in frame))
+
+    @property
+    def u_axis(self) -> np.ndarray:
+        """(3,) float: the wall's in-plane horizontal unit axis."""
+        return self._axes[0]
+
+    @property
+    def v_axis(self) -> np.ndarray:
+        """(3,) float: the wall's in-plane "up" unit axis."""
+        return self._axes[1]
+
+    @property
+    def window(self) -> Window:
+        """The window in world coordinates."""
+        u, v = self._axes
+        a = math.radians(self.window_angle_deg)
+        long_axis = math.cos(a) * u + math.sin(a) * v
+        short_axis = np.cross(self.normal, long_axis)
+        ox, oy = self.window_offset
+        return Window(
+            center=self.position + ox * u + oy * v,
+            normal=self.normal.copy(),
+            long_axis=long_axis,
+            short_axis=short_axis,
+            width=self.window_width,
+            height=self.window_height,
+            angle_deg=self.window_angle_deg,
+            thickness=self.thickness,
+        )
+
+    def _window_corners(self) -> np.ndarray:
+        """(4, 2) float: window corners in slab coordinates (u, v), counter-clockwise."""
+        a = math.radians(self.window_angle_deg)
+        ea = np.array([math.cos(a), math.sin(a)])
+        es = np.array([-math.sin(a), math.cos(a)])
+        hw, hh = self.window_width / 2, self.window_height / 2
+        signs = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        return np.array([self.window_offset + i * hw * ea + j * hh * es for i, j in signs])
+
+    def _check_window_fits(self) -> None:
+        half = self.size / 2
+        tol = 1e-9 * float(half.max())
+        corners = self._window_corners()
+        if np.any(np.abs(corners) >= half - tol):
+            worst = corners[np.argmax(np.max(np.abs(corners) / half, axis=1))]
+            raise _FieldError(
+                "window",
+                f"the {self.window_width:g} x {self.window_height:g} m window at {self.window_angle_deg:g} deg "
+                f"(offset {_fmt(self.window_offset)}) does not fit inside the "
+                f"{self.size[0]:g} x {self.size[1]:g} m wall: "
+                f"its corner at (u, v) = {_fmt(np.round(worst, 4))} m is on or outside the edge",
+            )
+
+    def _build_mesh(self) -> trimesh.Trimesh:
+        """Closed mesh of the slab minus the window, 32 triangles.
+
+        Each face is the annulus between the slab rectangle and the window,
+        triangulated with 8 triangles by merging the two polygons' edges in
+        the order of their outward normals (as for a Minkowski sum): every
+        edge of one polygon makes a triangle with the vertex of the other that
+        is extreme along that edge's normal, which keeps the triangle off the
+        window and inside the slab. Side quads close the outer and window
+        edges.
+        """
+        hu, hv = self.size / 2
+        outer = np.array([(-hu, -hv), (hu, -hv), (hu, hv), (-hu, hv)])
+        hole = self._window_corners()
+        points = np.vstack([outer, hole])  # 0..3 outer, 4..7 window, both counter-clockwise
+
+        def normal_angles(poly: np.ndarray) -> np.ndarray:
+            e = np.roll(poly, -1, axis=0) - poly
+            return np.arctan2(-e[:, 0], e[:, 1]) % (2.0 * math.pi)
+
+        events = sorted(
+            [(a, 0, i) for i, a in enumerate(normal_angles(outer))]
+            + [(a, 1, j) for j, a in enumerate(normal_angles(hole))]
+        )
+        o = next(i for _, kind, i in events if kind == 0)
+        h = next(j for _, kind, j in events if kind == 1)
+        annulus = []
+        for _, kind, i in events:
+            if kind == 0:  # outer edge i -> i+1 with the current window vertex
+                annulus.append((i, (i + 1) % 4, 4 + h))
+                o = (i + 1) % 4
+            else:  # window edge i -> i+1 with the current outer vertex
+                annulus.append((4 + (i + 1) % 4, 4 + i, o))
+                h = (i + 1) % 4
+        u, v = self._axes
+        half_t = self.thickness / 2 * self.normal
+        mid = self.position + points[:, :1] * u + points[:, 1:] * v
+        vertices = np.vstack([mid + half_t, mid - half_t])  # front (+normal) 0..7, back 8..15
+        faces = annulus + [(8 + a, 8 + c, 8 + b) for a, b, c in annulus]
+        # boundary edges with the solid on their left: outer counter-clockwise, window clockwise
+        boundary = [(i, (i + 1) % 4) for i in range(4)] + [(4 + (j + 1) % 4, 4 + j) for j in range(4)]
+        for i, k in boundary:
+            faces += [(i, 8 + i, 8 + k), (i, 8 + k, k)]
+        return trimesh.Trimesh(vertices, np.array(faces), process=False)
+
+    def contains(self, x: float, y: float, z: float) -> bool:
+        """Whether the world point is inside the slab and not in the window (boundary included)."""
+        (cx, cy, cz, nx, ny, nz, ux, uy, uz, vx, vy, vz, ht, hu, hv, ox, oy, ca, sa, hw, hh) = self._frame
+        dx, dy, dz = x - cx, y - cy, z - cz
+        if abs(nx * dx + ny * dy + nz * dz) > ht:
+            return False
+        pu = ux * dx + uy * dy + uz * dz
+        pv = vx * dx + vy * dy + vz * dz
+        if abs(pu) > hu or abs(pv) > hv:
+            return False
+        pu -= ox
+        pv -= oy
+        return abs(ca * pu + sa * pv) >= hw or abs(-sa * pu + ca * pv) >= hh
+
+    def describe(self) -> str:
+        """One-line summary."""
+        w, h = self.size
+        return (
+            f"wall {w:g} x {h:g} x {self.thickness:g} m at {_fmt(self.position)}, normal {_fmt(self.normal)}, "
+            f"window {self.window_width:g} x {self.window_height:g} m at {self.window_angle_deg:g} deg, "
+            f"offset {_fmt(self.window_offset)}"
+        )
+
+
+Obstacle = BoxObstacle | MeshObstacle | WallObstacle

@@ -1,0 +1,373 @@
+"""Scenes: the TOML scene format, its validation, and the obstacle geometry.
+
+A scene (``docs/scenes.md``) gives the world box for the robot centre, the
+robot's collision geometry, optional model parameters, hover start and goal
+poses and a list of obstacles: boxes, triangle meshes, and walls with one
+rectangular window. :func:`load_scene` reads a file and
+:meth:`Scene.from_dict` builds the same from a dict; both validate everything
+and raise :class:`~kat_ompl.errors.SceneError` with one line naming the file
+and the field, e.g. ``scenes/x.toml: obstacles[1].window.width: must be > 0,
+got -1``.
+
+Conventions: SI units, angles in degrees in files, quaternions ``[w, x, y, z]``
+rotating body to world, ``rpy_deg = [roll, pitch, yaw]`` extrinsic x-y-z, that
+is ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+
+Every obstacle is a closed solid described by one triangle mesh (:meth:`mesh`,
+world frame) plus an exact point-in-solid test (:meth:`contains`);
+:mod:`kat_ompl.world.collision` uses both, so collision and mesh describe the same
+solid. A wall's mesh is the slab with its window cut out, triangulated here by
+hand (trimesh boolean operations would need ``manifold3d``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from ..dynamics.model import QuadrotorModel
+from ..errors import DynamicsError, SceneError
+from ..files import write_atomic
+from .collision import CollisionChecker
+from .fields import (
+    _FieldError,
+    _fmt,
+    _number,
+    _one_line,
+    _set,
+    _show,
+    _table,
+    _text,
+    _vector,
+)
+from .geometry import (
+    _IDENTITY,
+    Pose,
+    RobotGeometry,
+    quaternion_from_rpy_deg,
+)
+from .obstacles import BoxObstacle, MeshObstacle, Obstacle, WallObstacle, Window
+
+__all__ = [
+    "BoxObstacle",
+    "MeshObstacle",
+    "Obstacle",
+    "Pose",
+    "RobotGeometry",
+    "Scene",
+    "WallObstacle",
+    "Window",
+    "load_scene",
+    "quaternion_from_rpy_deg",
+]
+_EXPORT_TYPES = ("stl", "obj", "ply", "off")
+
+# ---------------------------------------------------------------------------
+# The scene
+# ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """A validated planning scene.
+
+    Attributes
+    ----------
+    name : str
+    bounds_low, bounds_high : (3,) float
+        World box for the robot centre [m].
+    robot : RobotGeometry
+    start, goal : Pose
+        Hover poses (level, zero velocity).
+    obstacles : tuple of Obstacle
+    model : QuadrotorModel
+    goal_tolerance : float
+        Radius of the goal region on the position [m].
+    max_speed : float
+        Bound on each world velocity component [m/s].
+    max_angular_speed : float
+        Bound on each body rate component [rad/s].
+    path : Path or None
+        File the scene was read from.
+
+    Construction checks the bounds, the positive numbers, and that start and
+    goal are inside the bounds and collision-free; errors name the scene-file
+    field (``bounds.high``, ``goal.tolerance``...).
+    """
+
+    name: str
+    bounds_low: np.ndarray
+    bounds_high: np.ndarray
+    robot: RobotGeometry
+    start: Pose
+    goal: Pose
+    obstacles: tuple[Obstacle, ...] = ()
+    model: QuadrotorModel = dataclasses.field(default_factory=QuadrotorModel)
+    goal_tolerance: float = 0.25
+    max_speed: float = 20.0
+    max_angular_speed: float = 30.0
+    path: Path | None = None
+    _checker: CollisionChecker = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "name", _text("name", self.name))
+        low = _vector("bounds.low", self.bounds_low, 3)
+        high = _vector("bounds.high", self.bounds_high, 3)
+        if np.any(low >= high):
+            raise _FieldError(
+                "bounds.high", f"must be > bounds.low in every component, got low {_fmt(low)}, high {_fmt(high)}"
+            )
+        _set(self, "bounds_low", low)
+        _set(self, "bounds_high", high)
+        _set(self, "max_speed", _number("bounds.max_speed", self.max_speed, positive=True))
+        _set(self, "max_angular_speed", _number("bounds.max_angular_speed", self.max_angular_speed, positive=True))
+        _set(self, "goal_tolerance", _number("goal.tolerance", self.goal_tolerance, positive=True))
+        _set(self, "obstacles", tuple(self.obstacles))
+        _set(self, "_checker", CollisionChecker(self.obstacles, self.robot))
+        for label, pose in (("start", self.start), ("goal", self.goal)):
+            p = pose.position
+            if np.any(p < low) or np.any(p > high):
+                raise _FieldError(f"{label}.position", f"{_fmt(p)} is outside the bounds {_fmt(low)} .. {_fmt(high)}")
+            if self._checker.in_collision(p, pose.quaternion):
+                hits = [
+                    f"obstacles[{i}]"
+                    for i, ob in enumerate(self.obstacles)
+                    if CollisionChecker([ob], self.robot).in_collision(p, pose.quaternion)
+                ]
+                raise _FieldError(label, f"the robot at {_fmt(p)} collides with {', '.join(hits)}")
+
+    @property
+    def windows(self) -> tuple[Window, ...]:
+        """The window of every wall, in obstacle order."""
+        return tuple(ob.window for ob in self.obstacles if isinstance(ob, WallObstacle))
+
+    def collision_checker(self) -> CollisionChecker:
+        """The scene's collision checker (built once, shared)."""
+        return self._checker
+
+    def mesh(self) -> trimesh.Trimesh:
+        """All obstacles as one triangle mesh in the world frame (empty without obstacles)."""
+        if not self.obstacles:
+            return trimesh.Trimesh()
+        return trimesh.util.concatenate([ob.mesh() for ob in self.obstacles])
+
+    def export(self, path: str | Path) -> Path:
+        """Write :meth:`mesh` to ``path``; the format follows the extension (``.stl``, ``.obj``, ``.ply``...).
+
+        The mesh goes to a temporary file in the same folder, renamed over
+        ``path`` at the end, so no half-written file is ever left.
+
+        Returns
+        -------
+        Path
+            The written file.
+
+        Raises
+        ------
+        SceneError
+            The scene has no obstacles, the extension is not a mesh format,
+            the folder does not exist, or writing fails.
+        """
+        path = Path(path)
+        ext = path.suffix.lower().lstrip(".")
+        if ext not in _EXPORT_TYPES:
+            raise SceneError(
+                f"{path}: cannot export: unknown mesh format {path.suffix!r}; use one of "
+                + ", ".join("." + e for e in _EXPORT_TYPES)
+            )
+        if not self.obstacles:
+            raise SceneError(f"{path}: cannot export: scene {self.name!r} has no obstacles")
+        folder = path.parent
+        if not folder.is_dir():
+            raise SceneError(f"{path}: cannot export: folder {folder} does not exist")
+        data = self.mesh().export(file_type=ext)
+        if isinstance(data, str):
+            data = data.encode()
+        try:
+            write_atomic(path, data)
+        except OSError as exc:
+            raise SceneError(f"{path}: cannot export: {exc.strerror or exc}") from None
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], path: str | Path | None = None) -> Scene:
+        """Build and validate a scene from the parsed contents of a scene file.
+
+        Parameters
+        ----------
+        data : dict
+            As ``tomllib`` returns it (see ``docs/scenes.md``).
+        path : str or Path, optional
+            The scene file: names it in messages (``<scene>`` without it),
+            gives the default name, and is the folder mesh paths are relative
+            to (the current folder without it).
+
+        Raises
+        ------
+        SceneError
+            One line: ``<file>: <field>: <problem>``.
+        """
+        label = str(path) if path is not None else "<scene>"
+        file = Path(path) if path is not None else None
+        try:
+            return _build(data, file)
+        except _FieldError as exc:
+            raise SceneError(f"{label}: {exc.field}: {exc.problem}") from None
+        except DynamicsError as exc:
+            raise SceneError(f"{label}: {exc}") from None
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a TOML scene file.
+
+    Raises
+    ------
+    SceneError
+        One line naming the file and the field (or the TOML line), e.g.
+        ``scenes/x.toml: obstacles[1].window.width: must be > 0, got -1``.
+    """
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read scene file: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{path}: invalid TOML: {_one_line(exc)}") from None
+    return Scene.from_dict(data, path)
+
+
+# ---------------------------------------------------------------------------
+# Reading the tables of a scene file
+# ---------------------------------------------------------------------------
+
+
+def _build(data: Mapping[str, Any], file: Path | None) -> Scene:
+    base = file.parent if file is not None else Path()
+    top = _table("", data, ("bounds", "robot", "start", "goal"), ("name", "model", "obstacles"))
+    name = top.get("name", file.stem if file is not None else "scene")
+    bounds = _table("bounds", top["bounds"], ("low", "high"), ("max_speed", "max_angular_speed"))
+    robot = _read_robot(_table("robot", top["robot"], (), ("box", "mesh", "scale")), base)
+    model = _read_model(top.get("model", {}))
+    start_t = _table("start", top["start"], ("position",), ("yaw_deg",))
+    goal_t = _table("goal", top["goal"], ("position",), ("yaw_deg", "tolerance"))
+    raw = top.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise _FieldError("obstacles", f"expected an array of tables ([[obstacles]]), got {_show(raw)}")
+    obstacles = []
+    for i, item in enumerate(raw):
+        try:
+            obstacles.append(_read_obstacle(item, base))
+        except _FieldError as exc:
+            raise exc.within(f"obstacles[{i}]") from None
+    return Scene(
+        name=name,
+        bounds_low=bounds["low"],
+        bounds_high=bounds["high"],
+        max_speed=bounds.get("max_speed", 20.0),
+        max_angular_speed=bounds.get("max_angular_speed", 30.0),
+        robot=robot,
+        model=model,
+        start=_read_pose("start", start_t),
+        goal=_read_pose("goal", goal_t),
+        goal_tolerance=goal_t.get("tolerance", 0.25),
+        obstacles=tuple(obstacles),
+        path=file,
+    )
+
+
+def _read_pose(label: str, table: dict[str, Any]) -> Pose:
+    try:
+        return Pose.hover(_vector("position", table["position"], 3), table.get("yaw_deg", 0.0))
+    except _FieldError as exc:
+        raise exc.within(label) from None
+
+
+def _read_robot(table: dict[str, Any], base: Path) -> RobotGeometry:
+    if ("box" in table) == ("mesh" in table):
+        raise _FieldError("robot", 'give either box = [l, w, h] or mesh = "file", not both or neither')
+    if "scale" in table and "mesh" not in table:
+        raise _FieldError("robot.scale", "only applies to a mesh robot")
+    try:
+        if "mesh" in table:
+            mesh, file = _load_mesh("mesh", table["mesh"], base)
+            return RobotGeometry(source_mesh=mesh, scale=table.get("scale", 1.0), mesh_file=file)
+        return RobotGeometry(box_size=table["box"])
+    except _FieldError as exc:
+        raise exc.within("robot") from None
+
+
+def _read_model(value: Any) -> QuadrotorModel:
+    fields = {f.name: f for f in dataclasses.fields(QuadrotorModel)}
+    table = _table("model", value, (), tuple(fields))
+    kwargs: dict[str, Any] = {}
+    for key, raw in table.items():
+        default = fields[key].default
+        if isinstance(default, tuple):
+            kwargs[key] = tuple(_vector(f"model.{key}", raw, len(default)))
+        else:
+            kwargs[key] = _number(f"model.{key}", raw)
+    return QuadrotorModel(**kwargs)
+
+
+def _read_orientation(table: dict[str, Any]) -> Any:
+    if "rpy_deg" in table and "quaternion" in table:
+        raise _FieldError("rpy_deg", "give rpy_deg or quaternion, not both")
+    if "rpy_deg" in table:
+        return quaternion_from_rpy_deg(*_vector("rpy_deg", table["rpy_deg"], 3))
+    return table.get("quaternion", _IDENTITY)
+
+
+def _read_obstacle(item: Any, base: Path) -> Obstacle:
+    if not isinstance(item, Mapping):
+        raise _FieldError("type", f"expected a table with a type, got {_show(item)}")
+    kinds = ("box", "mesh", "wall")
+    kind = item.get("type")
+    if kind is None:
+        raise _FieldError("type", f"missing required field (one of {', '.join(kinds)})")
+    if kind not in kinds:
+        raise _FieldError("type", f"expected one of {', '.join(kinds)}, got {_show(kind)}")
+    pose_keys = ("rpy_deg", "quaternion")
+    if kind == "box":
+        t = _table("", item, ("type", "size", "position"), pose_keys)
+        return BoxObstacle(size=t["size"], position=t["position"], quaternion=_read_orientation(t))
+    if kind == "mesh":
+        t = _table("", item, ("type", "file"), ("position", "scale") + pose_keys)
+        mesh, file = _load_mesh("file", t["file"], base)
+        return MeshObstacle(
+            source_mesh=mesh,
+            position=t.get("position", (0.0, 0.0, 0.0)),
+            quaternion=_read_orientation(t),
+            scale=t.get("scale", 1.0),
+            file=file,
+        )
+    t = _table("", item, ("type", "position", "size", "thickness", "window"), ("normal",))
+    w = _table("window", t["window"], ("width", "height", "angle_deg"), ("offset",))
+    return WallObstacle(
+        position=t["position"],
+        size=t["size"],
+        thickness=t["thickness"],
+        window_width=w["width"],
+        window_height=w["height"],
+        window_angle_deg=w["angle_deg"],
+        normal=t.get("normal", (1.0, 0.0, 0.0)),
+        window_offset=w.get("offset", (0.0, 0.0)),
+    )
+
+
+def _load_mesh(field: str, value: Any, base: Path) -> tuple[trimesh.Trimesh, Path]:
+    file = base / _text(field, value)
+    if not file.is_file():
+        raise _FieldError(field, f"mesh file not found: {file}")
+    try:
+        mesh = trimesh.load(file, force="mesh")
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for unreadable files
+        raise _FieldError(field, f"cannot load mesh {file}: {_one_line(exc)}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise _FieldError(field, f"{file} is not a mesh (no triangles read)")
+    return mesh, file
