@@ -72,7 +72,7 @@ def assert_valid_solution(ss: og.SimpleSetup) -> og.PathGeometric:
     assert path.check()
     states = [path.getState(i) for i in range(path.getStateCount())]
     assert all(si.isValid(s) for s in states)
-    assert all(si.checkMotion(a, b) for a, b in zip(states, states[1:], strict=True))
+    assert all(si.checkMotion(a, b) for a, b in zip(states[:-1], states[1:], strict=True))
     assert xyz(states[0]) == pytest.approx(START)
     assert ss.getProblemDefinition().getGoal().isSatisfied(states[-1])
     return path
