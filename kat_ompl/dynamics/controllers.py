@@ -56,7 +56,7 @@ class ControllerGains(Options):
         0.35, "velocity loop time constant when stabilizing [s]", 0.0, 10.0, low_open=True
     )
     position_frequency: float = option(
-        2.5, "position loop natural frequency when tracking [rad/s]", 0.0, 50.0, low_open=True
+        5.0, "position loop natural frequency when tracking [rad/s]", 0.0, 50.0, low_open=True
     )
     position_damping: float = option(1.0, "position loop damping ratio when tracking", 0.0, 5.0, low_open=True)
     max_tilt_deg: float = option(60.0, "largest tilt the force command asks for [deg]", 0.0, 89.0, low_open=True)
@@ -129,13 +129,16 @@ class GeometricController:
         n = np.linalg.norm(out)
         return out * (self.f_reach / n) if n > self.f_reach else out
 
-    def _attitude(self, s: Sequence[float], r_d: np.ndarray, f_world: np.ndarray) -> tuple[float, float, float, float]:
+    def _attitude(
+        self, s: Sequence[float], r_d: np.ndarray, f_world: np.ndarray, w_d: np.ndarray | None = None
+    ) -> tuple[float, float, float, float]:
         r = quat_to_matrix(s[3:7])
         w = np.array(s[10:13])
         e = r_d.T @ r - r.T @ r_d
         e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
         j = np.array(self.model.inertia)
-        moment = -self.k_r * e_r - self.k_w * w + np.cross(w, j * w)
+        e_w = w if w_d is None else w - r.T @ r_d @ w_d
+        moment = -self.k_r * e_r - self.k_w * e_w + np.cross(w, j * w)
         f = max(0.0, float(f_world @ r[:, 2]))
         return allocate(self.model, f, moment)
 
@@ -181,8 +184,15 @@ class GeometricController:
         v_d: Sequence[float],
         a_d: Sequence[float],
         yaw_d: float,
+        j_d: Sequence[float] | None = None,
+        yaw_rate_d: float = 0.0,
     ) -> tuple[float, float, float, float]:
-        """Rotor thrusts tracking position ``p_d``, velocity ``v_d``, acceleration ``a_d`` and heading ``yaw_d``."""
+        """Rotor thrusts tracking position ``p_d``, velocity ``v_d``, acceleration ``a_d`` and heading ``yaw_d``.
+
+        With the reference jerk ``j_d`` [m/s^3] and yaw rate ``yaw_rate_d`` [rad/s] the body rate
+        the reference needs is fed forward (the differential flatness of the quadrotor), which
+        removes most of the attitude lag on aggressive references.
+        """
         m, g = self.model.mass, self.model.gravity
         force = (
             m * g * E3
@@ -191,6 +201,42 @@ class GeometricController:
             + m * np.asarray(a_d)
         )
         force = self._limit_force(force)
-        b3 = force / np.linalg.norm(force)
+        n = float(np.linalg.norm(force))
+        b3 = force / n
         heading = np.array([math.cos(yaw_d), math.sin(yaw_d), 0.0])
-        return self._attitude(s, self._desired_rotation(b3, heading), force)
+        r_d = self._desired_rotation(b3, heading)
+        w_d = None
+        if j_d is not None:
+            df = m * np.asarray(j_d)
+            db3 = (df - (df @ b3) * b3) / n  # rate of the thrust direction [1/s]
+            w_d = np.array([-(db3 @ r_d[:, 1]), db3 @ r_d[:, 0], yaw_rate_d * b3[2]])
+        return self._attitude(s, r_d, force, w_d)
+
+    def follow(
+        self, s: Sequence[float], ref: Sequence[float], thrusts: Sequence[float]
+    ) -> tuple[float, float, float, float]:
+        """Rotor thrusts that follow a reference state ``ref`` flown with ``thrusts``, fed forward.
+
+        The desired force is the reference's own ``f_ref R_ref e3`` corrected by
+        the tracking gains on position and velocity; the desired attitude keeps
+        the reference's heading; the moment is the reference's plus attitude and
+        body-rate feedback. On the reference itself (``s == ref``) the feedback
+        terms vanish and the result is ``thrusts`` (when they are inside the
+        rotor bounds), so following a flown rollout reproduces it exactly.
+        """
+        f_ref, m1, m2, m3 = self.model.wrench(thrusts)
+        r_ref = quat_to_matrix(ref[3:7])
+        force = (
+            f_ref * r_ref[:, 2]
+            - self.k_x * (np.array(s[0:3]) - np.asarray(ref[0:3]))
+            - self.k_v_track * (np.array(s[7:10]) - np.asarray(ref[7:10]))
+        )
+        n = float(np.linalg.norm(force))
+        b3 = force / n if n > 1e-9 else r_ref[:, 2]
+        r_d = self._desired_rotation(b3, r_ref[:, 0])
+        r = quat_to_matrix(s[3:7])
+        w = np.array(s[10:13])
+        e = r_d.T @ r - r.T @ r_d
+        e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
+        moment = np.array([m1, m2, m3]) - self.k_r * e_r - self.k_w * (w - np.asarray(ref[10:13]))
+        return allocate(self.model, max(0.0, float(force @ r[:, 2])), moment)

@@ -21,6 +21,9 @@ Policy = Callable[[Sequence[float], float], Sequence[float]]
 StopTest = Callable[[Sequence[float], float], bool]
 """``stop(state, elapsed_time) -> bool``: end the rollout after this state."""
 
+MotionTest = Callable[[Sequence[float], Sequence[float], float, Sequence[float]], bool]
+"""``motion_ok(a, thrusts, duration, b) -> bool`` for the motion from ``a`` to ``b`` in forward time."""
+
 
 @dataclasses.dataclass
 class Rollout:
@@ -58,9 +61,9 @@ def fly(
     max_time: float,
     stop: StopTest,
     backward: bool = False,
-    valid: Callable[[Sequence[float], Sequence[float]], bool] | None = None,
+    motion_ok: MotionTest | None = None,
 ) -> Rollout:
-    """Fly the closed loop from ``start`` until ``stop`` fires, ``max_time`` passes or ``valid`` fails.
+    """Fly the closed loop from ``start`` until ``stop`` fires, ``max_time`` passes or ``motion_ok`` refuses.
 
     Parameters
     ----------
@@ -76,9 +79,9 @@ def fly(
     backward : bool
         Integrate backward in time; the result is still returned in forward
         time order (its last state is ``start``).
-    valid : callable, optional
-        ``valid(previous_state, new_state) -> bool``, a motion check; the
-        rollout ends (``reached = False``) at the first invalid motion.
+    motion_ok : MotionTest, optional
+        A motion check in forward time; the rollout ends (``reached = False``)
+        at the first motion it refuses.
 
     Returns
     -------
@@ -92,8 +95,10 @@ def fly(
     while not reached and t < max_time - 1e-12:
         u = policy(states[-1], t)
         nxt = integrate(model, states[-1], u, sign * control_period, step)
-        if valid is not None and not valid(states[-1], nxt):
-            break
+        if motion_ok is not None:
+            a, b = (nxt, states[-1]) if backward else (states[-1], nxt)
+            if not motion_ok(a, u, control_period, b):
+                break
         states.append(nxt)
         controls.append(u)
         t += control_period

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -31,18 +32,19 @@ from ompl import control as oc
 from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController
-from ..dynamics.model import QuadrotorModel
+from ..dynamics.limits import motion_bounds, point_mass_time
+from ..dynamics.model import QuadrotorModel, integrate
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
-from ..dynamics.rollout import Rollout
 from ..dynamics.rotations import tilt_angle, yaw_of
-from ..dynamics.spaces import array_to_state, pose_to_array, state_gap, state_to_array
+from ..dynamics.spaces import array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..options import ConfigurablePlanner, Options, option
+from ..planning.certify import MotionCertifier
 from ..planning.paths import densify
 from ..planning.verify import check_path
 from ..planning.view import PlanningInterrupted, ProblemView
-from ..stages.connection import fly_connection, waypoints
+from ..stages.connection import Flight, FlightLimits, Piece, boundary, fly_path
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import PointClearance, lead_setup, lift, se3_setup, solve_path
@@ -100,21 +102,26 @@ class KATOptions(Options):
     rollout_time: float = option(
         4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True
     )
-    settle_tolerance: float = option(
-        1e-9, "near-hover measure at which a backward end counts as settled", 0.0, 1.0, low_open=True
+    speed_candidates: int = option(
+        4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
     )
-    junction_tolerance: float = option(
-        2e-8, "largest state gap where a connection meets a local path", 0.0, 1e-4, low_open=True
+    safety_margin: float = option(
+        0.02, "clearance every exact path keeps from the obstacles in continuous time [m]", 0.0, 1.0
     )
-    connection_time: float = option(3.0, "time limit of one near-hover path search [s]", 0.0, None, low_open=True)
-    cruise_speed: float = option(0.4, "peak speed of the near-hover connections [m/s]", 0.0, None, low_open=True)
-    settle_time: float = option(
-        12.0, "longest settling at the end of a backward rollout or a connection [s]", 0.0, None, low_open=True
+    connection_time: float = option(3.0, "time limit of one connection waypoint search [s]", 0.0, None, low_open=True)
+    max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
+    thrust_fraction: float = option(
+        0.6, "largest reference thrust of the connections, as a fraction of 4 f_max", 0.0, 1.0, low_open=True
     )
+    max_tilt_deg: float = option(45.0, "largest reference tilt of the connections [deg]", 0.0, 89.0, low_open=True)
+    yaw_rate: float = option(4.0, "largest reference yaw rate of the connections [rad/s]", 0.0, None, low_open=True)
+    hold_time: float = option(5.0, "longest hold at the goal until the goal test holds [s]", 0.0, None, low_open=True)
     resolution: float = option(
-        0.02, "largest distance between checked poses along motions [m]", 0.0, 1.0, low_open=True
+        0.02, "largest distance between checked poses along geometric motions [m]", 0.0, 1.0, low_open=True
     )
-    body_radius: float = option(0.36, "radius of a sphere containing the robot body [m]", 0.0, None, low_open=True)
+    body_radius: float = option(
+        0.0, "radius of a sphere containing the robot [m]; 0: the validity checker's robot, else 0.5", 0.0, None
+    )
     integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
     max_control_period: float = option(
         0.05,
@@ -140,7 +147,12 @@ class KATReport:
     """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures.
 
     ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.planning.verify.check_path`
-    found on the returned path; ``junction_gap`` the largest gap where a connection meets a local path.
+    found on the returned path. ``min_clearance`` [m] is the smallest clearance measured along it
+    (states and certification sub-states), ``certified_clearance`` [m] the proven lower bound of its
+    continuous clearance (``>= safety_margin``; 0 when ``certified`` is false, i.e. the validity
+    checker gives no clearance), ``window_clearances`` [m] the smallest clearance along each local
+    path. ``path_duration`` [s] is the flight time, ``lower_bound`` [s] the point-mass bound of
+    :func:`~kat_ompl.dynamics.limits.point_mass_time` for the same start, goal and thrust.
     """
 
     solved: bool = False
@@ -153,9 +165,20 @@ class KATReport:
     path_duration: float = 0.0
     max_speed: float = 0.0
     max_tilt_deg: float = 0.0
-    junction_gap: float = 0.0
     consistency_error: float = 0.0
+    safety_margin: float = 0.0
+    certified: bool = False
+    min_clearance: float = 0.0
+    min_clearance_time: float = 0.0
+    certified_clearance: float = 0.0
+    window_clearances: list[float] = dataclasses.field(default_factory=list)
+    lower_bound: float = 0.0
     failure: str = ""
+
+    @property
+    def duration_ratio(self) -> float:
+        """Flight duration over the point-mass lower bound (``inf`` when the bound is 0)."""
+        return self.path_duration / self.lower_bound if self.lower_bound > 0 else math.inf
 
     def as_dict(self) -> dict[str, Any]:
         """Flat record for logs and benchmark tables."""
@@ -165,6 +188,8 @@ class KATReport:
             out[f"time_{k}"] = v
         out["escape_speeds"] = ";".join(f"{v:.2f}" for v in self.escape_speeds)
         out["narrow_times"] = ";".join(f"{v:.3f}" for v in self.narrow_times)
+        out["window_clearances"] = ";".join(f"{v:.4f}" for v in self.window_clearances)
+        out["duration_ratio"] = self.duration_ratio
         return out
 
 
@@ -172,6 +197,10 @@ def _capped(ptc: ob.PlannerTerminationCondition, seconds: float) -> ob.PlannerTe
     """``ptc`` or ``seconds`` from now, whichever comes first."""
     deadline = time.monotonic() + seconds
     return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(lambda: time.monotonic() > deadline))
+
+
+DEFAULT_BODY_RADIUS = 0.5
+"""Body radius [m] assumed when neither the option nor the validity checker gives one."""
 
 
 class _Failed(Exception):
@@ -249,6 +278,12 @@ class KAT(ob.Planner):
             return self._point_clearance
         return getattr(self._csi.getStateValidityChecker(), "point_clearance", None)
 
+    def body_radius(self) -> float:
+        """Radius of a sphere around the centre holding the robot [m]: the option, else the checker's robot."""
+        if self.options.body_radius > 0:
+            return self.options.body_radius
+        return float(getattr(self._csi.getStateValidityChecker(), "body_radius", DEFAULT_BODY_RADIUS))
+
     def integration_step(self) -> float:
         """RK4 step used to fly the model [s]: the option, else the attached propagator's."""
         if self.options.integration_step > 0:
@@ -281,14 +316,26 @@ class KAT(ob.Planner):
         o = self.options
         seed = o.seed if o.seed >= 0 else self._ompl_rng.uniformInt(0, 2**31 - 2)
         rng = np.random.default_rng(seed)
-        view = ProblemView(self._csi, o.resolution, o.body_radius, interrupt=lambda: bool(ptc()))
+        view = ProblemView(self._csi, o.resolution, self.body_radius(), interrupt=lambda: bool(ptc()))
         view.probe_clearance(start[:7])
+        if view.has_clearance:
+            for label, pose, status in (
+                ("start", start[:7], ob.PlannerStatus.INVALID_START),
+                ("goal", goal_pose, ob.PlannerStatus.INVALID_GOAL),
+            ):
+                c = view.clearance(pose)
+                if c < o.safety_margin:
+                    ou.OMPL_ERROR(
+                        f"KAT.safety_margin: the {label} hover pose is {c:.4f} m from an obstacle, closer than "
+                        f"the margin {o.safety_margin} m"
+                    )
+                    return ob.PlannerStatus(status)
         try:
             env = _Attempt(self, model, view, rng, start, goal, goal_state, goal_pose, ptc)
         except KATError as exc:
             ou.OMPL_ERROR(str(exc))
             return ob.PlannerStatus(ob.PlannerStatus.ABORT)
-        path, rejected = None, None
+        path, check = None, None
         try:
             while not ptc() and path is None:
                 self.report.attempts += 1
@@ -306,34 +353,38 @@ class KAT(ob.Planner):
                     start=st,
                     goal=goal,
                     near_hover=env.near_hover,
-                    resolution=o.resolution,
+                    margin=o.safety_margin,
+                    body_radius=view.body_radius,
                     should_stop=lambda: bool(ptc()),
                 )
                 env._timed("verify", t0)
                 if check.ok:
                     path = candidate
+                    self.report.failure = ""
                 else:
-                    rejected = (candidate, check)
-                    self.report.failure = f"consistency check: {check.reason}"
-                    ou.OMPL_WARN(
-                        f"KAT: attempt {self.report.attempts}: path failed its consistency check: {check.reason}"
-                    )
+                    self.report.failure = f"path check: {check.reason}"
+                    ou.OMPL_WARN(f"KAT: attempt {self.report.attempts}: the path failed its check: {check.reason}")
         except PlanningInterrupted:
             pass
         self.report.stage_times["total"] = time.perf_counter() - t_start
-        if path is None:
+        if path is None or check is None:
+            # a path that failed its check is never offered, not even as an approximate solution
             ou.OMPL_INFORM(f"KAT: no verified solution after {self.report.attempts} attempt(s)")
-            if rejected is None:
-                return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
-            self.getProblemDefinition().addSolutionPath(rejected[0], True, rejected[1].goal_distance, self.getName())
-            return ob.PlannerStatus(ob.PlannerStatus.APPROXIMATE_SOLUTION)
-        self.report.consistency_error = check.max_error
+            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+        r = self.report
+        r.consistency_error = check.max_error
+        r.certified, r.safety_margin = check.certified, o.safety_margin
+        r.min_clearance, r.min_clearance_time = check.min_clearance, check.min_clearance_time
+        r.certified_clearance = check.certified_clearance
+        r.window_clearances = env.window_clearances(check.motion_clearances)
+        r.lower_bound = point_mass_time(start[:3], goal_pose[:3], model)
         self._record_path(states, durations)
         self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
-        times = ", ".join(f"{k} {v:.2f}" for k, v in self.report.stage_times.items())
+        times = ", ".join(f"{k} {v:.2f}" for k, v in r.stage_times.items())
         ou.OMPL_INFORM(
-            f"KAT: solved in {self.report.stage_times['total']:.2f} s ({times}), {self.report.passages} "
-            f"passage(s), escape speeds {self.report.escape_speeds} m/s, path {self.report.path_duration:.1f} s"
+            f"KAT: solved in {r.stage_times['total']:.2f} s ({times}), {r.passages} passage(s), escape speeds "
+            f"{r.escape_speeds} m/s, flight {r.path_duration:.2f} s ({r.duration_ratio:.1f} x the point-mass bound), "
+            f"smallest clearance {1000 * r.min_clearance:.1f} mm"
         )
         return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
 
@@ -399,6 +450,29 @@ class _Attempt:
                 "KAT.holonomic_space: 'lifted' needs a point_clearance query (constructor or validity checker)"
             )
         self.report = planner.report
+        self.certifier = MotionCertifier(
+            lambda s, u, d: integrate(model, s, u, d, self.step),
+            view.state_clearance if view.has_clearance else None,
+            view.state_valid,
+            motion_bounds(model),
+            view.body_radius,
+            o.safety_margin,
+        )
+        self.limits = FlightLimits(
+            max_speed=o.max_speed,
+            thrust_fraction=o.thrust_fraction,
+            max_tilt=math.radians(o.max_tilt_deg),
+            yaw_rate=o.yaw_rate,
+        )
+        self.local_starts: list[int] = []
+        self.local_lengths: list[int] = []
+
+    def window_clearances(self, motion_clearances: Sequence[float]) -> list[float]:
+        """Smallest clearance along each local path of the last flight [m], from per-motion clearances."""
+        return [
+            float(min(motion_clearances[a : a + n], default=math.inf))
+            for a, n in zip(self.local_starts, self.local_lengths, strict=True)
+        ]
 
     def _timed(self, name: str, t0: float) -> None:
         self.report.stage_times[name] = self.report.stage_times.get(name, 0.0) + time.perf_counter() - t0
@@ -473,20 +547,19 @@ class _Attempt:
                 directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
             local = plan_forward_backward(
                 view,
-                self.model,
                 self.ctrl,
                 self.near_hover,
+                self.certifier,
                 margin.pose,
                 directions,
                 speeds,
-                o.hold,
-                o.release_margin,
-                self.period,
-                self.step,
-                o.rollout_time,
-                o.settle_tolerance,
-                o.settle_time,
-                lambda: bool(self.ptc()),
+                hold=o.hold,
+                release_margin=o.release_margin,
+                control_period=self.period,
+                step=self.step,
+                max_time=o.rollout_time,
+                candidates=o.speed_candidates,
+                should_stop=lambda: bool(self.ptc()),
             )
             self._timed("dual", t0)
             ou.OMPL_DEBUG(
@@ -495,68 +568,63 @@ class _Attempt:
                 f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
             )
             if local is None:
-                raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s")
+                raise _Failed(
+                    f"passage {i + 1}: no escape speed up to {o.speed_max} m/s keeps the {o.safety_margin} m margin"
+                )
             ou.OMPL_INFORM(
-                f"KAT: passage {i + 1}: clearance {margin.clearance:.3f} m, escape speed {local.speed:.2f} m/s "
-                f"after {local.tries} tries"
+                f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
+                f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"
             )
             locals_.append(local)
         self.planner.local_paths = locals_
         r.escape_speeds = [lp.speed for lp in locals_]
 
         t0 = time.perf_counter()
-        pieces = self._connect(locals_)
+        flight = self._fly(locals_)
         self._timed("connection", t0)
-        states = np.vstack([pieces[0].states] + [p.states[1:] for p in pieces[1:]])
-        controls = np.vstack([p.controls for p in pieces])
-        durations = np.concatenate([p.durations for p in pieces])
-        offsets = np.cumsum([0] + [len(p.controls) for p in pieces])
-        t_at = np.concatenate([[0.0], np.cumsum(durations)])
-        r.narrow_times = [float(t_at[offsets[2 * k + 1] + lp.narrow_index]) for k, lp in enumerate(locals_)]
-        return states, controls, durations
+        if flight.failure:
+            raise _Failed(flight.failure)
+        self.local_starts = flight.local_starts
+        self.local_lengths = [len(lp.rollout.controls) for lp in locals_]
+        ro = flight.rollout
+        r.narrow_times = [
+            (k0 + lp.narrow_index) * self.period for k0, lp in zip(flight.local_starts, locals_, strict=True)
+        ]
+        return ro.states, ro.controls, ro.durations
 
-    def _connect(self, locals_: list[LocalPath]) -> list[Rollout]:
-        """Connections start -> local 1 -> ... -> goal, interleaved with the local paths."""
-        o = self.o
-        pieces: list[Rollout] = []
-        current = self.start
-        gap = 0.0
-        for i, lp in enumerate(locals_):
-            target = lp.rollout.states[0]
-            conn = self._fly(
-                current,
-                target[:3],
-                yaw_of(target[3:7]),
-                lambda s, tg=target: state_gap(s, tg) < o.junction_tolerance,
-                f"to passage {i + 1}",
-            )
-            gap = max(gap, state_gap(conn.states[-1], target))
-            conn.states[-1] = target  # the junction: within junction_tolerance
-            pieces += [conn, lp.rollout]
-            current = lp.rollout.states[-1]
+    def _fly(self, locals_: list[LocalPath]) -> Flight:
+        """Stage 6: one forward flight from the start through the local paths to the goal."""
+        o, model = self.o, self.model
+        pieces = [
+            Piece(entry=boundary(model, lp.rollout.states[0], lp.rollout.controls[0], 0.0), local=lp.rollout)
+            for lp in locals_
+        ]
+        goal_yaw = yaw_of(self.goal_pose[3:7])
+        zero = np.zeros(4)
+        pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero), local=None))
         dist_tol = 0.2 * self.goal.getThreshold()
-        goal_state = self.goal_state
         si = self.planner._csi
         scratch = si.allocState()
 
         def at_goal(s: Any) -> bool:
             array_to_state(s, scratch)
-            return si.distance(scratch, goal_state) < dist_tol and self.near_hover.measure(s) < 0.2 * o.epsilon
+            return si.distance(scratch, self.goal_state) < dist_tol and self.near_hover.measure(s) < 0.2 * o.epsilon
 
-        pieces.append(self._fly(current, self.goal_pose[:3], yaw_of(self.goal_pose[3:7]), at_goal, "to the goal"))
-        self.report.junction_gap = gap
-        return pieces
-
-    def _fly(self, s: np.ndarray, p: np.ndarray, yaw: float, arrived: Any, what: str) -> Rollout:
-        o = self.o
-        a = np.array([*s[:3], yaw_of(s[3:7])])
-        b = np.array([*p[:3], yaw])
-        pts = waypoints(self.view, a, b, self.low, self.high, _capped(self.ptc, o.connection_time), o.simplify_time)
-        if pts is None:
-            raise _Failed(f"no near-hover path {what}")
-        conn = fly_connection(
-            self.view, self.model, self.ctrl, s, pts, o.cruise_speed, self.period, self.step, arrived, o.settle_time
+        return fly_path(
+            self.view,
+            model,
+            self.ctrl,
+            self.certifier,
+            self.start,
+            pieces,
+            goal_yaw,
+            at_goal,
+            self.limits,
+            self.period,
+            self.step,
+            o.hold_time,
+            self.low,
+            self.high,
+            _capped(self.ptc, o.connection_time),
+            o.simplify_time,
         )
-        if not conn.reached:
-            raise _Failed(f"the near-hover flight {what} collided or did not settle")
-        return conn

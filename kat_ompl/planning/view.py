@@ -77,9 +77,11 @@ class ProblemView:
     pose_valid = state_valid
 
     def clearance(self, pose: Sequence[float]) -> float:
-        """The validity checker's clearance of a pose at rest [m] (0 where it provides none)."""
+        """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""
         self._write(pose)
         return float(self._checker.clearance(self._scratch))
+
+    state_clearance = clearance
 
     def motion_valid(self, a: Sequence[float], b: Sequence[float]) -> bool:
         """Validity of ``b`` and of poses between ``a`` and ``b`` at most ``resolution`` apart.

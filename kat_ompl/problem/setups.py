@@ -75,6 +75,11 @@ class SceneValidityChecker(ob.StateValidityChecker):
         p, q = self._pose(state)
         return not self._checker.in_collision(p, q)
 
+    @property
+    def body_radius(self) -> float:
+        """Radius of the smallest body-centred sphere holding the robot [m]."""
+        return self._checker.robot.bounding_radius
+
     def clearance(self, state: Any) -> float:
         p, q = self._pose(state)
         return float(self._checker.clearance(p, q))

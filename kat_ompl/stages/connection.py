@@ -1,18 +1,32 @@
-"""Stage 6: connecting the pieces by slow near-hover flight.
+"""Stage 6: one fast forward flight from the start through every local path to the goal.
 
-Between the end of one local path (or the start) and the beginning of the
-next (or the goal) the quadrotor flies slowly at hover attitude: a geometric
-path of level poses ``(x, y, z, yaw)`` is found (the straight segment when it
-is free, else OMPL's RRTConnect followed by OMPL's path simplifier), turned
-into a minimum-jerk reference that stops at every waypoint with peak speed
-``cruise_speed``, and flown with the tracking controller, every state and
-motion checked. At the end the controller holds the target until the state
-matches it (``arrived``); the caller replaces that last state by the target
-state itself, so the only gap in a KAT path is that arrival tolerance.
+The paper connects the pieces with near-hover motions. Here the whole path
+is one forward rollout of the model under a tracking controller, so every
+state is the propagation of the previous one and no junction has to be met
+exactly (nothing has to settle at hover on the way):
+
+* between two pieces the reference is a quintic polynomial in position and
+  yaw that matches position, velocity and acceleration at both ends (the
+  start hover, the near-hover ends of the local paths, the goal hover); its
+  duration is the shortest multiple of the control period for which the
+  speed, the tilt and the thrust it asks for stay inside
+  :class:`FlightLimits` (limits chosen from the model's thrust margin);
+* where a local path is reached, its states become the reference and its
+  rotor thrusts are fed forward (:meth:`~kat_ompl.dynamics.controllers.GeometricController.follow`),
+  so the flight reproduces the certified local path up to the small tracking
+  error carried in from the connection;
+* at the end the controller holds the goal until the goal test holds.
+
+Every motion of the flight is certified with the safety margin
+(:mod:`kat_ompl.planning.certify`). A connection whose straight reference is
+blocked is routed through waypoints from OMPL's RRTConnect on level poses
+(stopping at each waypoint); a connection whose flight fails its
+certificate is flown again slower, up to ``retries`` times.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 
@@ -21,9 +35,38 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from ..dynamics.controllers import GeometricController
-from ..dynamics.model import QuadrotorModel
-from ..dynamics.rollout import Rollout, fly
+from ..dynamics.model import QuadrotorModel, integrate
+from ..dynamics.rollout import Rollout
+from ..dynamics.rotations import yaw_of
+from ..planning.certify import ClearanceRecord, MotionCertifier
 from ..planning.view import ProblemView
+
+__all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "timed_quintic", "waypoints"]
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightLimits:
+    """Limits of the connection references.
+
+    Attributes
+    ----------
+    max_speed : float
+        Largest reference speed [m/s].
+    thrust_fraction : float
+        Largest reference thrust as a fraction of the model's total ``4 f_max``; the rest is
+        left to the feedback controller.
+    max_tilt : float
+        Largest reference tilt from upright [rad].
+    yaw_rate : float
+        Largest reference yaw rate [rad/s].
+    """
+
+    max_speed: float
+    thrust_fraction: float
+    max_tilt: float
+    yaw_rate: float
 
 
 def level_pose(p: Sequence[float], yaw: float) -> list[float]:
@@ -31,8 +74,93 @@ def level_pose(p: Sequence[float], yaw: float) -> list[float]:
     return [p[0], p[1], p[2], math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def _segment_free(view: ProblemView, a: np.ndarray, b: np.ndarray) -> bool:
-    return view.motion_valid(level_pose(a[:3], a[3]), level_pose(b[:3], b[3]))
+def acceleration_of(model: QuadrotorModel, s: Sequence[float], thrusts: Sequence[float]) -> np.ndarray:
+    """(3,) float linear acceleration [m/s^2] of the state ``s`` under ``thrusts``."""
+    w, x, y, z = s[3:7]
+    b3 = np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
+    return sum(thrusts) / model.mass * b3 - model.gravity * E3
+
+
+class Quintic:
+    """Quintic polynomials in ``(x, y, z, yaw)`` over ``[0, T]`` with given value, rate and second rate at both ends.
+
+    Parameters
+    ----------
+    start, end : tuple of three (4,) float
+        ``(p, v, a)`` at ``t = 0`` and ``t = T``, each ``(x, y, z, yaw)`` [m, m/s, m/s^2; rad, rad/s, rad/s^2].
+    duration : float
+        ``T`` [s].
+    """
+
+    def __init__(
+        self,
+        start: tuple[np.ndarray, np.ndarray, np.ndarray],
+        end: tuple[np.ndarray, np.ndarray, np.ndarray],
+        duration: float,
+    ) -> None:
+        t = duration
+        p0, v0, a0 = start
+        p1, v1, a1 = end
+        c0, c1, c2 = p0, v0, a0 / 2.0
+        # remaining three coefficients from the end conditions
+        m = np.array([[t**3, t**4, t**5], [3 * t**2, 4 * t**3, 5 * t**4], [6 * t, 12 * t**2, 20 * t**3]])
+        rhs = np.stack([p1 - (c0 + c1 * t + c2 * t**2), v1 - (c1 + 2 * c2 * t), a1 - 2 * c2])
+        c3, c4, c5 = np.linalg.solve(m, rhs)
+        self.coefficients = np.stack([c0, c1, c2, c3, c4, c5])
+        self.duration = duration
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, rate and second rate (each (4,)) at ``t`` (clamped to ``[0, T]``)."""
+        t = min(max(t, 0.0), self.duration)
+        c = self.coefficients
+        p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+        v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
+        a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
+        return p, v, a
+
+    def jerk(self, t: float) -> np.ndarray:
+        """Third rate (4,) at ``t`` (clamped to ``[0, T]``)."""
+        t = min(max(t, 0.0), self.duration)
+        c = self.coefficients
+        return 6 * c[3] + t * (24 * c[4] + t * 60 * c[5])
+
+
+def _within(q: Quintic, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
+    f_max = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
+    cos_tilt = math.cos(limits.max_tilt)
+    for k in range(samples + 1):
+        _, v, a = q(q.duration * k / samples)
+        if math.hypot(v[0], v[1], v[2]) > limits.max_speed or abs(v[3]) > limits.yaw_rate:
+            return False
+        thrust = a[:3] + model.gravity * E3
+        n = float(np.linalg.norm(thrust))
+        if n > f_max or thrust[2] < cos_tilt * n:
+            return False
+    return True
+
+
+def timed_quintic(
+    start: tuple[np.ndarray, np.ndarray, np.ndarray],
+    end: tuple[np.ndarray, np.ndarray, np.ndarray],
+    model: QuadrotorModel,
+    limits: FlightLimits,
+    period: float,
+    slow_down: float = 1.0,
+) -> Quintic:
+    """The quintic between two boundaries with the shortest duration (a multiple of ``period``) inside ``limits``.
+
+    ``slow_down`` multiplies the duration found (to fly a connection again more gently).
+    """
+    length = float(np.linalg.norm(end[0][:3] - start[0][:3]))
+    a_max = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
+    t = max(period, 2.0 * math.sqrt(length / a_max), abs(end[0][3] - start[0][3]) / limits.yaw_rate)
+    while True:
+        q = Quintic(start, end, t)
+        if _within(q, model, limits) or t > 1e3:
+            break
+        t *= 1.05
+    steps = max(1, math.ceil(t * slow_down / period - 1e-9))
+    return Quintic(start, end, steps * period)
 
 
 def waypoints(
@@ -44,22 +172,14 @@ def waypoints(
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
 ) -> np.ndarray | None:
-    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b``, or None when none are found.
-
-    ``b``'s yaw is unwrapped to lie within pi of ``a``'s.
-    """
-    b = b.copy()
-    b[3] = a[3] + math.remainder(b[3] - a[3], 2 * math.pi)
-    if _segment_free(view, a, b):
-        return np.array([a, b])
+    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None."""
     space = ob.RealVectorStateSpace(4)
     bounds = ob.RealVectorBounds(4)
     for i in range(3):
         bounds.setLow(i, float(low[i]))
         bounds.setHigh(i, float(high[i]))
-    lo_yaw, hi_yaw = min(a[3], b[3]) - math.pi, max(a[3], b[3]) + math.pi
-    bounds.setLow(3, lo_yaw)
-    bounds.setHigh(3, hi_yaw)
+    bounds.setLow(3, min(a[3], b[3]) - math.pi)
+    bounds.setHigh(3, max(a[3], b[3]) + math.pi)
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
     ss.setStateValidityChecker(lambda s: view.pose_valid(level_pose([s[0], s[1], s[2]], s[3])))
@@ -78,64 +198,239 @@ def waypoints(
     return pts
 
 
-class MinJerkReference:
-    """Rest-to-rest minimum-jerk reference through waypoints ``(n, 4)`` of ``(x, y, z, yaw)``.
+Boundary = tuple[np.ndarray, np.ndarray, np.ndarray]
 
-    Each leg lasts ``max(1.875 L / cruise_speed, 1.875 |dyaw| / yaw_rate, min_time)``
-    so the peak speed is at most ``cruise_speed``.
+
+@dataclasses.dataclass
+class Piece:
+    """One piece of the flight: a local path to follow, or the connection leading to it (or to the goal).
+
+    ``local`` is None for the last connection (to the goal); ``entry`` is where the connection
+    ends: the local path's first state, or the goal hover.
     """
 
-    def __init__(self, pts: np.ndarray, cruise_speed: float, yaw_rate: float = 0.5, min_time: float = 0.5) -> None:
-        self.pts = pts
-        legs = np.diff(pts, axis=0)
-        self.times = np.array(
-            [max(1.875 * np.linalg.norm(d[:3]) / cruise_speed, 1.875 * abs(d[3]) / yaw_rate, min_time) for d in legs]
-        )
-        self.starts = np.concatenate([[0.0], np.cumsum(self.times)])
-        self.duration = float(self.starts[-1])
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """Position, velocity, acceleration and yaw at time ``t`` (held at the end)."""
-        if t >= self.duration:
-            end = self.pts[-1]
-            return end[:3], np.zeros(3), np.zeros(3), float(end[3])
-        i = int(np.searchsorted(self.starts, t, side="right") - 1)
-        T = self.times[i]
-        tau = (t - self.starts[i]) / T
-        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
-        ds = 30 * tau**2 * (1 - tau) ** 2 / T
-        dds = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
-        a, b = self.pts[i], self.pts[i + 1]
-        d = b - a
-        return a[:3] + s * d[:3], ds * d[:3], dds * d[:3], float(a[3] + s * d[3])
+    entry: Boundary
+    local: Rollout | None
 
 
-def fly_connection(
+def boundary(model: QuadrotorModel, s: Sequence[float], thrusts: Sequence[float], yaw_ref: float) -> Boundary:
+    """``(p, v, a)`` in ``(x, y, z, yaw)`` of a state flown with ``thrusts``; its yaw unwrapped near ``yaw_ref``."""
+    yaw = yaw_ref + math.remainder(yaw_of(s[3:7]) - yaw_ref, 2 * math.pi)
+    a = acceleration_of(model, s, thrusts)
+    return np.array([*s[:3], yaw]), np.array([*s[7:10], 0.0]), np.array([*a, 0.0])
+
+
+def _reference_clear(view: ProblemView, q: Quintic, model: QuadrotorModel) -> bool:
+    """Whether the reference poses (attitude from the thrust direction) are valid at about ``resolution`` spacing."""
+    length = sum(
+        float(np.linalg.norm(q(q.duration * (k + 1) / 50)[0][:3] - q(q.duration * k / 50)[0][:3])) for k in range(50)
+    )
+    n = max(2, math.ceil(length / view.resolution))
+    for k in range(n + 1):
+        p, _, a = q(q.duration * k / n)
+        b3 = a[:3] + model.gravity * E3
+        b3 /= np.linalg.norm(b3)
+        yaw = p[3]
+        heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        b2 = np.cross(b3, heading)
+        b2 /= np.linalg.norm(b2)
+        r = np.column_stack([np.cross(b2, b3), b2, b3])
+        if not view.pose_valid([*p[:3], *_matrix_quaternion(r)]):
+            return False
+    return True
+
+
+def _matrix_quaternion(r: np.ndarray) -> list[float]:
+    """Unit quaternion ``[w, x, y, z]`` of a rotation matrix (Shepperd's method)."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    i = int(np.argmax([r[0, 0], r[1, 1], r[2, 2]]))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[0] = (r[k, j] - r[j, k]) / s
+    q[1 + i] = 0.25 * s
+    q[1 + j] = (r[j, i] + r[i, j]) / s
+    q[1 + k] = (r[k, i] + r[i, k]) / s
+    return q
+
+
+@dataclasses.dataclass
+class Flight:
+    """The flown path and what its certificate measured; ``failure`` is empty when it reached the goal."""
+
+    rollout: Rollout
+    record: ClearanceRecord
+    local_starts: list[int]
+    failure: str = ""
+
+
+class _Recorder:
+    """States, controls and clearances of a flight being flown, with the certificate applied per motion."""
+
+    def __init__(self, start: Sequence[float], certifier: MotionCertifier) -> None:
+        self.certifier = certifier
+        self.states: list[list[float]] = [list(start)]
+        self.controls: list[Sequence[float]] = []
+        self.clearances: list[float] = [certifier.state_clearance(start)]
+        self.record = ClearanceRecord()
+        self.lower: list[float] = []
+
+    def mark(self) -> int:
+        return len(self.controls)
+
+    def rewind(self, mark: int) -> None:
+        del self.states[mark + 1 :], self.controls[mark:], self.clearances[mark + 1 :], self.lower[mark:]
+        del self.record.per_motion[mark:]
+
+    def step(self, model: QuadrotorModel, u: Sequence[float], period: float, step: float) -> bool:
+        a = self.states[-1]
+        b = integrate(model, a, u, period, step)
+        c_b = self.certifier.state_clearance(b)
+        ok, seen, lower = self.certifier.motion(a, u, period, b, self.clearances[-1], c_b)
+        if not ok:
+            return False
+        self.states.append(b)
+        self.controls.append(u)
+        self.clearances.append(c_b)
+        self.lower.append(lower)
+        self.record.per_motion.append(min(seen, c_b))
+        return True
+
+
+def fly_path(
     view: ProblemView,
     model: QuadrotorModel,
     ctrl: GeometricController,
+    certifier: MotionCertifier,
     start: Sequence[float],
-    pts: np.ndarray,
-    cruise_speed: float,
-    control_period: float,
-    step: float,
+    pieces: Sequence[Piece],
+    goal_yaw: float,
     arrived: Callable[[Sequence[float]], bool],
-    settle_time: float,
-) -> Rollout:
-    """Fly the reference through ``pts`` from ``start``; ``reached`` when ``arrived`` holds after it ends."""
-    ref = MinJerkReference(pts, cruise_speed)
+    limits: FlightLimits,
+    period: float,
+    step: float,
+    hold_time: float,
+    low: Sequence[float],
+    high: Sequence[float],
+    ptc: ob.PlannerTerminationCondition,
+    simplify_time: float,
+    retries: int = 3,
+) -> Flight:
+    """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
-    def policy(s: Sequence[float], t: float) -> Sequence[float]:
-        p, v, a, yaw = ref(t)
-        return ctrl.track(s, p, v, a, yaw)
+    Each connection's reference starts at the previous piece's last reference state (the start
+    state for the first) and ends at ``piece.entry``.
+    """
+    rec = _Recorder(start, certifier)
+    origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[3:7]))
+    local_starts: list[int] = []
 
-    return fly(
-        model,
-        policy,
-        start,
-        control_period,
-        step,
-        ref.duration + settle_time,
-        lambda s, t: t >= ref.duration and arrived(s),
-        valid=view.motion_valid,
+    def fail(why: str) -> Flight:
+        return _finish(rec, local_starts, model, period, why)
+
+    for i, piece in enumerate(pieces):
+        where = f"to passage {i + 1}" if piece.local is not None else "to the goal"
+        entry = piece.entry
+        entry = (
+            np.array([*entry[0][:3], origin[0][3] + math.remainder(entry[0][3] - origin[0][3], 2 * math.pi)]),
+            entry[1],
+            entry[2],
+        )
+        legs = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
+        if legs is None:
+            return fail(f"no connection {where}")
+        mark = rec.mark()
+        for attempt in range(retries + 1):
+            if attempt:  # fly the connection again, slower: a smaller tracking error into the local path
+                legs = [timed_quintic(q(0.0), q(q.duration), model, limits, period, 1.5**attempt) for q in legs]
+            if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, model, ctrl, period, step):
+                break
+            rec.rewind(mark)
+        else:
+            return fail(f"the flight {where} did not keep the safety margin")
+        if piece.local is None:
+            break
+        local_starts.append(rec.mark() - len(piece.local.controls))
+        origin = boundary(model, piece.local.states[-1], piece.local.controls[-1], entry[0][3])
+    goal_p = pieces[-1].entry[0][:3]
+    for _ in range(max(1, math.ceil(hold_time / period))):
+        if arrived(rec.states[-1]):
+            return fail("")
+        u = ctrl.track(rec.states[-1], goal_p, np.zeros(3), np.zeros(3), goal_yaw)
+        if not rec.step(model, u, period, step):
+            return fail("holding the goal did not keep the safety margin")
+    return fail("" if arrived(rec.states[-1]) else "the flight did not settle at the goal")
+
+
+def _legs(
+    view: ProblemView,
+    origin: Boundary,
+    entry: Boundary,
+    model: QuadrotorModel,
+    limits: FlightLimits,
+    period: float,
+    low: Sequence[float],
+    high: Sequence[float],
+    ptc: ob.PlannerTerminationCondition,
+    simplify_time: float,
+) -> list[Quintic] | None:
+    """The reference legs of one connection: one quintic when its poses are free, else stops at waypoints."""
+    direct = timed_quintic(origin, entry, model, limits, period)
+    if _reference_clear(view, direct, model):
+        return [direct]
+    pts = waypoints(view, origin[0], entry[0], low, high, ptc, simplify_time)
+    if pts is None:
+        return None
+    zero = np.zeros(4)
+    ends = [origin] + [(p, zero, zero) for p in pts[1:-1]] + [entry]
+    return [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+
+
+def _fly_legs(
+    rec: _Recorder,
+    legs: Sequence[Quintic],
+    model: QuadrotorModel,
+    ctrl: GeometricController,
+    period: float,
+    step: float,
+) -> bool:
+    for q in legs:
+        for k in range(round(q.duration / period)):
+            p, v, a = q(k * period)
+            j = q.jerk(k * period)
+            u = ctrl.track(rec.states[-1], p[:3], v[:3], a[:3], float(p[3]), j[:3], float(v[3]))
+            if not rec.step(model, u, period, step):
+                return False
+    return True
+
+
+def _follow(
+    rec: _Recorder, local: Rollout | None, model: QuadrotorModel, ctrl: GeometricController, period: float, step: float
+) -> bool:
+    """Follow a local path's states with its thrusts fed forward (nothing to do for the goal piece)."""
+    if local is None:
+        return True
+    return all(
+        rec.step(model, ctrl.follow(rec.states[-1], local.states[k], local.controls[k]), period, step)
+        for k in range(len(local.controls))
     )
+
+
+def _finish(rec: _Recorder, local_starts: list[int], model: QuadrotorModel, period: float, failure: str) -> Flight:
+    states = np.array(rec.states)
+    controls = np.array(rec.controls, dtype=float).reshape(-1, 4)
+    r = rec.record
+    cl = np.array(rec.clearances)
+    k = int(np.argmin(cl))
+    r.min_clearance, r.min_index, r.min_time = float(cl[k]), k, k * period
+    if r.per_motion:
+        j = int(np.argmin(r.per_motion))
+        if r.per_motion[j] < r.min_clearance:
+            r.min_clearance, r.min_index, r.min_time = r.per_motion[j], j, j * period
+    r.certified_clearance = min(rec.lower, default=math.inf)
+    r.checks = rec.certifier.checks
+    rollout = Rollout(states=states, controls=controls, durations=np.full(len(controls), period), reached=not failure)
+    return Flight(rollout=rollout, record=r, local_starts=local_starts, failure=failure)

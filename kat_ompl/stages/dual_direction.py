@@ -15,23 +15,30 @@ back to level at once sweeps the body into the window's edges unless the
 passage is crossed very fast; holding the roll through the passage lets the
 same window be crossed far slower.
 
-The backward end is flown on until it is settled at hover (near-holonomic
-measure below ``settle_tolerance``), so that the connection stage can arrive
-at it (see ``connection``).
+Both ends stop where the state enters ``S_holo*`` (the paper's test of where
+a local path may end); the connection stage flies into the backward end
+without having to meet it exactly (see ``connection``).
+
+Every motion of both rollouts is certified with the safety margin
+(:mod:`kat_ompl.planning.certify`). Speeds are tried from the smallest up;
+once one works, ``candidates - 1`` more (speed, direction) pairs are tried
+and the local path with the largest smallest clearance is kept (the first
+that fits is by construction the one that barely fits).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ..dynamics.controllers import GeometricController
-from ..dynamics.model import QuadrotorModel
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.rollout import Rollout, fly
 from ..dynamics.rotations import level_quaternion, quat_to_matrix, slerp
+from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 
 
@@ -51,6 +58,8 @@ class LocalPath:
         Its direction.
     tries : int
         Speed and direction pairs tried.
+    clearance : float
+        Smallest clearance measured along it [m].
     """
 
     rollout: Rollout
@@ -58,6 +67,7 @@ class LocalPath:
     speed: float
     direction: np.ndarray
     tries: int
+    clearance: float
 
 
 class _HoldThenStabilize:
@@ -99,62 +109,81 @@ def free_to_level(view: ProblemView, margin: float, backward: bool) -> Callable[
     return release
 
 
+class _Certified:
+    """A rollout's motion test: certify with the margin and remember the smallest clearance seen."""
+
+    def __init__(self, certifier: MotionCertifier) -> None:
+        self.certifier = certifier
+        self.smallest = math.inf
+        self._cache: dict[tuple[float, ...], float] = {}
+
+    def _clearance(self, s: Sequence[float]) -> float:
+        key = tuple(s)
+        if key not in self._cache:
+            if len(self._cache) > 4:
+                self._cache.clear()
+            self._cache[key] = self.certifier.state_clearance(s)
+        return self._cache[key]
+
+    def __call__(self, a: Sequence[float], u: Sequence[float], tau: float, b: Sequence[float]) -> bool:
+        c_a, c_b = self._clearance(a), self._clearance(b)
+        ok, seen, _ = self.certifier.motion(a, u, tau, b, c_a, c_b)
+        if ok:
+            self.smallest = min(self.smallest, c_a, c_b, seen)
+        return ok
+
+
 def plan_forward_backward(
     view: ProblemView,
-    model: QuadrotorModel,
     ctrl: GeometricController,
     near_hover: NearHoverSet,
+    certifier: MotionCertifier,
     pose: np.ndarray,
     directions: Sequence[np.ndarray],
     speeds: Sequence[float],
+    *,
     hold: bool,
     release_margin: float,
     control_period: float,
     step: float,
     max_time: float,
-    settle_tolerance: float,
-    settle_time: float,
+    candidates: int,
     should_stop: Callable[[], bool],
 ) -> LocalPath | None:
-    """Find the smallest speed in ``speeds`` whose forward and backward rollouts are valid and near-holonomic.
+    """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
 
-    At each speed the unit ``directions`` are tried in order (the escape
-    direction first). Returns None when none works or ``should_stop()``
-    becomes true. ``max_time`` bounds each rollout until it is near-holonomic;
-    the backward one has ``settle_time`` more to settle.
+    At each speed of ``speeds`` (increasing) the unit ``directions`` are tried
+    in order (the escape direction first). Returns None when none works or
+    ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
+    is in ``S_holo*``.
     """
-    tries = 0
+    model = ctrl.model
+    best: LocalPath | None = None
+    tries = found = 0
     for speed, direction in ((v, d) for v in speeds for d in directions):
+        if should_stop() or found >= candidates:
+            break
         tries += 1
-        if should_stop():
-            return None
         s0 = np.concatenate([pose[:7], speed * direction, np.zeros(3)])
         if not view.state_valid(s0):
-            return None
+            break
+        check = _Certified(certifier)
+        release = free_to_level(view, release_margin, False) if hold else None
         fwd = fly(
-            model,
-            _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, False) if hold else None, False),
-            s0,
-            control_period,
-            step,
-            max_time,
-            lambda s, t: near_hover.contains(s),
-            valid=view.motion_valid,
-        )
+            model, _HoldThenStabilize(ctrl, pose, release, False), s0, control_period, step,
+            max_time, lambda s, t: near_hover.contains(s), motion_ok=check,
+        )  # fmt: skip
         if not fwd.reached:
             continue
+        release = free_to_level(view, release_margin, True) if hold else None
         bwd = fly(
-            model,
-            _HoldThenStabilize(ctrl, pose, free_to_level(view, release_margin, True) if hold else None, True),
-            s0,
-            control_period,
-            step,
-            max_time + settle_time,
-            lambda s, t: near_hover.measure(s) < settle_tolerance,
-            backward=True,
-            valid=view.motion_valid,
-        )
+            model, _HoldThenStabilize(ctrl, pose, release, True), s0, control_period, step,
+            max_time, lambda s, t: near_hover.contains(s), backward=True, motion_ok=check,
+        )  # fmt: skip
         if not bwd.reached:
+            continue
+        found += 1
+        if best is not None and check.smallest <= best.clearance:
             continue
         joined = Rollout(
             states=np.vstack([bwd.states, fwd.states[1:]]),
@@ -162,7 +191,14 @@ def plan_forward_backward(
             durations=np.concatenate([bwd.durations, fwd.durations]),
             reached=True,
         )
-        return LocalPath(
-            rollout=joined, narrow_index=len(bwd.states) - 1, speed=float(speed), direction=direction, tries=tries
+        best = LocalPath(
+            rollout=joined,
+            narrow_index=len(bwd.states) - 1,
+            speed=float(speed),
+            direction=direction,
+            tries=tries,
+            clearance=check.smallest,
         )
-    return None
+    if best is not None:
+        best = dataclasses.replace(best, tries=tries)
+    return best
