@@ -82,8 +82,21 @@ def run_plan(args: argparse.Namespace) -> int:
         f"path: {traj.states.shape[0]} states, duration {r.path_duration:.2f} s, max speed {r.max_speed:.2f} m/s, "
         f"max tilt {r.max_tilt_deg:.1f} deg, dynamically consistent (largest mismatch {r.consistency_error:.1e})"
     )
-    for i, (v, t) in enumerate(zip(r.escape_speeds, r.narrow_times, strict=True), start=1):
-        print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s")
+    print(
+        f"flight: {r.path_duration:.2f} s, {r.duration_ratio:.1f} x the point-mass lower bound of "
+        f"{r.lower_bound:.2f} s for the same start, goal and thrust"
+    )
+    if r.certified:
+        print(
+            f"clearance: smallest {1000 * r.min_clearance:.1f} mm at t = {r.min_clearance_time:.2f} s, certified "
+            f">= {1000 * r.certified_clearance:.1f} mm in continuous time "
+            f"(safety margin {1000 * r.safety_margin:.0f} mm)"
+        )
+    else:
+        print("clearance: not certified (the validity checker gives no clearance); motions checked at 1 mm")
+    rows = zip(r.escape_speeds, r.narrow_times, r.window_clearances, strict=True)
+    for i, (v, t, c) in enumerate(rows, start=1):
+        print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s, clearance {1000 * c:.1f} mm")
     if args.out is not None:
         meta = {
             "scene": str(args.scene),
@@ -96,6 +109,14 @@ def run_plan(args: argparse.Namespace) -> int:
             "window_passage_times": r.narrow_times,
             "escape_speeds": r.escape_speeds,
             "path_duration": r.path_duration,
+            "lower_bound": r.lower_bound,
+            "duration_ratio": r.duration_ratio,
+            "safety_margin": r.safety_margin,
+            "certified": r.certified,
+            "min_clearance": r.min_clearance,
+            "min_clearance_time": r.min_clearance_time,
+            "certified_clearance": r.certified_clearance,
+            "window_clearances": r.window_clearances,
             "max_speed": r.max_speed,
             "max_tilt_deg": r.max_tilt_deg,
             "consistency_max_mismatch": r.consistency_error,
