@@ -44,7 +44,7 @@ from ..planning.certify import MotionCertifier
 from ..planning.paths import densify
 from ..planning.verify import check_path
 from ..planning.view import PlanningInterrupted, ProblemView
-from ..stages.connection import Flight, FlightLimits, Piece, boundary, fly_path
+from ..stages.connection import Flight, FlightLimits, Piece, fly_path, local_boundary
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import PointClearance, lead_setup, lift, se3_setup, solve_path
@@ -468,9 +468,9 @@ class _Attempt:
         self.local_lengths: list[int] = []
 
     def window_clearances(self, motion_clearances: Sequence[float]) -> list[float]:
-        """Smallest clearance along each local path of the last flight [m], from per-motion clearances."""
+        """Smallest clearance along each local path of the last flight and the motions either side [m]."""
         return [
-            float(min(motion_clearances[a : a + n], default=math.inf))
+            float(min(motion_clearances[max(0, a - 1) : a + n + 1], default=math.inf))
             for a, n in zip(self.local_starts, self.local_lengths, strict=True)
         ]
 
@@ -595,10 +595,7 @@ class _Attempt:
     def _fly(self, locals_: list[LocalPath]) -> Flight:
         """Stage 6: one forward flight from the start through the local paths to the goal."""
         o, model = self.o, self.model
-        pieces = [
-            Piece(entry=boundary(model, lp.rollout.states[0], lp.rollout.controls[0], 0.0), local=lp.rollout)
-            for lp in locals_
-        ]
+        pieces = [Piece(entry=local_boundary(model, lp.rollout, False, 0.0), local=lp.rollout) for lp in locals_]
         goal_yaw = yaw_of(self.goal_pose[3:7])
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero), local=None))

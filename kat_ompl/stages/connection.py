@@ -213,6 +213,12 @@ class Piece:
     local: Rollout | None
 
 
+def local_boundary(model: QuadrotorModel, local: Rollout, end: bool, yaw_ref: float) -> Boundary:
+    """The boundary of a local path at its first (or last) state, with the control flown there (hover if none)."""
+    thrusts = local.controls[-1 if end else 0] if len(local.controls) else [model.hover_thrust] * 4
+    return boundary(model, local.states[-1 if end else 0], thrusts, yaw_ref)
+
+
 def boundary(model: QuadrotorModel, s: Sequence[float], thrusts: Sequence[float], yaw_ref: float) -> Boundary:
     """``(p, v, a)`` in ``(x, y, z, yaw)`` of a state flown with ``thrusts``; its yaw unwrapped near ``yaw_ref``."""
     yaw = yaw_ref + math.remainder(yaw_of(s[3:7]) - yaw_ref, 2 * math.pi)
@@ -354,7 +360,7 @@ def fly_path(
         if piece.local is None:
             break
         local_starts.append(rec.mark() - len(piece.local.controls))
-        origin = boundary(model, piece.local.states[-1], piece.local.controls[-1], entry[0][3])
+        origin = local_boundary(model, piece.local, True, entry[0][3])
     goal_p = pieces[-1].entry[0][:3]
     for _ in range(max(1, math.ceil(hold_time / period))):
         if arrived(rec.states[-1]):
