@@ -193,3 +193,54 @@ def test_impossible_configurations_abort_cleanly() -> None:
     # with the paper's SE(3) stage the same free-space problem solves
     ss.setPlanner(KAT(si, holonomic_space="se3"))
     assert ss.solve(20.0).asString() == "Exact solution"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("angle", [50, 85])
+def test_kat_paths_are_certified_at_the_default_margin_and_fly_fast(angle: int) -> None:
+    """Three seeds per scene: certified clearance >= the 2 cm margin, a flight of seconds, hover at both ends."""
+    from ompl import util as ou
+
+    from kat_ompl.dynamics.near_hover import NearHoverSet
+
+    for seed in (1, 2, 3):
+        ou.RNG.setSeed(seed)
+        ss = control_setup(load_scene(SCENES / f"two_walls_{angle}.toml"))
+        planner = KAT(ss.getSpaceInformation(), seed=seed)
+        ss.setPlanner(planner)
+        assert ss.solve(60.0).asString() == "Exact solution", planner.report.failure
+        si = ss.getSpaceInformation()
+        path = ss.getSolutionPath()
+        check = check_path(si, path, goal=ss.getProblemDefinition().getGoal(), margin=0.02)
+        assert check.ok and check.certified, check.reason
+        assert check.certified_clearance >= 0.02
+        r = planner.report
+        assert r.certified and r.safety_margin == 0.02 and r.min_clearance >= 0.02
+        assert len(r.window_clearances) == 2 and min(r.window_clearances) >= 0.02
+        assert r.path_duration < 15.0  # was 82 to 97 s with near-hover connections
+        assert 1.0 < r.lower_bound < r.path_duration
+        still = NearHoverSet(epsilon=0.05)  # hover at both ends: speed, rate and tilt all small
+        first = np.array([path.getState(0)[1][i] for i in range(3)])
+        assert np.linalg.norm(first) == 0.0
+        from kat_ompl.dynamics.spaces import state_to_array
+
+        assert still.contains(state_to_array(path.getState(path.getStateCount() - 1)))
+
+
+def test_kat_refuses_a_start_closer_than_the_margin() -> None:
+    from kat_ompl.world.scene import Scene
+
+    scene = Scene.from_dict(
+        {
+            "name": "close",
+            "bounds": {"low": [-2.0, -2.0, 0.0], "high": [4.0, 2.0, 3.0]},
+            "robot": {"box": [0.5, 0.5, 0.12]},
+            "start": {"position": [0.0, 0.0, 1.0]},
+            "goal": {"position": [3.0, 0.0, 1.0]},
+            "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.0, 0.0, 1.075]}],
+        }
+    )  # the box is 1 cm above the robot's top face at the start
+    ss = control_setup(scene)
+    planner = KAT(ss.getSpaceInformation(), safety_margin=0.02)
+    ss.setPlanner(planner)
+    assert ss.solve(5.0).asString() == "Invalid start"

@@ -40,6 +40,7 @@ SUMMARY_COLUMNS = (
     "max_speed_median",
     "max_tilt_deg_median",
     "path_length_median",
+    "min_clearance_median",
 )
 """The columns of :func:`summarize`."""
 
@@ -85,7 +86,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "time_q3": float(q3),
                 **{
                     f"{key}_median": _median([r[key] for r in good if r[key] is not None])
-                    for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length")
+                    for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length", "min_clearance")
                 },
             }
         )
@@ -100,15 +101,16 @@ def summary_markdown(summary: Sequence[dict[str, Any]]) -> str:
     """The summary as a Markdown table (medians; path figures over verified runs)."""
     lines = [
         "| scene | planner | runs | solved (OMPL) | verified | success | time [s] median (q1–q3) "
-        "| path duration [s] | max speed [m/s] | max tilt [deg] |",
-        "| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: |",
+        "| path duration [s] | max speed [m/s] | max tilt [deg] | min clearance [mm] |",
+        "| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |",
     ]
     for s in summary:
         lines.append(
             f"| {s['scene']} | {s['planner']} | {s['runs']} | {s['ompl_solved']} | {s['verified']} "
             f"| {100 * s['success_rate']:.0f}% | {s['time_median']:.2f} ({s['time_q1']:.2f}–{s['time_q3']:.2f}) "
             f"| {_cell(s['path_duration_median'], '.1f')} | {_cell(s['max_speed_median'], '.2f')} "
-            f"| {_cell(s['max_tilt_deg_median'], '.1f')} |"
+            f"| {_cell(s['max_tilt_deg_median'], '.1f')} "
+            f"| {_cell(None if s['min_clearance_median'] is None else 1000 * s['min_clearance_median'], '.1f')} |"
         )
     return "\n".join(lines) + "\n"
 

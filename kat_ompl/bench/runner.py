@@ -83,13 +83,15 @@ RECORD_FIELDS: dict[str, str] = {
     "path_duration": "REAL",
     "max_speed": "REAL",
     "max_tilt_deg": "REAL",
+    "min_clearance": "REAL",
 }
 """What :func:`run_one` records about every run, with SQLite types, in table and CSV order.
 
 ``ompl_*``, ``approximate`` and ``time`` are OMPL's run properties (status, ``solved``,
 ``approximate solution``, ``time`` [s]); ``verified`` whether the planner's exact solution
 path passed the re-check (approximate solutions never count), ``verify_reason`` why not; the path
-figures are measured on verified paths only:
+figures are measured on verified paths only (``min_clearance`` [m] is the smallest clearance
+``check_path`` measured along a control path, certified in continuous time; empty for holonomic runs):
 number of states, length of the position polyline [m], duration [s] (control paths), largest
 speed [m/s] (control paths) and largest tilt from upright [deg].
 """
@@ -268,6 +270,8 @@ def _inspect(planner: ob.Planner, props: dict[str, str], start: Any, holonomic: 
         else:
             check = check_path(si, path, start=start, goal=goal)
             ok, reason = check.ok, check.reason
+            if ok and check.certified:
+                record.update(min_clearance=check.min_clearance)
         record.update(verified=ok, verify_reason=reason)
         if ok:
             record.update(path_figures(path, holonomic))

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..options import Options, option
 from .model import QuadrotorModel
-from .rotations import quat_to_matrix
+from .rotations import matrix_quaternion, quat_to_matrix
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -152,13 +152,22 @@ class GeometricController:
         b2 /= n
         return np.column_stack([np.cross(b2, b3), b2, b3])
 
-    def _stabilize(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+    def _stabilizing_target(self, s: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         m, g = self.model.mass, self.model.gravity
         force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[7:10]))
         b3 = force / np.linalg.norm(force)
         r = quat_to_matrix(s[3:7])
         heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
-        return self._attitude(s, self._desired_rotation(b3, heading), force)
+        return self._desired_rotation(b3, heading), force
+
+    def stabilizing_attitude(self, s: Sequence[float], backward: bool = False) -> list[float]:
+        """The attitude ``[w, x, y, z]`` that ``C_f`` (``C_b`` when ``backward``) commands at ``s``."""
+        r_d, _ = self._stabilizing_target(mirror(s) if backward else s)
+        return matrix_quaternion(r_d)
+
+    def _stabilize(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+        r_d, force = self._stabilizing_target(s)
+        return self._attitude(s, r_d, force)
 
     def forward(self, s: Sequence[float]) -> tuple[float, float, float, float]:
         """``C_f``: rotor thrusts bringing ``s`` to hover forward in time (heading kept)."""

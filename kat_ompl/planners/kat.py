@@ -102,6 +102,9 @@ class KATOptions(Options):
     rollout_time: float = option(
         4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True
     )
+    exit_clearance: float = option(
+        0.15, "clearance from the obstacles where a local path may end, with S_holo* [m]", 0.0, None
+    )
     speed_candidates: int = option(
         4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
     )
@@ -558,6 +561,7 @@ class _Attempt:
                 control_period=self.period,
                 step=self.step,
                 max_time=o.rollout_time,
+                exit_clearance=o.exit_clearance,
                 candidates=o.speed_candidates,
                 should_stop=lambda: bool(self.ptc()),
             )

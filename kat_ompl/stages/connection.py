@@ -37,7 +37,7 @@ from ompl import geometric as og
 from ..dynamics.controllers import GeometricController
 from ..dynamics.model import QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
-from ..dynamics.rotations import yaw_of
+from ..dynamics.rotations import matrix_quaternion, yaw_of
 from ..planning.certify import ClearanceRecord, MotionCertifier
 from ..planning.view import ProblemView
 
@@ -241,26 +241,9 @@ def _reference_clear(view: ProblemView, q: Quintic, model: QuadrotorModel) -> bo
         b2 = np.cross(b3, heading)
         b2 /= np.linalg.norm(b2)
         r = np.column_stack([np.cross(b2, b3), b2, b3])
-        if not view.pose_valid([*p[:3], *_matrix_quaternion(r)]):
+        if not view.pose_valid([*p[:3], *matrix_quaternion(r)]):
             return False
     return True
-
-
-def _matrix_quaternion(r: np.ndarray) -> list[float]:
-    """Unit quaternion ``[w, x, y, z]`` of a rotation matrix (Shepperd's method)."""
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        return [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    i = int(np.argmax([r[0, 0], r[1, 1], r[2, 2]]))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[0] = (r[k, j] - r[j, k]) / s
-    q[1 + i] = 0.25 * s
-    q[1 + j] = (r[j, i] + r[i, j]) / s
-    q[1 + k] = (r[k, i] + r[i, k]) / s
-    return q
 
 
 @dataclasses.dataclass

@@ -15,8 +15,12 @@ back to level at once sweeps the body into the window's edges unless the
 passage is crossed very fast; holding the roll through the passage lets the
 same window be crossed far slower.
 
-Both ends stop where the state enters ``S_holo*`` (the paper's test of where
-a local path may end); the connection stage flies into the backward end
+Both ends stop where the state is in ``S_holo*`` (the paper's test of where
+a local path may end) and the robot is at least ``exit_clearance`` from the
+obstacles, so that a local path always carries the robot through its passage
+(a slow crossing of a level window starts in ``S_holo*`` already) and the
+connection flights, which track their references to a few centimetres, meet
+it away from the obstacles; the connection stage flies into the backward end
 without having to meet it exactly (see ``connection``).
 
 Every motion of both rollouts is certified with the safety margin
@@ -93,17 +97,33 @@ class _HoldThenStabilize:
         return self.ctrl.backward(s) if self.backward else self.ctrl.forward(s)
 
 
-def free_to_level(view: ProblemView, margin: float, backward: bool) -> Callable[[Sequence[float]], bool]:
-    """Release test: the hover attitude, and half-way to it, are valid here and ``margin`` further on."""
+def free_to_level(
+    view: ProblemView, ctrl: GeometricController, look_ahead: float, clearance: float, backward: bool
+) -> Callable[[Sequence[float]], bool]:
+    """Release test: the hover attitude, half-way to it and the attitude the stabilizer commands are free.
+
+    Free here and ``look_ahead`` [m] further along the velocity; where the validity checker gives a
+    clearance, free means at least ``clearance`` [m] from the obstacles (the safety margin).
+    """
+
+    def free(p: Sequence[float], q: Sequence[float]) -> bool:
+        pose = [*p, *q]
+        return view.pose_valid(pose) and (not view.has_clearance or view.clearance(pose) >= clearance)
 
     def release(s: Sequence[float]) -> bool:
         q = s[3:7]
         level = level_quaternion(q)
         half = slerp(q, level, 0.5)
+        commanded = ctrl.stabilizing_attitude(s, backward)
         v = np.asarray(s[7:10])
-        ahead = np.asarray(s[:3]) + (-margin if backward else margin) * v / (np.linalg.norm(v) or 1.0)
+        here = list(s[:3])
+        ahead = list(np.asarray(here) + (-look_ahead if backward else look_ahead) * v / (np.linalg.norm(v) or 1.0))
         return (
-            view.pose_valid([*s[:3], *level]) and view.pose_valid([*ahead, *level]) and view.pose_valid([*s[:3], *half])
+            free(here, level)
+            and free(ahead, level)
+            and free(here, half)
+            and free(here, commanded)
+            and free(ahead, commanded)
         )
 
     return release
@@ -147,6 +167,7 @@ def plan_forward_backward(
     control_period: float,
     step: float,
     max_time: float,
+    exit_clearance: float,
     candidates: int,
     should_stop: Callable[[], bool],
 ) -> LocalPath | None:
@@ -155,9 +176,13 @@ def plan_forward_backward(
     At each speed of ``speeds`` (increasing) the unit ``directions`` are tried
     in order (the escape direction first). Returns None when none works or
     ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
-    is in ``S_holo*``.
+    is in ``S_holo*`` with at least ``exit_clearance`` [m] from the obstacles.
     """
     model = ctrl.model
+
+    def done(s: Sequence[float], t: float) -> bool:
+        return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
+
     best: LocalPath | None = None
     tries = found = 0
     for speed, direction in ((v, d) for v in speeds for d in directions):
@@ -168,17 +193,17 @@ def plan_forward_backward(
         if not view.state_valid(s0):
             break
         check = _Certified(certifier)
-        release = free_to_level(view, release_margin, False) if hold else None
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, False) if hold else None
         fwd = fly(
             model, _HoldThenStabilize(ctrl, pose, release, False), s0, control_period, step,
-            max_time, lambda s, t: near_hover.contains(s), motion_ok=check,
+            max_time, done, motion_ok=check,
         )  # fmt: skip
         if not fwd.reached:
             continue
-        release = free_to_level(view, release_margin, True) if hold else None
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, True) if hold else None
         bwd = fly(
             model, _HoldThenStabilize(ctrl, pose, release, True), s0, control_period, step,
-            max_time, lambda s, t: near_hover.contains(s), backward=True, motion_ok=check,
+            max_time, done, backward=True, motion_ok=check,
         )  # fmt: skip
         if not bwd.reached:
             continue
