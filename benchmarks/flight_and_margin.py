@@ -28,8 +28,22 @@ ROOT = Path(__file__).resolve().parent.parent
 ANGLES = (0, 30, 50, 85)
 
 
+CHECK_TRAJ = ROOT.parent / "shared" / "tools" / "check_traj.py"
+"""The independent re-flight (scipy DOP853, its own quaternions, FCL against the exported mesh)."""
+
+
+def recheck(traj: Path, mesh: Path, margin: float) -> tuple[bool, float]:
+    """``check_traj.py`` on a written trajectory: (OK, its smallest clearance [mm])."""
+    cmd = [sys.executable, str(CHECK_TRAJ), str(traj), "--mesh", str(mesh), "--margin", str(margin)]
+    out = subprocess.run(cmd, capture_output=True, text=True).stdout.strip().splitlines()
+    last = out[-1] if out else ""
+    clear = float(last.split("min clearance ")[1].split(" mm")[0]) if "min clearance " in last else float("nan")
+    return last.startswith("OK"), clear
+
+
 def plan(scene: Path, seed: int, time: float, out: Path, sets: list[str], pythonpath: Path | None = None) -> dict:
-    """One `kat plan` run; the figures of its traj.json (or ``solved: False``)."""
+    """One `kat plan` run writing ``out/traj.csv``; the figures of its traj.json (or ``solved: False``)."""
+    out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     if pythonpath is not None:
         env["PYTHONPATH"] = str(pythonpath)
@@ -41,9 +55,7 @@ def plan(scene: Path, seed: int, time: float, out: Path, sets: list[str], python
     meta_path = out / "traj.json"
     if proc.returncode != 0 or not meta_path.exists():
         return {"solved": False}
-    meta = json.loads(meta_path.read_text())
-    meta_path.unlink()
-    return {"solved": True, **meta}
+    return {"solved": True, **json.loads(meta_path.read_text()), "traj": out / "traj.csv"}
 
 
 def median(values: list[float]) -> float:
@@ -88,21 +100,44 @@ def main() -> int:
         + (f" --baseline {a.baseline} --baseline-seeds {a.baseline_seeds}" if a.baseline else "")
         + f" --out {a.out}`",
         "",
-        "### Default options, by window angle",
-        "",
-        HEADER,
     ]
+    if a.seeds:
+        lines += ["### Default options, by window angle", "", HEADER]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for angle in ANGLES:
+        rechecks = []
+        for angle in ANGLES if a.seeds else ():
             scene = ROOT / "scenes" / f"two_walls_{angle}.toml"
-            runs = [plan(scene, s, a.time, work, []) for s in range(1, a.seeds + 1)]
+            runs = [plan(scene, s, a.time, work / f"{angle}_{s}", []) for s in range(1, a.seeds + 1)]
             lines.append(row(f"two_walls_{angle}", runs))
             print(lines[-1], flush=True)
-        lines += ["", f"### Safety margin at 50 degrees ({a.margin_seeds} seeds)", "", HEADER]
-        for m in a.margins.split(","):
+            if CHECK_TRAJ.exists():
+                mesh = work / f"{angle}.stl"
+                kat = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
+                subprocess.run([*kat, "scene", str(scene), "--export", str(mesh)], capture_output=True, check=True)
+                done = [recheck(r["traj"], mesh, r["safety_margin"]) for r in runs if r["solved"]]
+                ok = sum(d[0] for d in done)
+                rechecks.append(
+                    f"| two_walls_{angle} | {ok}/{len(done)} | {min((d[1] for d in done), default=float('nan')):.1f} |"
+                )
+        if rechecks:
+            lines += [
+                "",
+                "Every solved path above re-flown by the independent `shared/tools/check_traj.py` "
+                "at the margin it claims:",
+                "",
+                "| scene | re-flight OK | smallest clearance it measured [mm] |",
+                "| --- | --- | --- |",
+                *rechecks,
+            ]
+        margins = [m for m in a.margins.split(",") if m]
+        if margins:
+            lines += ["", f"### Safety margin at 50 degrees ({a.margin_seeds} seeds)", "", HEADER]
+        for m in margins:
             scene = ROOT / "scenes" / "two_walls_50.toml"
-            runs = [plan(scene, s, a.time, work, [f"safety_margin={m}"]) for s in range(1, a.margin_seeds + 1)]
+            runs = [
+                plan(scene, s, a.time, work / f"m{m}_{s}", [f"safety_margin={m}"]) for s in range(1, a.margin_seeds + 1)
+            ]
             lines.append(row(f"safety_margin = {m} m", runs))
             print(lines[-1], flush=True)
         if a.baseline:
@@ -121,8 +156,8 @@ def main() -> int:
                     scene = ROOT / "scenes" / f"two_walls_{angle}.toml"
                     new, base = [], []
                     for s in range(1, a.baseline_seeds + 1):
-                        base.append(plan(scene, s, a.time, work, [], pythonpath=old))
-                        new.append(plan(scene, s, a.time, work, []))
+                        base.append(plan(scene, s, a.time, work / f"b{angle}_{s}", [], pythonpath=old))
+                        new.append(plan(scene, s, a.time, work / f"n{angle}_{s}", []))
                     for label, runs in ((a.baseline, base), ("this version", new)):
                         ok = [r for r in runs if r["solved"]]
                         t = median([r["stage_times"]["total"] for r in ok])

@@ -45,13 +45,24 @@ benchmark records take them from there).
 """
 
 
+def _table(rows: list[tuple[str, object, str, str]]) -> list[str]:
+    return ["| option | default | allowed | effect |", "| --- | --- | --- | --- |"] + [
+        f"| `{n}` | `{d}` | {r} | {doc} |" for n, d, r, doc in rows
+    ]
+
+
 def render() -> str:
     """The text of docs/parameters.md."""
     lines = [INTRO]
     for title, cls, note in SECTIONS:
-        lines += [f"## {title}", "", note, "", "| option | default | allowed | effect |", "| --- | --- | --- | --- |"]
-        lines += [f"| `{n}` | `{d}` | {r} | {doc} |" for n, d, r, doc in cls.describe()]
-        lines.append("")
+        lines += [f"## {title}", "", note, ""]
+        rows = cls.describe()
+        groups: dict[str, tuple[str, ...]] = getattr(cls, "groups", {})
+        if not groups:
+            lines += _table(rows) + [""]
+            continue
+        for group, names in groups.items():
+            lines += [f"### {group}", ""] + _table([r for r in rows if r[0] in names]) + [""]
     return "\n".join(lines)
 
 

@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
 from ..options import Options, option
+from ..typed import Vector
 from .model import QuadrotorModel
 from .rotations import matrix_quaternion, quat_to_matrix
 
@@ -62,7 +62,7 @@ class ControllerGains(Options):
     max_tilt_deg: float = option(60.0, "largest tilt the force command asks for [deg]", 0.0, 89.0, low_open=True)
 
 
-def mirror(s: Sequence[float]) -> list[float]:
+def mirror(s: Vector) -> list[float]:
     """The time-reversal mirror of a state: same pose, velocities negated."""
     out = list(s)
     for i in range(7, 13):
@@ -70,7 +70,7 @@ def mirror(s: Sequence[float]) -> list[float]:
     return out
 
 
-def allocate(model: QuadrotorModel, f: float, moment: Sequence[float]) -> tuple[float, float, float, float]:
+def allocate(model: QuadrotorModel, f: float, moment: Vector) -> tuple[float, float, float, float]:
     """Rotor thrusts realizing ``(f, M)`` as far as the rotor bounds allow.
 
     Priority: roll and pitch moments (scaled down if they alone exceed the
@@ -83,7 +83,7 @@ def allocate(model: QuadrotorModel, f: float, moment: Sequence[float]) -> tuple[
     span = max(r) - min(r)
     if span > hi - lo:
         k = (hi - lo) / span
-        r = tuple(k * v for v in r)
+        r = (k * r[0], k * r[1], k * r[2], k * r[3])
     q = min(max(f / 4.0, lo - min(r)), hi - max(r))
     base = [q + v for v in r]
     y = m3 / (4.0 * model.torque_coefficient)
@@ -130,7 +130,7 @@ class GeometricController:
         return out * (self.f_reach / n) if n > self.f_reach else out
 
     def _attitude(
-        self, s: Sequence[float], r_d: np.ndarray, f_world: np.ndarray, w_d: np.ndarray | None = None
+        self, s: Vector, r_d: np.ndarray, f_world: np.ndarray, w_d: np.ndarray | None = None
     ) -> tuple[float, float, float, float]:
         r = quat_to_matrix(s[3:7])
         w = np.array(s[10:13])
@@ -152,7 +152,7 @@ class GeometricController:
         b2 /= n
         return np.column_stack([np.cross(b2, b3), b2, b3])
 
-    def _stabilizing_target(self, s: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    def _stabilizing_target(self, s: Vector) -> tuple[np.ndarray, np.ndarray]:
         m, g = self.model.mass, self.model.gravity
         force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[7:10]))
         b3 = force / np.linalg.norm(force)
@@ -160,24 +160,24 @@ class GeometricController:
         heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
         return self._desired_rotation(b3, heading), force
 
-    def stabilizing_attitude(self, s: Sequence[float], backward: bool = False) -> list[float]:
+    def stabilizing_attitude(self, s: Vector, backward: bool = False) -> list[float]:
         """The attitude ``[w, x, y, z]`` that ``C_f`` (``C_b`` when ``backward``) commands at ``s``."""
         r_d, _ = self._stabilizing_target(mirror(s) if backward else s)
         return matrix_quaternion(r_d)
 
-    def _stabilize(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+    def _stabilize(self, s: Vector) -> tuple[float, float, float, float]:
         r_d, force = self._stabilizing_target(s)
         return self._attitude(s, r_d, force)
 
-    def forward(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+    def forward(self, s: Vector) -> tuple[float, float, float, float]:
         """``C_f``: rotor thrusts bringing ``s`` to hover forward in time (heading kept)."""
         return self._stabilize(s)
 
-    def backward(self, s: Sequence[float]) -> tuple[float, float, float, float]:
+    def backward(self, s: Vector) -> tuple[float, float, float, float]:
         """``C_b``: rotor thrusts bringing ``s`` to hover when integrated backward in time."""
         return self._stabilize(mirror(s))
 
-    def hold(self, s: Sequence[float], r_ref: np.ndarray, backward: bool = False) -> tuple[float, float, float, float]:
+    def hold(self, s: Vector, r_ref: np.ndarray, backward: bool = False) -> tuple[float, float, float, float]:
         """Hold the attitude ``r_ref`` (3x3) with zero body rates; thrust balances gravity along ``b3``.
 
         Used while the body is still inside a narrow passage; ``backward``
@@ -188,12 +188,12 @@ class GeometricController:
 
     def track(
         self,
-        s: Sequence[float],
-        p_d: Sequence[float],
-        v_d: Sequence[float],
-        a_d: Sequence[float],
+        s: Vector,
+        p_d: Vector,
+        v_d: Vector,
+        a_d: Vector,
         yaw_d: float,
-        j_d: Sequence[float] | None = None,
+        j_d: Vector | None = None,
         yaw_rate_d: float = 0.0,
     ) -> tuple[float, float, float, float]:
         """Rotor thrusts tracking position ``p_d``, velocity ``v_d``, acceleration ``a_d`` and heading ``yaw_d``.
@@ -221,9 +221,7 @@ class GeometricController:
             w_d = np.array([-(db3 @ r_d[:, 1]), db3 @ r_d[:, 0], yaw_rate_d * b3[2]])
         return self._attitude(s, r_d, force, w_d)
 
-    def follow(
-        self, s: Sequence[float], ref: Sequence[float], thrusts: Sequence[float]
-    ) -> tuple[float, float, float, float]:
+    def follow(self, s: Vector, ref: Vector, thrusts: Vector) -> tuple[float, float, float, float]:
         """Rotor thrusts that follow a reference state ``ref`` flown with ``thrusts``, fed forward.
 
         The desired force is the reference's own ``f_ref R_ref e3`` corrected by

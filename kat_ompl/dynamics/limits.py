@@ -18,8 +18,8 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Sequence
 
+from ..typed import Vector
 from .model import QuadrotorModel
 
 __all__ = ["MotionBounds", "motion_bounds", "point_mass_time"]
@@ -46,7 +46,7 @@ class MotionBounds:
     inertia_min: float
     inertia: tuple[float, float, float]
 
-    def rate_energy_norm(self, w: Sequence[float]) -> float:
+    def rate_energy_norm(self, w: Vector) -> float:
         """``sqrt(W^T J W / J_min)`` [rad/s], an upper bound of ``|W|`` that grows at most ``moment / J_min``."""
         jx, jy, jz = self.inertia
         return math.sqrt((jx * w[0] ** 2 + jy * w[1] ** 2 + jz * w[2] ** 2) / self.inertia_min)
@@ -64,7 +64,7 @@ def motion_bounds(model: QuadrotorModel) -> MotionBounds:
     )
 
 
-def point_mass_time(start: Sequence[float], goal: Sequence[float], model: QuadrotorModel) -> float:
+def point_mass_time(start: Vector, goal: Vector, model: QuadrotorModel) -> float:
     """Lower bound [s] on the duration of any flight from hover at ``start`` to hover at ``goal``.
 
     The thrust ``u`` of the model is at most ``A = 4 f_max / m`` per unit mass,

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
 from ..errors import DynamicsError
+from ..typed import Vector
 
 STATE_DIM = 13
 CONTROL_DIM = 4
@@ -114,7 +114,7 @@ class QuadrotorModel:
         d = self.arm_length
         return np.array([[d, 0, 0], [0, -d, 0], [-d, 0, 0], [0, d, 0]], dtype=float)
 
-    def wrench(self, thrusts: Sequence[float]) -> tuple[float, float, float, float]:
+    def wrench(self, thrusts: Vector) -> tuple[float, float, float, float]:
         """Total thrust and body moments ``(f, M1, M2, M3)`` from rotor thrusts ``(f1..f4)``."""
         f1, f2, f3, f4 = thrusts
         d, c = self.arm_length, self.torque_coefficient
@@ -138,7 +138,7 @@ class QuadrotorModel:
         return out
 
 
-def derivative(model: QuadrotorModel, s: Sequence[float], u: Sequence[float]) -> list[float]:
+def derivative(model: QuadrotorModel, s: Vector, u: Vector) -> list[float]:
     """Time derivative of the state under constant rotor thrusts.
 
     Parameters
@@ -180,7 +180,7 @@ def derivative(model: QuadrotorModel, s: Sequence[float], u: Sequence[float]) ->
     ]
 
 
-def rk4_step(model: QuadrotorModel, s: Sequence[float], u: Sequence[float], h: float) -> list[float]:
+def rk4_step(model: QuadrotorModel, s: Vector, u: Vector, h: float) -> list[float]:
     """One classical Runge-Kutta step of length ``h`` (negative for backward time); renormalizes q."""
     k1 = derivative(model, s, u)
     s2 = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
@@ -199,9 +199,7 @@ def rk4_step(model: QuadrotorModel, s: Sequence[float], u: Sequence[float], h: f
     return out
 
 
-def integrate(
-    model: QuadrotorModel, s: Sequence[float], u: Sequence[float], duration: float, step: float
-) -> list[float]:
+def integrate(model: QuadrotorModel, s: Vector, u: Vector, duration: float, step: float) -> list[float]:
     """Integrate for ``duration`` seconds (negative: backward in time) with constant thrusts.
 
     The interval is split into ``ceil(|duration| / step)`` equal RK4 steps, so

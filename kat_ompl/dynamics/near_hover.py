@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 
 from ..options import Options, option
+from ..typed import Vector
 from .rotations import tilt_angle
 
 
@@ -40,12 +40,12 @@ class NearHoverSet(Options):
     w_r: float = option(1.0, "weight of |r - r0| in S_holo*", 0.0, None)
     epsilon: float = option(0.6, "threshold of S_holo*", 0.0, None, low_open=True)
 
-    def measure(self, s: Sequence[float]) -> float:
+    def measure(self, s: Vector) -> float:
         """``w_w |W| + w_v |v| + w_r |r - r0|`` of a 13-vector state."""
         v = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
         w = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
         return self.w_omega * w + self.w_v * v + self.w_r * 2.0 * math.sin(tilt_angle(s[3:7]) / 4.0)
 
-    def contains(self, s: Sequence[float]) -> bool:
+    def contains(self, s: Vector) -> bool:
         """Whether the state is in ``S_holo*``."""
         return self.measure(s) < self.epsilon

@@ -9,19 +9,20 @@ segment can be re-propagated through OMPL and gives the same state.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 
+from ..typed import Vector
 from .model import QuadrotorModel, integrate
 
-Policy = Callable[[Sequence[float], float], Sequence[float]]
+Policy = Callable[[Vector, float], Vector]
 """``policy(state, elapsed_time) -> (f1, f2, f3, f4)``; elapsed time is >= 0 in both directions."""
 
-StopTest = Callable[[Sequence[float], float], bool]
+StopTest = Callable[[Vector, float], bool]
 """``stop(state, elapsed_time) -> bool``: end the rollout after this state."""
 
-MotionTest = Callable[[Sequence[float], Sequence[float], float, Sequence[float]], bool]
+MotionTest = Callable[[Vector, Vector, float, Vector], bool]
 """``motion_ok(a, thrusts, duration, b) -> bool`` for the motion from ``a`` to ``b`` in forward time."""
 
 
@@ -55,7 +56,7 @@ class Rollout:
 def fly(
     model: QuadrotorModel,
     policy: Policy,
-    start: Sequence[float],
+    start: Vector,
     control_period: float,
     step: float,
     max_time: float,
@@ -89,7 +90,7 @@ def fly(
     """
     sign = -1.0 if backward else 1.0
     states = [list(start)]
-    controls: list[Sequence[float]] = []
+    controls: list[Vector] = []
     t = 0.0
     reached = stop(states[0], 0.0)
     while not reached and t < max_time - 1e-12:

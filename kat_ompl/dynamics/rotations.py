@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
+
+from ..typed import Vector
 
 FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])
 """The rotation by 180 degrees about body ``b1`` (the same box body turned upside down)."""
 
 
-def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
+def quat_to_matrix(q: Vector) -> np.ndarray:
     """(3, 3) rotation matrix of a unit quaternion ``[w, x, y, z]`` (body to world)."""
     w, x, y, z = q
     return np.array(
@@ -23,7 +24,7 @@ def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
     )
 
 
-def tilt_angle(q: Sequence[float]) -> float:
+def tilt_angle(q: Vector) -> float:
     """Angle between body ``b3`` and world ``e3`` [rad]."""
     b3z = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
     return math.acos(max(-1.0, min(1.0, b3z)))
@@ -51,7 +52,7 @@ def rotvec_quat(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[math.cos(a / 2)], math.sin(a / 2) * v / a])
 
 
-def slerp(q0: Sequence[float], q1: Sequence[float], t: float) -> list[float]:
+def slerp(q0: Vector, q1: Vector, t: float) -> list[float]:
     """Spherical interpolation of unit quaternions ``[w, x, y, z]`` along the shorter arc."""
     dot = sum(a * b for a, b in zip(q0, q1, strict=True))
     q1 = list(q1)
@@ -67,13 +68,13 @@ def slerp(q0: Sequence[float], q1: Sequence[float], t: float) -> list[float]:
     return [v / n for v in out]
 
 
-def yaw_of(q: Sequence[float]) -> float:
+def yaw_of(q: Vector) -> float:
     """Heading of a quaternion ``[w, x, y, z]`` [rad] (the direction of ``b1`` projected on the ground)."""
     w, x, y, z = q
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def level_quaternion(q: Sequence[float]) -> list[float]:
+def level_quaternion(q: Vector) -> list[float]:
     """Hover attitude with the heading of ``q`` (the direction of ``b1`` projected on the ground)."""
     yaw = yaw_of(q)
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]

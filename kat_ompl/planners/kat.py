@@ -23,8 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from ompl import base as ob
@@ -50,6 +49,7 @@ from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import PointClearance, lead_setup, lift, se3_setup, solve_path
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import cluster, find_narrow_points
+from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS
 
 
@@ -58,6 +58,27 @@ class KATOptions(Options):
     """Every parameter of KAT, with OMPL-style names; see ``docs/parameters.md``."""
 
     owner = "KAT"
+    groups: ClassVar[dict[str, tuple[str, ...]]] = {
+        "stage 1, lead path": (
+            "holonomic_planner", "holonomic_space", "core_radius", "lead_in", "lift_offset", "lift_tries",
+            "holonomic_time", "simplify_time", "path_spacing",
+        ),
+        "stages 2 to 4, passages": (
+            "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "delta", "margin_rotation",
+            "tilt_weight", "escape_directions", "mu_nar", "sigma_nar",
+        ),
+        "stage 5, local paths": (
+            "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
+            "speed_candidates", "w_v", "w_omega", "w_r", "epsilon",
+        ),
+        "stage 6, flight": (
+            "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
+        ),
+        "checking and integration": (
+            "safety_margin", "resolution", "body_radius", "integration_step", "max_control_period", "seed",
+        ),
+    }  # fmt: skip
+    """The options by the part of KAT they tune (names stay flat, as OMPL's ``setParam`` wants them)."""
     holonomic_planner: str = option("whitelist_rrt", "geometric planner of stage 1", choices=tuple(GEOMETRIC_PLANNERS))
     holonomic_space: str = option(
         "auto",
@@ -119,6 +140,9 @@ class KATOptions(Options):
     max_tilt_deg: float = option(45.0, "largest reference tilt of the connections [deg]", 0.0, 89.0, low_open=True)
     yaw_rate: float = option(4.0, "largest reference yaw rate of the connections [rad/s]", 0.0, None, low_open=True)
     hold_time: float = option(5.0, "longest hold at the goal until the goal test holds [s]", 0.0, None, low_open=True)
+    goal_hover: float = option(
+        0.05, "S_holo* measure below which the flight counts as hovering at the goal", 0.0, None, low_open=True
+    )
     resolution: float = option(
         0.02, "largest distance between checked poses along geometric motions [m]", 0.0, 1.0, low_open=True
     )
@@ -133,10 +157,10 @@ class KATOptions(Options):
         1.0,
         low_open=True,
     )
-    w_v: float = option(1.0, "S_holo* weight of |v| [s/m]", 0.0, None)
-    w_omega: float = option(0.2, "S_holo* weight of |omega| [s/rad]", 0.0, None)
-    w_r: float = option(1.0, "S_holo* weight of |r - r0|", 0.0, None)
-    epsilon: float = option(0.6, "S_holo* threshold", 0.0, None, low_open=True)
+    w_v: float = option(NearHoverSet.w_v, "S_holo* weight of |v| [s/m]", 0.0, None)
+    w_omega: float = option(NearHoverSet.w_omega, "S_holo* weight of |omega| [s/rad]", 0.0, None)
+    w_r: float = option(NearHoverSet.w_r, "S_holo* weight of |r - r0|", 0.0, None)
+    epsilon: float = option(NearHoverSet.epsilon, "S_holo* threshold", 0.0, None, low_open=True)
     seed: int = option(-1, "seed of KAT's own generator; -1: drawn from OMPL's RNG", -1, 2**31 - 1)
 
     def __post_init__(self) -> None:
@@ -470,7 +494,7 @@ class _Attempt:
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []
 
-    def window_clearances(self, motion_clearances: Sequence[float]) -> list[float]:
+    def window_clearances(self, motion_clearances: Vector) -> list[float]:
         """Smallest clearance along each local path of the last flight and the motions either side [m]."""
         return [
             float(min(motion_clearances[max(0, a - 1) : a + n + 1], default=math.inf))
@@ -485,7 +509,7 @@ class _Attempt:
         t0 = time.perf_counter()
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
-        if self.lifted:
+        if self.lifted and self.point_clearance is not None:
             ss = lead_setup(
                 self.point_clearance,
                 o.core_radius,
@@ -609,7 +633,7 @@ class _Attempt:
 
         def at_goal(s: Any) -> bool:
             array_to_state(s, scratch)
-            return si.distance(scratch, self.goal_state) < dist_tol and self.near_hover.measure(s) < 0.2 * o.epsilon
+            return si.distance(scratch, self.goal_state) < dist_tol and self.near_hover.measure(s) < o.goal_hover
 
         return fly_path(
             self.view,

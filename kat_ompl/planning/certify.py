@@ -36,13 +36,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 from ..dynamics.limits import MotionBounds
+from ..typed import Vector
 
 __all__ = ["ClearanceRecord", "MotionCertifier"]
 
-Propagate = Callable[[Sequence[float], Sequence[float], float], Sequence[float]]
+Propagate = Callable[[Vector, Vector, float], Vector]
 """``propagate(state, thrusts, duration) -> state``: the model under one constant control."""
 
 
@@ -100,8 +101,8 @@ class MotionCertifier:
     def __init__(
         self,
         propagate: Propagate,
-        clearance: Callable[[Sequence[float]], float] | None,
-        valid: Callable[[Sequence[float]], bool],
+        clearance: Callable[[Vector], float] | None,
+        valid: Callable[[Vector], bool],
         bounds: MotionBounds,
         body_radius: float,
         margin: float,
@@ -123,22 +124,20 @@ class MotionCertifier:
         """Whether a margin is really certified (a clearance query exists)."""
         return self.clearance is not None
 
-    def state_clearance(self, s: Sequence[float]) -> float:
+    def state_clearance(self, s: Vector) -> float:
         """Clearance of a state [m]: the query's, or ``inf`` / 0 from validity alone."""
         self.checks += 1
         if self.clearance is None:
             return math.inf if self.valid(s) else 0.0
         return self.clearance(s) if self.valid(s) else 0.0
 
-    def _speed_bound(self, a: Sequence[float], b: Sequence[float], tau: float) -> float:
+    def _speed_bound(self, a: Vector, b: Vector, tau: float) -> float:
         bd = self.bounds
         v = (math.hypot(a[7], a[8], a[9]) + math.hypot(b[7], b[8], b[9]) + bd.acceleration * tau) / 2.0
         w = (bd.rate_energy_norm(a[10:13]) + bd.rate_energy_norm(b[10:13]) + bd.moment / bd.inertia_min * tau) / 2.0
         return v + self.body_radius * w
 
-    def motion(
-        self, a: Sequence[float], u: Sequence[float], tau: float, b: Sequence[float], c_a: float, c_b: float
-    ) -> tuple[bool, float, float]:
+    def motion(self, a: Vector, u: Vector, tau: float, b: Vector, c_a: float, c_b: float) -> tuple[bool, float, float]:
         """Certify the motion from ``a`` under ``u`` for ``tau`` seconds to ``b``.
 
         ``c_a``, ``c_b`` are the clearances of the ends (from :meth:`state_clearance`).
@@ -170,9 +169,7 @@ class MotionCertifier:
         ok2, seen2, low2 = self.motion(m, u, half, b, c_m, c_b)
         return ok2, min(seen1, seen2, c_m), min(low1, low2)
 
-    def _fallback(
-        self, a: Sequence[float], u: Sequence[float], tau: float, b: Sequence[float]
-    ) -> tuple[bool, float, float]:
+    def _fallback(self, a: Vector, u: Vector, tau: float, b: Vector) -> tuple[bool, float, float]:
         s = self._speed_bound(a, b, tau)
         n = max(1, math.ceil(s * tau / self.fallback_resolution))
         x = a

@@ -206,7 +206,11 @@ def check_path(
         t += dur
         c_prev = c_next
     dist = 0.0
-    figures = dict(
+    done = PathCheck(
+        True,
+        "",
+        worst,
+        0.0,
         certified=has_clearance,
         margin=margin,
         min_clearance=best,
@@ -218,7 +222,9 @@ def check_path(
     if goal is not None:
         dist = float(goal.distanceGoal(path.getState(n - 1))) if hasattr(goal, "distanceGoal") else 0.0
         if not goal.isSatisfied(path.getState(n - 1)):
-            return PathCheck(False, "the last state does not satisfy the goal", worst, dist, **figures)
+            return dataclasses.replace(
+                done, ok=False, reason="the last state does not satisfy the goal", goal_distance=dist
+            )
     if not near_hover.contains(states[-1]):
-        return PathCheck(False, "the last state is not in S_holo*", worst, dist, **figures)
-    return PathCheck(True, "", worst, dist, **figures)
+        return dataclasses.replace(done, ok=False, reason="the last state is not in S_holo*", goal_distance=dist)
+    return dataclasses.replace(done, goal_distance=dist)

@@ -10,7 +10,7 @@ whose validity checker is a plain Python function.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 from ompl import base as ob
@@ -18,6 +18,7 @@ from ompl import control as oc
 
 from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
+from ..typed import Vector
 
 ZERO_RATES = (0.0,) * 6
 
@@ -59,14 +60,14 @@ class ProblemView:
         self.checks = 0
         self.has_clearance = False
 
-    def probe_clearance(self, pose: Sequence[float]) -> None:
+    def probe_clearance(self, pose: Vector) -> None:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
         self.has_clearance = type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
 
-    def _write(self, s: Sequence[float]) -> None:
+    def _write(self, s: Vector) -> None:
         array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
 
-    def state_valid(self, s: Sequence[float]) -> bool:
+    def state_valid(self, s: Vector) -> bool:
         """Bounds and validity checker on a 13-vector state, or on a 7-vector pose at rest."""
         self.checks += 1
         if not self.checks & 63 and self.interrupt():
@@ -76,14 +77,14 @@ class ProblemView:
 
     pose_valid = state_valid
 
-    def clearance(self, pose: Sequence[float]) -> float:
+    def clearance(self, pose: Vector) -> float:
         """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""
         self._write(pose)
         return float(self._checker.clearance(self._scratch))
 
     state_clearance = clearance
 
-    def motion_valid(self, a: Sequence[float], b: Sequence[float]) -> bool:
+    def motion_valid(self, a: Vector, b: Vector) -> bool:
         """Validity of ``b`` and of poses between ``a`` and ``b`` at most ``resolution`` apart.
 
         ``a`` is taken as already checked. The spacing bound counts the

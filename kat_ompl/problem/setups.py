@@ -15,7 +15,6 @@ stage on ``SE3StateSpace``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,6 +24,7 @@ from ompl import geometric as og
 
 from ..dynamics.propagator import QuadrotorPropagator, attach
 from ..dynamics.spaces import array_to_pose, array_to_state, make_control_space, make_se3_space, make_state_space
+from ..typed import Vector
 from ..world.collision import CollisionChecker, PointClearance
 from ..world.scene import Scene
 
@@ -89,7 +89,7 @@ class SceneValidityChecker(ob.StateValidityChecker):
         return math.inf if self._point_clearance is None else self._point_clearance(x, y, z)
 
 
-def hover_vector(position: Sequence[float], quaternion: Sequence[float]) -> np.ndarray:
+def hover_vector(position: Vector, quaternion: Vector) -> np.ndarray:
     """(13,) float hover state at a pose: zero velocities."""
     return np.concatenate([np.asarray(position, float), np.asarray(quaternion, float), np.zeros(6)])
 

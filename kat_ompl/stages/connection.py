@@ -40,6 +40,7 @@ from ..dynamics.rollout import Rollout
 from ..dynamics.rotations import matrix_quaternion, yaw_of
 from ..planning.certify import ClearanceRecord, MotionCertifier
 from ..planning.view import ProblemView
+from ..typed import Vector
 
 __all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "timed_quintic", "waypoints"]
 
@@ -69,12 +70,12 @@ class FlightLimits:
     yaw_rate: float
 
 
-def level_pose(p: Sequence[float], yaw: float) -> list[float]:
+def level_pose(p: Vector, yaw: float) -> list[float]:
     """7-vector pose at hover attitude with heading ``yaw``."""
     return [p[0], p[1], p[2], math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def acceleration_of(model: QuadrotorModel, s: Sequence[float], thrusts: Sequence[float]) -> np.ndarray:
+def acceleration_of(model: QuadrotorModel, s: Vector, thrusts: Vector) -> np.ndarray:
     """(3,) float linear acceleration [m/s^2] of the state ``s`` under ``thrusts``."""
     w, x, y, z = s[3:7]
     b3 = np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
@@ -167,8 +168,8 @@ def waypoints(
     view: ProblemView,
     a: np.ndarray,
     b: np.ndarray,
-    low: Sequence[float],
-    high: Sequence[float],
+    low: Vector,
+    high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
 ) -> np.ndarray | None:
@@ -219,7 +220,7 @@ def local_boundary(model: QuadrotorModel, local: Rollout, end: bool, yaw_ref: fl
     return boundary(model, local.states[-1 if end else 0], thrusts, yaw_ref)
 
 
-def boundary(model: QuadrotorModel, s: Sequence[float], thrusts: Sequence[float], yaw_ref: float) -> Boundary:
+def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) -> Boundary:
     """``(p, v, a)`` in ``(x, y, z, yaw)`` of a state flown with ``thrusts``; its yaw unwrapped near ``yaw_ref``."""
     yaw = yaw_ref + math.remainder(yaw_of(s[3:7]) - yaw_ref, 2 * math.pi)
     a = acceleration_of(model, s, thrusts)
@@ -259,10 +260,10 @@ class Flight:
 class _Recorder:
     """States, controls and clearances of a flight being flown, with the certificate applied per motion."""
 
-    def __init__(self, start: Sequence[float], certifier: MotionCertifier) -> None:
+    def __init__(self, start: Vector, certifier: MotionCertifier) -> None:
         self.certifier = certifier
         self.states: list[list[float]] = [list(start)]
-        self.controls: list[Sequence[float]] = []
+        self.controls: list[Vector] = []
         self.clearances: list[float] = [certifier.state_clearance(start)]
         self.record = ClearanceRecord()
         self.lower: list[float] = []
@@ -274,7 +275,7 @@ class _Recorder:
         del self.states[mark + 1 :], self.controls[mark:], self.clearances[mark + 1 :], self.lower[mark:]
         del self.record.per_motion[mark:]
 
-    def step(self, model: QuadrotorModel, u: Sequence[float], period: float, step: float) -> bool:
+    def step(self, model: QuadrotorModel, u: Vector, period: float, step: float) -> bool:
         a = self.states[-1]
         b = integrate(model, a, u, period, step)
         c_b = self.certifier.state_clearance(b)
@@ -294,16 +295,16 @@ def fly_path(
     model: QuadrotorModel,
     ctrl: GeometricController,
     certifier: MotionCertifier,
-    start: Sequence[float],
+    start: Vector,
     pieces: Sequence[Piece],
     goal_yaw: float,
-    arrived: Callable[[Sequence[float]], bool],
+    arrived: Callable[[Vector], bool],
     limits: FlightLimits,
     period: float,
     step: float,
     hold_time: float,
-    low: Sequence[float],
-    high: Sequence[float],
+    low: Vector,
+    high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
     retries: int = 3,
@@ -361,8 +362,8 @@ def _legs(
     model: QuadrotorModel,
     limits: FlightLimits,
     period: float,
-    low: Sequence[float],
-    high: Sequence[float],
+    low: Vector,
+    high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
 ) -> list[Quintic] | None:

@@ -44,6 +44,7 @@ from ..dynamics.rollout import Rollout, fly
 from ..dynamics.rotations import level_quaternion, quat_to_matrix, slerp
 from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
+from ..typed import Vector
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,7 +82,7 @@ class _HoldThenStabilize:
         self,
         ctrl: GeometricController,
         pose: np.ndarray,
-        release: Callable[[Sequence[float]], bool] | None,
+        release: Callable[[Vector], bool] | None,
         backward: bool,
     ) -> None:
         self.ctrl, self.backward = ctrl, backward
@@ -89,7 +90,7 @@ class _HoldThenStabilize:
         self.release = release
         self.released = release is None
 
-    def __call__(self, s: Sequence[float], t: float) -> Sequence[float]:
+    def __call__(self, s: Vector, t: float) -> Vector:
         if not self.released and self.release is not None and self.release(s):
             self.released = True
         if not self.released:
@@ -99,18 +100,18 @@ class _HoldThenStabilize:
 
 def free_to_level(
     view: ProblemView, ctrl: GeometricController, look_ahead: float, clearance: float, backward: bool
-) -> Callable[[Sequence[float]], bool]:
+) -> Callable[[Vector], bool]:
     """Release test: the hover attitude, half-way to it and the attitude the stabilizer commands are free.
 
     Free here and ``look_ahead`` [m] further along the velocity; where the validity checker gives a
     clearance, free means at least ``clearance`` [m] from the obstacles (the safety margin).
     """
 
-    def free(p: Sequence[float], q: Sequence[float]) -> bool:
+    def free(p: Vector, q: Vector) -> bool:
         pose = [*p, *q]
         return view.pose_valid(pose) and (not view.has_clearance or view.clearance(pose) >= clearance)
 
-    def release(s: Sequence[float]) -> bool:
+    def release(s: Vector) -> bool:
         q = s[3:7]
         level = level_quaternion(q)
         half = slerp(q, level, 0.5)
@@ -137,7 +138,7 @@ class _Certified:
         self.smallest = math.inf
         self._cache: dict[tuple[float, ...], float] = {}
 
-    def _clearance(self, s: Sequence[float]) -> float:
+    def _clearance(self, s: Vector) -> float:
         key = tuple(s)
         if key not in self._cache:
             if len(self._cache) > 4:
@@ -145,7 +146,7 @@ class _Certified:
             self._cache[key] = self.certifier.state_clearance(s)
         return self._cache[key]
 
-    def __call__(self, a: Sequence[float], u: Sequence[float], tau: float, b: Sequence[float]) -> bool:
+    def __call__(self, a: Vector, u: Vector, tau: float, b: Vector) -> bool:
         c_a, c_b = self._clearance(a), self._clearance(b)
         ok, seen, _ = self.certifier.motion(a, u, tau, b, c_a, c_b)
         if ok:
@@ -160,7 +161,7 @@ def plan_forward_backward(
     certifier: MotionCertifier,
     pose: np.ndarray,
     directions: Sequence[np.ndarray],
-    speeds: Sequence[float],
+    speeds: Vector,
     *,
     hold: bool,
     release_margin: float,
@@ -180,7 +181,7 @@ def plan_forward_backward(
     """
     model = ctrl.model
 
-    def done(s: Sequence[float], t: float) -> bool:
+    def done(s: Vector, t: float) -> bool:
         return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
 
     best: LocalPath | None = None

@@ -53,11 +53,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import fcl
 import numpy as np
+
+from ..typed import Vector
 
 if TYPE_CHECKING:
     from .geometry import RobotGeometry
@@ -83,7 +85,7 @@ class CollisionResult:
     distance: float
 
 
-def _rotate(q: Sequence[float], x: float, y: float, z: float, inverse: bool = False) -> tuple[float, float, float]:
+def _rotate(q: Vector, x: float, y: float, z: float, inverse: bool = False) -> tuple[float, float, float]:
     """Rotate ``(x, y, z)`` by the unit quaternion ``q = [w, x, y, z]`` (by its inverse if asked)."""
     w, a, b, c = q
     if inverse:
@@ -128,7 +130,8 @@ class CollisionChecker:
         if robot.contains(0.0, 0.0, 0.0):
             self._body_point: tuple[float, float, float] | None = None
         else:
-            self._body_point = tuple(float(v) for v in robot.mesh().vertices[0])
+            x, y, z = (float(v) for v in robot.mesh().vertices[0])
+            self._body_point = (x, y, z)
         self._entries = []
         for ob in self.obstacles:
             mesh = ob.mesh()
@@ -155,7 +158,7 @@ class CollisionChecker:
                 )
             )
 
-    def _place(self, x: float, y: float, z: float, quaternion: Sequence[float]) -> None:
+    def _place(self, x: float, y: float, z: float, quaternion: Vector) -> None:
         t = self._translation
         t[0] = x
         t[1] = y
@@ -163,7 +166,7 @@ class CollisionChecker:
         self._object.setTranslation(t)
         self._object.setQuatRotation(quaternion)
 
-    def in_collision(self, position: Sequence[float], quaternion: Sequence[float]) -> bool:
+    def in_collision(self, position: Vector, quaternion: Vector) -> bool:
         """Whether the robot at this pose intersects or touches an obstacle.
 
         Parameters
@@ -197,7 +200,7 @@ class CollisionChecker:
                 return True
         return False
 
-    def clearance(self, position: Sequence[float], quaternion: Sequence[float]) -> float:
+    def clearance(self, position: Vector, quaternion: Vector) -> float:
         """Minimum distance [m] between the robot and the obstacles.
 
         ``0.0`` in collision (never negative), ``inf`` without obstacles.
@@ -206,13 +209,13 @@ class CollisionChecker:
             return 0.0
         return self._distance(position, quaternion)
 
-    def check(self, position: Sequence[float], quaternion: Sequence[float]) -> CollisionResult:
+    def check(self, position: Vector, quaternion: Vector) -> CollisionResult:
         """Collision and clearance together (see :meth:`in_collision` and :meth:`clearance`)."""
         if self.in_collision(position, quaternion):
             return CollisionResult(True, 0.0)
         return CollisionResult(False, self._distance(position, quaternion))
 
-    def _distance(self, position: Sequence[float], quaternion: Sequence[float]) -> float:
+    def _distance(self, position: Vector, quaternion: Vector) -> float:
         x, y, z = position
         self._place(x, y, z, quaternion)
         best = math.inf

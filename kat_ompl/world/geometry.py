@@ -90,7 +90,7 @@ class Pose:
     def hover(cls, position: Iterable[float], yaw_deg: float = 0.0) -> Pose:
         """Level pose (zero roll and pitch) at ``position`` turned by ``yaw_deg`` about world z."""
         yaw = math.radians(_number("yaw_deg", yaw_deg)) / 2.0
-        return cls(position, np.array([math.cos(yaw), 0.0, 0.0, math.sin(yaw)]))
+        return cls(np.asarray(position, dtype=float), np.array([math.cos(yaw), 0.0, 0.0, math.sin(yaw)]))
 
     @property
     def yaw_deg(self) -> float:
@@ -136,6 +136,7 @@ class RobotGeometry:
         else:
             scale = _number("scale", self.scale, positive=True)
             _set(self, "scale", scale)
+            assert self.source_mesh is not None  # a mesh robot without its mesh is refused by the reader
             mesh = self.source_mesh.copy()
             mesh.apply_scale(scale)
         _set(self, "_mesh", mesh)
