@@ -237,7 +237,7 @@ def test_kat_refuses_a_start_closer_than_the_margin() -> None:
             "robot": {"box": [0.5, 0.5, 0.12]},
             "start": {"position": [0.0, 0.0, 1.0]},
             "goal": {"position": [3.0, 0.0, 1.0]},
-            "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.0, 0.0, 1.075]}],
+            "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.0, 0.0, 1.12]}],
         }
     )  # the box is 1 cm above the robot's top face at the start
     ss = control_setup(scene)

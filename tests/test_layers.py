@@ -8,7 +8,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "kat_ompl"
 
 LAYERS = [
-    ("kat_ompl.errors",),
+    ("kat_ompl.errors", "kat_ompl.typed"),
     ("kat_ompl.options", "kat_ompl.files"),
     ("kat_ompl.dynamics",),
     ("kat_ompl.world",),

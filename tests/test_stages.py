@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 
 from kat_ompl.dynamics.controllers import GeometricController
+from kat_ompl.dynamics.limits import motion_bounds
+from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
+from kat_ompl.planning.certify import MotionCertifier
 from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
 from kat_ompl.stages.dual_direction import plan_forward_backward
@@ -112,55 +115,53 @@ def test_escape_direction_points_through_the_window(problem) -> None:
     assert np.linalg.norm(esc.direction) == pytest.approx(1.0)
 
 
-def test_dual_direction_rollouts_reach_near_hover_at_both_ends(problem) -> None:
-    scene, ss, view = problem
-    si = ss.getSpaceInformation()
-    model = scene.model
-    holo = NearHoverSet()
+def _local_path(view, model, speeds, hold: bool, margin: float = 0.02):
+    si = view.si
+    certifier = MotionCertifier(
+        lambda s, u, d: integrate(model, s, u, d, 0.005),
+        view.state_clearance,
+        view.state_valid,
+        motion_bounds(model),
+        view.body_radius,
+        margin,
+    )
     pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
     local = plan_forward_backward(
         view,
-        model,
         GeometricController(model),
-        holo,
+        NearHoverSet(),
+        certifier,
         pose,
         [np.array([1.0, 0.0, 0.0])],
-        np.arange(0.5, 8.0, 0.25),
-        True,
-        0.1,
-        si.getPropagationStepSize(),
-        0.005,
-        4.0,
-        1e-7,
-        12.0,
-        lambda: False,
+        speeds,
+        hold=hold,
+        release_margin=0.1,
+        control_period=si.getPropagationStepSize(),
+        step=0.005,
+        max_time=4.0,
+        exit_clearance=0.15,
+        candidates=3,
+        should_stop=lambda: False,
     )
+    return local, pose, certifier
+
+
+def test_dual_direction_rollouts_reach_near_hover_clear_of_the_wall_at_both_ends(problem) -> None:
+    scene, _, view = problem
+    view.probe_clearance([0.0, 0.0, 2.5, 1.0, 0.0, 0.0, 0.0])
+    local, pose, certifier = _local_path(view, scene.model, np.arange(0.5, 8.0, 0.25), hold=True)
     assert local is not None
     states = local.rollout.states
-    assert holo.contains(states[0]) and holo.measure(states[0]) < 1e-7
-    assert holo.contains(states[-1])
+    holo = NearHoverSet()
+    for end in (states[0], states[-1]):
+        assert holo.contains(end) and certifier.state_clearance(end) >= 0.15
     assert np.allclose(states[local.narrow_index, :7], pose)
     assert np.linalg.norm(states[local.narrow_index, 7:10]) == pytest.approx(local.speed)
     assert view.path_valid(states)
+    assert local.clearance >= 0.02  # certified with the 2 cm margin all the way
     assert local.speed < 6.4  # the paper needed 6.4 m/s at 50 degrees
-    # without the attitude hold (the paper's scheme) a slow crossing is not possible
-    paper = plan_forward_backward(
-        view,
-        model,
-        GeometricController(model),
-        holo,
-        pose,
-        [np.array([1.0, 0.0, 0.0])],
-        [local.speed],
-        False,
-        0.1,
-        si.getPropagationStepSize(),
-        0.005,
-        4.0,
-        1e-7,
-        12.0,
-        lambda: False,
-    )
+    # without the attitude hold (the paper's scheme) a crossing at that speed does not keep the margin
+    paper, _, _ = _local_path(view, scene.model, [local.speed], hold=False)
     assert paper is None
 
 
