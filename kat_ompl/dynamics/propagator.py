@@ -4,13 +4,23 @@ The 2.0 bindings cannot subclass ``oc.StatePropagator`` from Python ("no
 constructor defined"), so the propagator is a callable ``(start, control,
 duration, result)`` handed to ``setStatePropagator``; OMPL then reports
 ``canPropagateBackward() == True`` and passes negative durations for backward
-propagation, which the model integrates backward in time. OMPL keeps only a
-C++ wrapper of the callable, so :func:`attach` also records the propagator
-for :func:`propagator_of`, through which planners find the model.
+propagation, which the model integrates backward in time.
+
+OMPL keeps the callable inside a C++ ``StatePropagator``, and
+``si.getStatePropagator()`` gives back only that opaque C++ object (no bound
+methods, not the Python callable). :func:`propagator_of` therefore asks the
+``SpaceInformation`` itself: it propagates one step through ``si`` while a
+thread-local question is open, and a :class:`QuadrotorPropagator` called
+during that step answers with itself instead of integrating. No registry keyed
+by ``id()`` keeps spaces or SpaceInformation objects alive (which made
+nanobind report leaked instances at exit and memory grow with every setup),
+and the answer is always the propagator OMPL actually calls.
 """
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from typing import Any
 
 from ompl import control as oc
@@ -19,7 +29,15 @@ from ..errors import KATError
 from .model import QuadrotorModel, integrate
 from .spaces import array_to_state, state_to_array
 
-_ATTACHED: dict[int, tuple[Any, QuadrotorPropagator]] = {}
+
+class _Question(threading.local):
+    """The open :func:`propagator_of` question of this thread: ``asking`` and the ``answer``."""
+
+    asking: bool = False
+    answer: QuadrotorPropagator | None = None
+
+
+_QUESTION = _Question()
 
 
 class QuadrotorPropagator:
@@ -47,6 +65,9 @@ class QuadrotorPropagator:
         return integrate(self.model, s, sat, duration, self.step)
 
     def __call__(self, start: Any, control: Any, duration: float, result: Any) -> None:
+        if _QUESTION.asking:  # propagator_of wants to know who propagates for this si
+            _QUESTION.answer = self
+            return
         u = (control[0], control[1], control[2], control[3])
         array_to_state(self.propagate_array(state_to_array(start), u, duration), result)
 
@@ -56,12 +77,28 @@ class QuadrotorPropagator:
 
 
 def attach(si: oc.SpaceInformation, propagator: QuadrotorPropagator) -> None:
-    """Set ``propagator`` on ``si`` and remember it for :func:`propagator_of`."""
+    """Set ``propagator`` on ``si``; :func:`propagator_of` then finds it."""
     si.setStatePropagator(propagator)
-    _ATTACHED[id(si)] = (si, propagator)
 
 
 def propagator_of(si: oc.SpaceInformation) -> QuadrotorPropagator | None:
-    """The :class:`QuadrotorPropagator` attached to ``si`` with :func:`attach`, if any."""
-    entry = _ATTACHED.get(id(si))
-    return entry[1] if entry is not None and entry[0] is si else None
+    """The :class:`QuadrotorPropagator` that ``si`` propagates with (set by :func:`attach`), if any.
+
+    One step is propagated through ``si`` from a sampled state with the question
+    open: a :class:`QuadrotorPropagator` answers without integrating. Any other
+    propagator callable set on ``si`` runs once for that step (its result is
+    discarded) and the answer is ``None``, as it is when ``si`` has no propagator.
+    """
+    if si.getStatePropagator() is None:
+        return None
+    state, result, control = si.allocState(), si.allocState(), si.allocControl()
+    si.getStateSpace().allocDefaultStateSampler().sampleUniform(state)
+    si.getControlSpace().allocDefaultControlSampler().sample(control)
+    _QUESTION.asking, _QUESTION.answer = True, None
+    try:
+        with contextlib.suppress(Exception):  # a foreign propagator failing on the sample is not ours
+            si.propagate(state, control, 1, result)
+    finally:
+        answer = _QUESTION.answer
+        _QUESTION.asking, _QUESTION.answer = False, None
+    return answer

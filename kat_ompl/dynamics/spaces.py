@@ -26,10 +26,6 @@ from .model import QuadrotorModel
 VELOCITY_WEIGHT = 0.3
 RATE_WEIGHT = 0.1
 
-# nanobind objects take no Python attributes; the Python-side projection
-# objects must outlive the spaces that use them, so they are kept here.
-_KEEP_ALIVE: dict[int, tuple[Any, ...]] = {}
-
 
 class PositionProjection(ob.ProjectionEvaluator):
     """Default projection of the quadrotor spaces: the position ``(x, y, z)``.
@@ -64,17 +60,21 @@ def _bounds(low: Sequence[float], high: Sequence[float]) -> ob.RealVectorBounds:
     return b
 
 
-def _register_projection(space: ob.StateSpace, compound: bool) -> PositionProjection:
-    proj = PositionProjection(space, compound)
-    space.registerDefaultProjection(proj)
-    return proj
+def _register_projection(space: ob.StateSpace, compound: bool) -> None:
+    """Register a :class:`PositionProjection` as the space's default projection.
+
+    The space holds it through a ``shared_ptr`` that keeps the Python object
+    alive (``space.getDefaultProjection()`` returns that same object), and the
+    compound space holds its subspaces the same way: nothing else needs to.
+    """
+    space.registerDefaultProjection(PositionProjection(space, compound))
 
 
 def make_se3_space(low: Sequence[float], high: Sequence[float]) -> ob.SE3StateSpace:
     """Geometric ``SE3StateSpace`` with position bounds ``low``, ``high`` [m] and a position projection."""
     space = ob.SE3StateSpace()
     space.setBounds(_bounds(low, high))
-    _KEEP_ALIVE[id(space)] = (space, _register_projection(space, compound=False))
+    _register_projection(space, compound=False)
     return space
 
 
@@ -103,7 +103,7 @@ def make_state_space(
     space.addSubspace(vel, VELOCITY_WEIGHT)
     space.addSubspace(rate, RATE_WEIGHT)
     space.lock()
-    _KEEP_ALIVE[id(space)] = (space, se3, vel, rate, _register_projection(space, compound=True))
+    _register_projection(space, compound=True)
     return space
 
 
