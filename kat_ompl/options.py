@@ -21,8 +21,11 @@ from .errors import OptionsError
 
 T = TypeVar("T", bound="Options")
 
-_TRUE = {"1", "true", "yes", "on"}
-_FALSE = {"0", "false", "no", "off"}
+_TRUE = ("true", "yes", "on", "1")
+_FALSE = ("false", "no", "off", "0")
+LARGEST = 1e6
+"""Largest magnitude a number option takes when its declaration gives no bound on that side:
+anything larger (``speed_step=1e308``) is a typo, not a setting."""
 
 
 def option(
@@ -52,6 +55,9 @@ def option(
     return dataclasses.field(default=default, metadata=meta)
 
 
+_BOOL_TEXT = "true or false (also " + ", ".join(f"{t}/{f}" for t, f in zip(_TRUE[1:], _FALSE[1:], strict=True)) + ")"
+
+
 def _range_text(meta: dict[str, Any]) -> str:
     if meta["choices"]:
         return "one of " + ", ".join(meta["choices"])
@@ -78,7 +84,7 @@ class Options:
         kind = type(f.default)
         if kind is bool:
             if not isinstance(value, bool):
-                raise OptionsError(f"{name}: expected true or false, got {value!r}")
+                raise OptionsError(f"{name}: expected true or false, got {value!r}; allowed: {_BOOL_TEXT}")
             return
         if kind is str:
             if not isinstance(value, str) or (meta["choices"] and value not in meta["choices"]):
@@ -96,6 +102,10 @@ class Options:
             ok = value <= high
         if not ok:
             raise OptionsError(f"{name}: got {value!r}, allowed range {_range_text(meta)}")
+        if (high is None and value > LARGEST) or (low is None and value < -LARGEST):
+            raise OptionsError(
+                f"{name}: got {value!r}, allowed range {_range_text(meta)} with at most {LARGEST:g} in magnitude"
+            )
 
     @classmethod
     def _field(cls, name: str) -> dataclasses.Field:
@@ -125,9 +135,9 @@ class Options:
             if kind is float:
                 return float(s)
         except ValueError:
-            raise OptionsError(
-                f"{cls.owner}.{name}: cannot read {text!r} as {kind.__name__}, allowed: {_range_text(f.metadata)}"
-            ) from None
+            allowed = _BOOL_TEXT if kind is bool else _range_text(f.metadata)
+            what = "true or false" if kind is bool else ("a whole number" if kind is int else "a number")
+            raise OptionsError(f"{cls.owner}.{name}: cannot read {text!r} as {what}; allowed: {allowed}") from None
         return s
 
     def replace(self: T, **changes: Any) -> T:

@@ -98,7 +98,8 @@ def test_installed_command_reports_one_line_without_traceback(tmp_path):
 @pytest.mark.parametrize("argv", [[], ["scene"], ["nope"], ["scene", "a.toml", "--bogus"]])
 def test_argparse_errors_exit_2(argv, capsys):
     assert main(argv) == 2
-    assert "usage: kat" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("kat: error: ") and err.count("\n") == 1  # one line, no usage text (issue 14)
 
 
 def test_help_exits_0(capsys):

@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import pytest
 from ompl import control as oc
 
+from kat_ompl.cli import main
 from kat_ompl.dynamics.model import QuadrotorModel
 from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach, propagator_of
 from kat_ompl.dynamics.spaces import make_control_space, make_state_space
+from kat_ompl.errors import SceneError
+from kat_ompl.files import remove_stale_temporaries, temporary_path, write_atomic
 from kat_ompl.problem import control_setup
 from kat_ompl.world.scene import load_scene
 
@@ -70,3 +78,192 @@ def test_propagator_of_answers_what_si_really_calls() -> None:
     calls = []
     si.setStatePropagator(lambda s, c, d, r: calls.append(d))
     assert propagator_of(si) is None and len(calls) == 1
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def test_help_imports_no_heavy_module() -> None:
+    run = python(
+        "import contextlib, io, sys\n"
+        "from kat_ompl.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "    codes = [main([*c, '--help']) for c in ([], ['scene'], ['plan'], ['bench'], ['view'])]\n"
+        "assert codes == [0] * 5, codes\n"
+        "heavy = ('ompl', 'scipy', 'trimesh', 'plotly', 'matplotlib', 'fcl', 'kat_ompl.bench.runner',\n"
+        "         'kat_ompl.bench.sweep', 'kat_ompl.planners.kat', 'kat_ompl.world.scene')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("command", ["scene", "plan", "bench", "view"])
+def test_help_has_no_markup(command: str, capsys: pytest.CaptureFixture) -> None:
+    assert main([command, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "``" not in text and ":func:" not in text and ":class:" not in text
+
+
+def test_outputs_are_checked_before_any_planning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    import kat_ompl.problem
+
+    def no_planning(*args: object, **kwargs: object) -> None:
+        raise AssertionError("planning started before the outputs were checked")
+
+    monkeypatch.setattr(kat_ompl.problem, "control_setup", no_planning)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder.csv").mkdir()
+    scene = str(SCENES / "one_wall_0.toml")
+    for args in (["--out", "folder.csv"], ["--out", "t.csv", "--plot", "x.xyz"], ["--out", "/proc/t.csv"]):
+        assert main(["plan", scene, *args]) == 2
+        assert len(capsys.readouterr().err.splitlines()) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["folder.csv"]
+
+
+# ---------------------------------------------------------------------------- scenes
+
+
+def write_mesh_scene(folder: Path, mesh_path: str) -> Path:
+    text = (SCENES / "mesh_window.toml").read_text().replace('file = "window_wall_40.stl"', f'file = "{mesh_path}"')
+    scene = folder / "scene.toml"
+    scene.write_text(text)
+    return scene
+
+
+def test_mesh_paths_stay_in_the_scene_folder_unless_allowed(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    inner = tmp_path / "scenes"
+    inner.mkdir()
+    shutil.copy(SCENES / "window_wall_40.stl", tmp_path / "wall.stl")
+    scene = write_mesh_scene(inner, "../wall.stl")
+    with pytest.raises(SceneError, match="outside the scene's folder"):
+        load_scene(scene)
+    assert load_scene(scene, allow_outside_mesh=True).obstacles
+    assert main(["scene", str(scene)]) == 2
+    assert "--allow-outside-mesh" in capsys.readouterr().err
+    assert main(["scene", str(scene), "--allow-outside-mesh"]) == 0
+    shutil.copy(SCENES / "window_wall_40.stl", inner / "wall.stl")
+    assert load_scene(write_mesh_scene(inner, "wall.stl")).obstacles  # beside the scene: fine
+
+
+def test_deep_nesting_is_a_scene_error_not_a_recursion_error(tmp_path: Path) -> None:
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 50_000 + "]" * 50_000 + "\n")
+    with pytest.raises(SceneError, match="nested deeper than"):
+        load_scene(path)
+
+
+# ---------------------------------------------------------------------------- files and signals
+
+WRITER = """
+import sys, time
+from pathlib import Path
+from kat_ompl.files import replacing, terminate_as_exception
+with terminate_as_exception():
+    with replacing(Path(sys.argv[1])) as tmp:
+        tmp.write_text("half")
+        print("writing", flush=True)
+        time.sleep(60)
+"""
+
+
+def start_writer(target: Path) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(target)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout.readline() == "writing\n"
+    return proc
+
+
+def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path: Path) -> None:
+    proc = start_writer(tmp_path / "x.csv")
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_temporary_file_left_by_sigkill_is_removed_by_the_next_write(tmp_path: Path) -> None:
+    proc = start_writer(tmp_path / "x.csv")
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert [p.name for p in tmp_path.iterdir()] == [f".x.csv.{proc.pid}.tmp.csv"]
+    write_atomic(tmp_path / "x.csv", "whole")
+    assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]
+
+
+def test_resume_cleanup_removes_only_dead_writers_files(tmp_path: Path) -> None:
+    proc = start_writer(tmp_path / "benchmark.db")
+    proc.kill()
+    proc.communicate(timeout=60)
+    (tmp_path / "runs").mkdir()
+    mine = temporary_path(tmp_path / "runs" / "run_0000.json")
+    mine.write_text("in progress")  # a live writer (this process)
+    assert remove_stale_temporaries(tmp_path, recursive=True) == [tmp_path / f".benchmark.db.{proc.pid}.tmp.db"]
+    assert mine.exists()
+
+
+def test_ctrl_c_during_kat_plan_is_one_line_and_exit_130(tmp_path: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KAT, "plan", str(SCENES / "two_walls_85.toml"), "--time", "60", "--out", "t.csv"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # well inside planning
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err == "kat: interrupted\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def run_processes_of(pid: int) -> list[int]:
+    """Child processes of ``pid`` (Linux ``/proc``)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def start_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KAT, "bench", str(SCENES / "two_walls_85.toml"), "--planners", "rrt", "--runs", "2"]
+        + ["--time", "60", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not (kids := run_processes_of(proc.pid)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert kids, "no run process started"
+    time.sleep(1.0)  # the run is planning
+    return proc, kids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_run_processes_die_with_kat_bench(tmp_path: Path, sig: signal.Signals) -> None:
+    proc, kids = start_bench(tmp_path / "out")
+    proc.send_signal(sig)  # to the parent alone, not its process group
+    out, err = proc.communicate(timeout=120)
+    deadline = time.monotonic() + 10
+    while any(running(k) for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(running(k) for k in kids)
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and err == "kat: interrupted\n"
+        assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["sweep.json"]

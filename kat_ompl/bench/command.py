@@ -12,11 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ompl import util as ou
-
 from ..errors import KATError
-from .runner import DEFAULT_PLANNERS
-from .sweep import Sweep, run_sweep
+from .defaults import DEFAULT_PLANNERS
 
 
 def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -51,16 +48,31 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the geometric problem in SE(3) with WhitelistRRT and OMPL's geometric planners (Table I)",
     )
+    p.add_argument(
+        "--allow-outside-mesh",
+        action="store_true",
+        help="let the scenes name mesh files outside their own folders (refused by default)",
+    )
     p.set_defaults(func=run_bench)
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    """Run ``kat bench``; exit 0 when every run finished, 1 when some gave no result, 2 on bad input."""
+    """Run ``kat bench``; exit 0 when every run finished, 1 when some gave no result, 2 on bad input.
+
+    An interruption (``KeyboardInterrupt``) kills the runs in flight; the finished ones stay in
+    ``--out`` for ``--resume``.
+    """
+    from ompl import util as ou
+
+    from .sweep import Sweep, run_sweep
+
     if args.workers is not None and args.scheduler is not None:
         raise KATError("--workers and --scheduler: give one of them (the cluster has its own workers)")
     planners = None if args.planners is None else [p.strip() for p in args.planners.split(",")]
     ou.setLogLevel(ou.LOG_WARN)
-    sweep = Sweep.create(args.scenes, planners, args.runs, args.time, args.seed, args.holonomic)
+    sweep = Sweep.create(
+        args.scenes, planners, args.runs, args.time, args.seed, args.holonomic, args.allow_outside_mesh
+    )
     outcome = run_sweep(
         sweep,
         args.out,

@@ -19,14 +19,18 @@ gives a failure dict (``{"spec": ..., "error": ...}``) instead of a result.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import math
+import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Sequence
 from importlib.metadata import version
 from pathlib import Path
@@ -42,7 +46,7 @@ from ompl import util as ou
 from ..dynamics.rotations import tilt_angle
 from ..dynamics.spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
-from ..files import write_atomic
+from ..files import Terminated, terminate_as_exception, write_atomic
 from ..planners.kat import KAT
 from ..planners.registry import GEOMETRIC_PLANNERS
 from ..planning.verify import check_path
@@ -64,12 +68,6 @@ CONTROL_PLANNERS: dict[str, PlannerFactory] = {
 
 HOLONOMIC_PLANNERS: dict[str, PlannerFactory] = GEOMETRIC_PLANNERS
 """Planners of the holonomic problem (``geometric_setup``, the paper's Table I), by ``--planners`` name."""
-
-DEFAULT_PLANNERS = {
-    False: ("kat", "rrt", "kpiece", "est"),
-    True: ("whitelist_rrt", "whitelist_rrt_off", "rrt", "rrtconnect", "kpiece"),
-}
-"""The planners of a sweep when ``--planners`` is not given, by holonomic mode."""
 
 RECORD_FIELDS: dict[str, str] = {
     "ompl_status": "TEXT",
@@ -292,7 +290,7 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
     """
     ou.setLogLevel(ou.LOG_INFO)  # what the planners say goes into the run's console file
     ou.RNG.setSeed(spec.rng_seed)
-    scene = load_scene(spec.scene)
+    scene = load_scene(spec.scene, allow_outside_mesh=True)  # the sweep refused it unless allowed
     ss = geometric_setup(scene) if spec.holonomic else control_setup(scene)
     si = ss.getSpaceInformation()
     planner = make_planner(spec.planner, si, spec.holonomic)
@@ -338,8 +336,35 @@ def _last_error_line(stderr: str) -> str:
     return useful[-1] if useful else "no message"
 
 
+_LIVE: set[subprocess.Popen] = set()
+"""Run processes started by :func:`run_isolated` and not finished yet."""
+_LIVE_LOCK = threading.Lock()
+_STOPPED = threading.Event()
+
+
+def allow_runs() -> None:
+    """Let :func:`run_isolated` start run processes again after :func:`stop_runs`."""
+    _STOPPED.clear()
+
+
+def stop_runs() -> None:
+    """Kill every run process this process has running and start no more (until :func:`allow_runs`).
+
+    ``kat bench`` calls it when it is interrupted, so no run keeps working for a
+    result nobody will read; the killed runs give failure dicts.
+    """
+    with _LIVE_LOCK:
+        _STOPPED.set()
+        for proc in _LIVE:
+            proc.kill()
+
+
 def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
     """Run ``spec`` in a fresh Python process; return its result, with ``console`` added, or a failure.
+
+    The run process dies with its parent: on Linux it asks the kernel for
+    SIGKILL when the thread that started it ends (``prctl(PR_SET_PDEATHSIG)``),
+    and it exits at once if its parent is already gone.
 
     Parameters
     ----------
@@ -353,14 +378,26 @@ def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
     workdir = Path(tempfile.mkdtemp(prefix="kat-bench-", dir=workroot)).resolve()
     try:
         out = workdir / "result.json"
-        cmd = [sys.executable, "-m", "kat_ompl.bench.runner", json.dumps(spec.as_dict()), str(out)]
+        cmd = [sys.executable, "-m", "kat_ompl.bench.runner", json.dumps(spec.as_dict()), str(out), str(os.getpid())]
         timeout = RUN_TIMEOUT_FACTOR * spec.time + RUN_TIMEOUT_EXTRA
+        with _LIVE_LOCK:
+            if _STOPPED.is_set():
+                return failure(spec, "not started: the sweep was interrupted")
+            proc = subprocess.Popen(
+                cmd, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True
+            )
+            _LIVE.add(proc)
         try:
-            proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout)
+            _, stderr = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
             return failure(spec, f"no result after {timeout:.0f} s")
+        finally:
+            with _LIVE_LOCK:
+                _LIVE.discard(proc)
         if proc.returncode != 0 or not out.exists():
-            why = _last_error_line(proc.stderr)
+            why = "killed: the sweep was interrupted" if _STOPPED.is_set() else _last_error_line(stderr)
             return failure(spec, f"the run process exited with status {proc.returncode}: {why}")
         result = json.loads(out.read_text())
         result["console"] = "".join(p.read_text(errors="replace") for p in sorted(workdir.glob("*.console")))
@@ -374,16 +411,46 @@ def run_shard(specs: Sequence[RunSpec], workroot: Path | None = None) -> list[di
     return [run_isolated(spec, workroot) for spec in specs]
 
 
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal the kernel sends when the parent thread ends (linux/prctl.h)."""
+
+
+def die_with_parent(parent: int) -> None:
+    """Have the kernel kill this process when its parent ends; exit now if ``parent`` is gone already.
+
+    On Linux through ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` (``ctypes``); elsewhere
+    only the check of the parent's pid is done.
+    """
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _main(argv: list[str]) -> int:
-    """``python -m kat_ompl.bench.runner SPEC_JSON RESULT_FILE``: one run, its result written as JSON."""
+    """``python -m kat_ompl.bench.runner SPEC_JSON RESULT_FILE [PARENT_PID]``: one run, its result as JSON.
+
+    With ``PARENT_PID`` (as :func:`run_isolated` passes it) the process dies with
+    its parent (:func:`die_with_parent`). The scene was checked by the sweep, mesh
+    confinement included, so the run loads it as it is.
+    """
+    if len(argv) > 2:
+        die_with_parent(int(argv[2]))
     spec = RunSpec.from_dict(json.loads(argv[0]))
     target = Path(argv[1])
     try:
-        result = run_one(spec, target.parent)
+        with terminate_as_exception():
+            result = run_one(spec, target.parent)
+            write_atomic(target, json.dumps(result))
     except KATError as exc:
         print(f"kat bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    write_atomic(target, json.dumps(result))
+    except KeyboardInterrupt:
+        return 130
+    except Terminated:
+        return 143
     return 0
 
 

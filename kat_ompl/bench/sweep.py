@@ -35,10 +35,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import KATError
-from ..files import write_atomic
+from ..files import remove_stale_temporaries, write_atomic
 from ..problem import control_setup, geometric_setup
 from ..world.scene import load_scene
 from .database import build_database
+from .defaults import DEFAULT_PLANNERS
 from .logs import format_log, merge_logs, parse_log
 from .report import (
     SUMMARY_COLUMNS,
@@ -50,7 +51,7 @@ from .report import (
     write_csv,
 )
 from .results import ExperimentRuns, run_row
-from .runner import DEFAULT_PLANNERS, RunSpec, failure, make_planner, run_isolated, run_shard
+from .runner import RunSpec, allow_runs, failure, make_planner, run_isolated, run_shard, stop_runs
 
 MAX_SEED = 2**31 - 1
 SHARDS_PER_THREAD = 2
@@ -74,9 +75,12 @@ class SceneEntry:
     window_angle_deg: float | None
 
     @classmethod
-    def from_file(cls, path: str | Path) -> SceneEntry:
-        """Load and validate a scene file (``SceneError`` if it is missing or malformed)."""
-        scene = load_scene(path)
+    def from_file(cls, path: str | Path, allow_outside_mesh: bool = False) -> SceneEntry:
+        """Load and validate a scene file (``SceneError`` if it is missing or malformed).
+
+        Mesh files outside the scene's folder are refused unless ``allow_outside_mesh``.
+        """
+        scene = load_scene(path, allow_outside_mesh=allow_outside_mesh)
         angles = [abs(w.angle_deg) for w in scene.windows]
         digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
         return cls(str(Path(path).resolve()), scene.name, digest, max(angles) if angles else None)
@@ -102,6 +106,7 @@ class Sweep:
         time: float = 60.0,
         seed: int = 1,
         holonomic: bool = False,
+        allow_outside_mesh: bool = False,
     ) -> Sweep:
         """Validate a sweep's arguments.
 
@@ -112,7 +117,7 @@ class Sweep:
         planners : sequence of str, optional
             Names of :data:`~kat_ompl.bench.runner.CONTROL_PLANNERS` (or of
             :data:`~kat_ompl.bench.runner.HOLONOMIC_PLANNERS` when ``holonomic``); default
-            :data:`~kat_ompl.bench.runner.DEFAULT_PLANNERS`. Each is constructed once on the first
+            :data:`~kat_ompl.bench.defaults.DEFAULT_PLANNERS`. Each is constructed once on the first
             scene, so a planner the bindings cannot construct is refused here.
         runs : int
             Runs per scene and planner, >= 1.
@@ -122,6 +127,8 @@ class Sweep:
             Run ``i`` seeds OMPL's generator with ``seed + i``; >= 1.
         holonomic : bool
             The geometric problem of ``geometric_setup`` instead of the control problem.
+        allow_outside_mesh : bool
+            Accept scenes whose mesh files lie outside their folder (the runs then load them as they are).
 
         Raises
         ------
@@ -140,13 +147,13 @@ class Sweep:
         for name in names:
             if not name or names.count(name) > 1:
                 raise KATError(f"--planners: {'an empty name' if not name else repr(name) + ' given twice'}")
-        entries = tuple(SceneEntry.from_file(s) for s in scenes)
+        entries = tuple(SceneEntry.from_file(s, allow_outside_mesh) for s in scenes)
         seen: dict[str, str] = {}
         for e in entries:
             if slug(e.name) in seen:
                 raise KATError(f"scenes {seen[slug(e.name)]} and {e.path} have the same name {e.name!r}")
             seen[slug(e.name)] = e.path
-        first = load_scene(entries[0].path)
+        first = load_scene(entries[0].path, allow_outside_mesh=True)  # checked just above
         si = (geometric_setup(first) if holonomic else control_setup(first)).getSpaceInformation()
         for name in names:
             make_planner(name, si, holonomic)
@@ -233,11 +240,13 @@ def prepare_out(out: Path, sweep: Sweep, resume: bool) -> None:
             )
     elif out.exists() and any(out.iterdir()):
         raise KATError(f"--out {out}: the folder is not empty and holds no kat bench sweep")
-    out.mkdir(parents=True, exist_ok=True)
-    write_atomic(marker, json.dumps(identity, indent=1) + "\n")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(marker, json.dumps(identity, indent=1) + "\n")
+    except OSError as exc:
+        raise KATError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
     shutil.rmtree(out / "tmp", ignore_errors=True)  # work folders of runs cut off by an interruption
-    for stale in (out / "runs").glob("**/.*.tmp"):  # result files whose writing was cut off
-        stale.unlink(missing_ok=True)
+    remove_stale_temporaries(out, recursive=True)  # files whose writer was killed (benchmark.db, runs, ...)
 
 
 def load_finished(out: Path, specs: Sequence[RunSpec]) -> dict[RunSpec, dict[str, Any]]:
@@ -274,6 +283,8 @@ Sink = Callable[[dict[str, Any]], None]
 
 
 def _run_local(pending: Sequence[RunSpec], workers: int, workroot: Path, sink: Sink) -> None:
+    """Run the specs in local processes; on an interruption kill the runs in flight and start no more."""
+    allow_runs()
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_isolated, spec, workroot): spec for spec in pending}
         try:
@@ -286,6 +297,7 @@ def _run_local(pending: Sequence[RunSpec], workers: int, workroot: Path, sink: S
         except BaseException:
             for fut in futures:
                 fut.cancel()
+            stop_runs()
             raise
 
 
@@ -392,11 +404,13 @@ def _run_sweep(
         )
 
     if pending:
-        if client is not None:
-            _run_dask(client, pending, sink)
-        else:
-            _run_local(pending, workers, out / "tmp", sink)
-        shutil.rmtree(out / "tmp", ignore_errors=True)
+        try:
+            if client is not None:
+                _run_dask(client, pending, sink)
+            else:
+                _run_local(pending, workers, out / "tmp", sink)
+        finally:  # also when interrupted: the runs' work folders are gone with them
+            shutil.rmtree(out / "tmp", ignore_errors=True)
     if done:
         outcome.summary_markdown = write_outputs(out, sweep, done)
     return outcome

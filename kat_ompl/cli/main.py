@@ -1,13 +1,20 @@
 """The ``kat`` command line.
 
-Each subcommand is a pair of functions: ``_add_<name>_parser(subparsers)``
-declares its arguments and ``_cmd_<name>(args) -> int`` runs it. A user error
-(:class:`~kat_ompl.errors.KATError`) becomes one line ``kat: error: <message>``
-on stderr and exit status 2; argparse's own errors also exit with 2.
+Each subcommand is a pair of functions: ``add_<name>_parser(subparsers)``
+declares its arguments and ``run_<name>(args) -> int`` runs it. Declaring the
+parsers imports nothing heavy (no OMPL, scipy, trimesh, matplotlib, plotly or
+benchmark modules), so ``kat --help`` starts fast; each command imports what it
+needs when it runs.
+
+Exit statuses (``docs/usage.md``): 0 done (``kat plan``: solved), 1 not solved
+(``kat plan``) or some runs without a result (``kat bench``), 2 bad input, 130
+interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM). Every error, argparse's
+included, is one line ``kat: error: <message>`` on stderr; an interruption is
+one line ``kat: interrupted``.
 
 Subcommands:
 
-``kat scene SCENE [--export FILE]``
+``kat scene SCENE [--export FILE] [--allow-outside-mesh]``
     Validate a scene file, print a summary, optionally write its obstacles as
     one mesh file.
 """
@@ -17,12 +24,37 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 from ..bench.command import add_bench_parser
 from ..errors import KATError
-from ..world.scene import Scene, load_scene
+from ..files import Terminated, check_target, terminate_as_exception
 from .plan import add_plan_parser
 from .view import add_view_parser
+
+if TYPE_CHECKING:
+    from ..world.scene import Scene
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class UsageError(KATError):
+    """A command line argparse refuses (unknown flag, missing or malformed value)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are a :class:`UsageError` instead of usage text and exit.
+
+    Subparsers made by :meth:`add_subparsers` are of the same class, so the
+    errors of ``kat plan``'s arguments are one line too.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Raise :class:`UsageError` naming the (sub)command; ``main`` prints it as one line."""
+        raise UsageError(f"{message} (see {self.prog} --help)")
 
 
 def _fmt(values: Sequence[float]) -> str:
@@ -72,13 +104,24 @@ def _add_scene_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--export",
         metavar="FILE",
+        type=Path,
         help="also write all obstacles as one mesh, format by extension (.stl, .obj, .ply, .off)",
     )
-    parser.set_defaults(func=_cmd_scene)
+    parser.add_argument(
+        "--allow-outside-mesh",
+        action="store_true",
+        help="let the scene name mesh files outside its own folder (refused by default)",
+    )
+    parser.set_defaults(func=run_scene)
 
 
-def _cmd_scene(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene)
+def run_scene(args: argparse.Namespace) -> int:
+    """Run ``kat scene``; exit 0 when the scene is valid (and exported), 2 on bad input."""
+    from ..world.scene import EXPORT_TYPES, load_scene
+
+    if args.export is not None:
+        check_target(args.export, "--export", EXPORT_TYPES, "mesh")
+    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh)
     for line in scene_summary(scene):
         print(line)
     if args.export:
@@ -87,10 +130,12 @@ def _cmd_scene(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser() -> Parser:
+    """The ``kat`` parser with every subcommand (imports no OMPL, scipy, trimesh or plotting module)."""
+    parser = Parser(
         prog="kat",
         description="KAT kinodynamic aggressive trajectory planner for quadrotors (OMPL).",
+        epilog="Exit status: 0 done, 1 not solved, 2 bad input, 130 interrupted (docs/usage.md).",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_scene_parser(subparsers)
@@ -103,18 +148,32 @@ def _build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the ``kat`` command with ``argv`` (default: ``sys.argv[1:]``); return the exit status.
 
-    Returns 0 on success and 2 on a user error, reported as one line
-    ``kat: error: <message>`` on stderr (argparse errors print usage and also
-    give 2).
+    Returns 0 on success, 1 when ``kat plan`` found no solution (or ``kat
+    bench`` runs gave no result), 2 on a user error, 130 on SIGINT (Ctrl-C) and
+    143 on SIGTERM. An error is one line ``kat: error: <message>`` on stderr,
+    an interruption one line ``kat: interrupted`` (or ``kat: terminated``);
+    files being written are removed, never left half-written.
     """
-    parser = _build_parser()
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse has already printed usage or help
-        return exc.code if isinstance(exc.code, int) else 2
-    try:
-        return args.func(args)
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help and --version: already printed
+        return exc.code if isinstance(exc.code, int) else 0
     except KATError as exc:
-        message = " ".join(str(exc).split())
-        print(f"kat: error: {message}", file=sys.stderr)
-        return 2
+        return _error(exc)
+    try:
+        with terminate_as_exception():
+            return args.func(args)
+    except KATError as exc:
+        return _error(exc)
+    except KeyboardInterrupt:
+        print("kat: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("kat: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
+
+
+def _error(exc: KATError) -> int:
+    message = " ".join(str(exc).split())
+    print(f"kat: error: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT

@@ -7,41 +7,68 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ompl import util as ou
-
 from ..errors import KATError
-from ..io.trajectory import Trajectory, write_files
-from ..planners.kat import KAT, KATOptions
-from ..problem import control_setup
-from ..world.scene import load_scene
+from ..files import check_target
+
+DESCRIPTION = (
+    "Plan a scene with KAT and print whether it was solved, the stage times, the path's duration, "
+    "largest speed and tilt, and the escape speed at each window. With --out, write the trajectory "
+    "CSV and a JSON beside it (same name, .json); with --plot, a picture of the flight. Output "
+    "paths are checked before planning. Exit status: 0 solved, 1 not solved (nothing written), "
+    "2 bad input, 130 interrupted."
+)
+SEED_RULE = "--seed sets KAT's seed too: give the seed with --seed, not --set seed=N"
 
 
 def add_plan_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``kat plan``."""
-    p = subparsers.add_parser("plan", help="plan a scene with KAT", description=__doc__)
+    p = subparsers.add_parser("plan", help="plan a scene with KAT", description=DESCRIPTION)
     p.add_argument("scene", help="scene file (TOML)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (OMPL's RNG and KAT's own), default 1")
+    p.add_argument("--seed", type=int, default=1, help="random seed of OMPL's RNG and of KAT's own, default 1")
     p.add_argument("--time", type=float, default=60.0, help="planning time limit [s], default 60")
-    p.add_argument("--out", type=Path, help="write the trajectory CSV here, and its JSON beside it")
-    p.add_argument("--plot", type=Path, help="write a PNG of the flight here")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a KAT option (repeatable)")
+    p.add_argument("--out", type=Path, help="write the trajectory CSV here (.csv), and its JSON beside it")
+    p.add_argument("--plot", type=Path, help="write a picture of the flight here (.png, .pdf, .svg, ...)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a KAT option, repeatable (docs/parameters.md); the seed is --seed's",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="show OMPL's and KAT's progress lines")
+    p.add_argument(
+        "--allow-outside-mesh",
+        action="store_true",
+        help="let the scene name mesh files outside its own folder (refused by default)",
+    )
     p.set_defaults(func=run_plan)
 
 
-def _options(pairs: list[str]) -> KATOptions:
+def _options(pairs: list[str]) -> Any:
+    from ..planners.kat import KATOptions
+
     changes: dict[str, Any] = {}
     for pair in pairs:
         name, sep, value = pair.partition("=")
         if not sep:
             raise KATError(f"--set {pair!r}: expected NAME=VALUE")
+        if name.strip() == "seed":
+            raise KATError(f"--set {pair}: {SEED_RULE}")
         changes[name.strip()] = value
     return KATOptions().replace(**changes)
 
 
-def _check_output(path: Path | None, flag: str) -> None:
-    if path is not None and not path.parent.resolve().is_dir():
-        raise KATError(f"{flag} {path}: the folder {path.parent} does not exist")
+def _check_outputs(out: Path | None, plot: Path | None) -> None:
+    """Refuse bad output paths before planning (``kat_ompl.files.check_target``)."""
+    if out is not None:
+        check_target(out, "--out", ("csv",), "trajectory")
+        check_target(out.with_suffix(".json"), "--out (its JSON)")
+    if plot is not None:
+        from ..viz.plot import PLOT_FORMATS
+
+        check_target(plot, "--plot", PLOT_FORMATS, "picture")
+        if out is not None and plot.resolve() in (out.resolve(), out.with_suffix(".json").resolve()):
+            raise KATError(f"--plot {plot}: the same file as --out's CSV or JSON")
 
 
 def _robot_geometry(scene: Any) -> dict[str, Any]:
@@ -53,16 +80,23 @@ def _robot_geometry(scene: Any) -> dict[str, Any]:
 
 def run_plan(args: argparse.Namespace) -> int:
     """Run ``kat plan``; exit 0 when solved, 1 when not, 2 on bad input."""
-    if not args.time > 0:
-        raise KATError(f"--time: must be > 0, got {args.time}")
+    if not 0 < args.time < float("inf"):
+        raise KATError(f"--time: must be a finite number > 0, got {args.time}")
     if not 0 <= args.seed < 2**31:
         raise KATError(f"--seed: must be in [0, 2^31), got {args.seed}")
-    _check_output(args.out, "--out")
-    _check_output(args.plot, "--plot")
+    _check_outputs(args.out, args.plot)
     options = _options(args.set)
+
+    from ompl import util as ou
+
+    from ..io.trajectory import Trajectory, write_files
+    from ..planners.kat import KAT
+    from ..problem import control_setup
+    from ..world.scene import load_scene
+
+    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh)
     ou.setLogLevel(ou.LOG_INFO if args.verbose else ou.LOG_WARN)
     ou.RNG.setSeed(args.seed)
-    scene = load_scene(args.scene)
     ss = control_setup(scene)
     planner = KAT(ss.getSpaceInformation(), options.replace(seed=args.seed))
     ss.setPlanner(planner)

@@ -12,6 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
@@ -19,6 +20,9 @@ from ..dynamics.rotations import quat_to_matrix, tilt_angle  # noqa: E402
 from ..files import replacing  # noqa: E402
 from ..io.trajectory import Trajectory  # noqa: E402
 from ..world.scene import Scene  # noqa: E402
+
+PLOT_FORMATS = tuple(sorted(FigureCanvasAgg.get_supported_filetypes()))
+"""Extensions :func:`plot_flight` can write (matplotlib's Agg canvas: png, pdf, svg, ...)."""
 
 
 def draw_scene(ax: Axes3D, scene: Scene) -> None:

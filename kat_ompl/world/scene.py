@@ -63,10 +63,16 @@ __all__ = [
     "Scene",
     "WallObstacle",
     "Window",
+    "EXPORT_TYPES",
     "load_scene",
     "quaternion_from_rpy_deg",
 ]
-_EXPORT_TYPES = ("stl", "obj", "ply", "off")
+EXPORT_TYPES = ("stl", "obj", "ply", "off")
+"""Mesh formats :meth:`Scene.export` writes, by extension."""
+MAX_SCENE_BYTES = 1_000_000
+"""Largest scene file :func:`load_scene` reads [bytes]; meshes are separate files."""
+MAX_NESTING = 8
+"""Deepest nesting of tables and arrays in a scene (the format itself needs 4)."""
 
 # ---------------------------------------------------------------------------
 # The scene
@@ -176,10 +182,10 @@ class Scene:
         """
         path = Path(path)
         ext = path.suffix.lower().lstrip(".")
-        if ext not in _EXPORT_TYPES:
+        if ext not in EXPORT_TYPES:
             raise SceneError(
                 f"{path}: cannot export: unknown mesh format {path.suffix!r}; use one of "
-                + ", ".join("." + e for e in _EXPORT_TYPES)
+                + ", ".join("." + e for e in EXPORT_TYPES)
             )
         if not self.obstacles:
             raise SceneError(f"{path}: cannot export: scene {self.name!r} has no obstacles")
@@ -196,7 +202,9 @@ class Scene:
         return path
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], path: str | Path | None = None) -> Scene:
+    def from_dict(
+        cls, data: Mapping[str, Any], path: str | Path | None = None, allow_outside_mesh: bool = False
+    ) -> Scene:
         """Build and validate a scene from the parsed contents of a scene file.
 
         Parameters
@@ -207,6 +215,8 @@ class Scene:
             The scene file: names it in messages (``<scene>`` without it),
             gives the default name, and is the folder mesh paths are relative
             to (the current folder without it).
+        allow_outside_mesh : bool
+            Let mesh paths leave that folder (refused by default).
 
         Raises
         ------
@@ -216,30 +226,63 @@ class Scene:
         label = str(path) if path is not None else "<scene>"
         file = Path(path) if path is not None else None
         try:
-            return _build(data, file)
+            return _build(data, file, allow_outside_mesh)
         except _FieldError as exc:
             raise SceneError(f"{label}: {exc.field}: {exc.problem}") from None
         except DynamicsError as exc:
             raise SceneError(f"{label}: {exc}") from None
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
     """Read and validate a TOML scene file.
+
+    Parameters
+    ----------
+    path : str or Path
+    allow_outside_mesh : bool
+        Let mesh paths leave the scene's folder (``../x.stl``, absolute paths);
+        refused by default, so a scene file from elsewhere opens only files
+        beside it (``kat ... --allow-outside-mesh``).
 
     Raises
     ------
     SceneError
         One line naming the file and the field (or the TOML line), e.g.
-        ``scenes/x.toml: obstacles[1].window.width: must be > 0, got -1``.
+        ``scenes/x.toml: obstacles[1].window.width: must be > 0, got -1``;
+        also for a file over :data:`MAX_SCENE_BYTES` or nested deeper than
+        :data:`MAX_NESTING`.
     """
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            raw = f.read(MAX_SCENE_BYTES + 1)
     except OSError as exc:
         raise SceneError(f"{path}: cannot read scene file: {exc.strerror or exc}") from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise SceneError(f"{path}: scene file larger than {MAX_SCENE_BYTES} bytes; meshes belong in their own files")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: invalid TOML: {_one_line(exc)}") from None
-    return Scene.from_dict(data, path)
+    except RecursionError:
+        raise SceneError(f"{path}: invalid scene: arrays or tables nested deeper than {MAX_NESTING}") from None
+    where = _too_deep(data)
+    if where is not None:
+        raise SceneError(f"{path}: {where}: arrays or tables nested deeper than {MAX_NESTING}")
+    return Scene.from_dict(data, path, allow_outside_mesh=allow_outside_mesh)
+
+
+def _too_deep(data: Mapping[str, Any]) -> str | None:
+    """The first field nested deeper than :data:`MAX_NESTING`, or ``None`` (iterative: no recursion limit)."""
+    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+    while stack:
+        value, field, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return field or "scene"
+        if isinstance(value, Mapping):
+            stack.extend((v, f"{field}.{k}" if field else str(k), depth + 1) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, f"{field}[{i}]", depth + 1) for i, v in enumerate(value))
+    return None
 
 
 # ---------------------------------------------------------------------------
@@ -247,8 +290,8 @@ def load_scene(path: str | Path) -> Scene:
 # ---------------------------------------------------------------------------
 
 
-def _build(data: Mapping[str, Any], file: Path | None) -> Scene:
-    base = file.parent if file is not None else Path()
+def _build(data: Mapping[str, Any], file: Path | None, allow_outside_mesh: bool) -> Scene:
+    base = _MeshFolder(file.parent if file is not None else Path(), allow_outside_mesh)
     top = _table("", data, ("bounds", "robot", "start", "goal"), ("name", "model", "obstacles"))
     name = top.get("name", file.stem if file is not None else "scene")
     bounds = _table("bounds", top["bounds"], ("low", "high"), ("max_speed", "max_angular_speed"))
@@ -288,7 +331,7 @@ def _read_pose(label: str, table: dict[str, Any]) -> Pose:
         raise exc.within(label) from None
 
 
-def _read_robot(table: dict[str, Any], base: Path) -> RobotGeometry:
+def _read_robot(table: dict[str, Any], base: _MeshFolder) -> RobotGeometry:
     if ("box" in table) == ("mesh" in table):
         raise _FieldError("robot", 'give either box = [l, w, h] or mesh = "file", not both or neither')
     if "scale" in table and "mesh" not in table:
@@ -323,7 +366,7 @@ def _read_orientation(table: dict[str, Any]) -> Any:
     return table.get("quaternion", _IDENTITY)
 
 
-def _read_obstacle(item: Any, base: Path) -> Obstacle:
+def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
     if not isinstance(item, Mapping):
         raise _FieldError("type", f"expected a table with a type, got {_show(item)}")
     kinds = ("box", "mesh", "wall")
@@ -360,8 +403,22 @@ def _read_obstacle(item: Any, base: Path) -> Obstacle:
     )
 
 
-def _load_mesh(field: str, value: Any, base: Path) -> tuple[trimesh.Trimesh, Path]:
-    file = base / _text(field, value)
+@dataclasses.dataclass(frozen=True)
+class _MeshFolder:
+    """Where a scene's mesh paths are relative to, and whether they may leave it."""
+
+    folder: Path
+    allow_outside: bool
+
+
+def _load_mesh(field: str, value: Any, base: _MeshFolder) -> tuple[trimesh.Trimesh, Path]:
+    file = base.folder / _text(field, value)
+    if not base.allow_outside and not file.resolve().is_relative_to(base.folder.resolve()):
+        raise _FieldError(
+            field,
+            f"mesh file {_show(value)} is outside the scene's folder {base.folder.resolve()}; "
+            "move it beside the scene or pass --allow-outside-mesh",
+        )
     if not file.is_file():
         raise _FieldError(field, f"mesh file not found: {file}")
     try:
