@@ -267,3 +267,52 @@ def test_run_processes_die_with_kat_bench(tmp_path: Path, sig: signal.Signals) -
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and err == "kat: interrupted\n"
         assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["sweep.json"]
+
+
+# ---------------------------------------------------------------------------- reports and plots
+
+
+def test_summary_figures_are_rounded() -> None:
+    from kat_ompl.bench.report import summarize
+
+    rows = [
+        {"scene": "s", "planner": "kat", "time": t, "verified": True, "ompl_solved": True, "path_duration": 1 / 3}
+        | {"max_speed": 2.0000000000000004, "max_tilt_deg": 6.7338450000000005, "path_length": None}
+        for t in (6.7338450000000005, 1.1, 2.2)
+    ]
+    (row,) = summarize(rows)
+    assert row["time_median"] == 2.2 and row["path_duration_median"] == 0.333333
+    assert row["max_tilt_deg_median"] == 6.73385 and row["max_speed_median"] == 2.0
+    assert all(len(repr(v)) <= 12 for v in row.values() if isinstance(v, float))
+
+
+def test_the_flight_picture_has_nothing_clipped_or_overlapping(tmp_path: Path) -> None:
+    import numpy as np
+
+    from kat_ompl.io.trajectory import Trajectory
+    from kat_ompl.viz.plot import flight_figure, plot_flight
+
+    scene = load_scene(SCENES / "two_walls_50.toml")
+    n = 200
+    states = np.zeros((n, 13))
+    states[:, 0], states[:, 2], states[:, 3], states[:, 7] = np.linspace(0, 16, n), 2.5, 1.0, 1.0
+    traj = Trajectory(states, np.full((n - 1, 4), 1.8), np.full(n - 1, 0.1))
+    fig = flight_figure(scene, traj, [5.0, 11.0])
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    ax3d = next(a for a in fig.axes if a.name == "3d")
+    colour_bar = next(a for a in fig.axes if a.get_label() == "<colorbar>")
+    texts = [fig.subfigs[0]._suptitle] + [axis.label for axis in (ax3d.xaxis, ax3d.yaxis, ax3d.zaxis)]
+    for text in texts:
+        box = text.get_window_extent(renderer)
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 and box.y1 <= page.y1, text
+    bar = colour_bar.get_tightbbox(renderer)
+    for text in texts:
+        assert not bar.overlaps(text.get_window_extent(renderer)), text.get_text()
+    for other in fig.axes:
+        if other not in (ax3d, colour_bar):
+            assert not bar.overlaps(other.get_tightbbox(renderer))
+    assert [a.get_ylabel() for a in fig.axes if a.name != "3d" and a is not colour_bar][-1] == "tilt from upright [deg]"
+    plot_flight(scene, traj, [5.0, 11.0], tmp_path / "f.png")
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]

@@ -58,12 +58,24 @@ def write_csv(path: Path, rows: Sequence[dict[str, Any]], columns: Iterable[str]
     write_atomic(path, buf.getvalue())
 
 
+SUMMARY_DIGITS = 6
+"""Significant digits of the figures of :func:`summarize` (medians and quartiles of measured times)."""
+
+
+def _rounded(value: float) -> float:
+    """``value`` to :data:`SUMMARY_DIGITS` significant digits (6.7338450000000005 becomes 6.73385)."""
+    return float(f"{value:.{SUMMARY_DIGITS}g}")
+
+
 def _median(values: Sequence[float]) -> float | None:
-    return float(np.median(values)) if values else None
+    return _rounded(float(np.median(values))) if values else None
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per (scene, planner), in first-seen order: the keys of :data:`SUMMARY_COLUMNS`."""
+    """One row per (scene, planner), in first-seen order: the keys of :data:`SUMMARY_COLUMNS`.
+
+    The figures are rounded to :data:`SUMMARY_DIGITS` significant digits.
+    """
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["scene"], row["planner"]), []).append(row)
@@ -79,10 +91,10 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "runs": len(runs),
                 "ompl_solved": sum(bool(r["ompl_solved"]) for r in runs),
                 "verified": len(good),
-                "success_rate": len(good) / len(runs),
+                "success_rate": _rounded(len(good) / len(runs)),
                 "time_median": _median(times),
-                "time_q1": float(q1),
-                "time_q3": float(q3),
+                "time_q1": _rounded(float(q1)),
+                "time_q3": _rounded(float(q3)),
                 **{
                     f"{key}_median": _median([r[key] for r in good if r[key] is not None])
                     for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length")

@@ -59,38 +59,50 @@ def save(fig: plt.Figure, out: Path) -> None:
         plt.close(fig)
 
 
-def plot_flight(scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14) -> None:
-    """Write a two-panel PNG of ``traj`` in ``scene``; ``passages`` are the window passage times [s]."""
-    fig = plt.figure(figsize=(15, 6.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+def flight_figure(scene: Scene, traj: Trajectory, passages: Sequence[float], robots: int = 14) -> plt.Figure:
+    """The two-panel figure of ``traj`` in ``scene``; ``passages`` are the window passage times [s].
+
+    Left, the scene in 3D with the path coloured by speed (colour bar below it)
+    and the robot at intervals; right, the rotor thrusts, the speed and the tilt
+    from upright over time. Matplotlib's constrained layout keeps the title, the
+    axis labels and the colour bar from overlapping or leaving the figure.
+    """
+    fig = plt.figure(figsize=(15, 7), layout="constrained")
+    left, right = fig.subfigures(1, 2, width_ratios=(1.0, 1.0))
+    ax = left.add_subplot(projection="3d")
     draw_scene(ax, scene)
+    ax.set_xlabel("x [m]", labelpad=12)
+    ax.set_ylabel("y [m]", labelpad=8)
+    ax.set_zlabel("z [m]", labelpad=6)
     p = traj.states[:, :3]
     speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
     sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=speed, cmap="viridis", s=2)
-    fig.colorbar(sc, ax=ax, shrink=0.6, label="speed [m/s]")
+    left.colorbar(sc, ax=ax, orientation="horizontal", shrink=0.5, aspect=40, pad=0.02, label="speed [m/s]")
     times = traj.times
     marks = set(np.linspace(0, len(p) - 1, robots).astype(int))
     marks |= {int(np.argmin(np.abs(times - t))) for t in passages}
     for k in sorted(marks):
         red = any(abs(times[k] - t) < 1e-6 for t in passages)
         draw_robot(ax, scene, traj.states[k, :7], "tab:red" if red else "tab:blue")
-    ax.set_title(f"{scene.name}: path by speed; robot at intervals, red at the windows")
+    left.suptitle(f"{scene.name}: path by speed; robot at intervals, red at the windows")
 
-    thrust = fig.add_subplot(3, 2, 2)
+    thrust, vel, tilt = right.subplots(3, 1, sharex=True)
     for i in range(4):
         thrust.plot(times[:-1], traj.controls[:, i], lw=0.8, label=f"f{i + 1}")
     thrust.set_ylabel("thrust [N]")
     thrust.axhline(scene.model.max_thrust, color="k", ls=":", lw=0.8)
     thrust.legend(ncol=4, fontsize=8)
-    vel = fig.add_subplot(3, 2, 4, sharex=thrust)
     vel.plot(times, speed, color="tab:green")
     vel.set_ylabel("speed [m/s]")
-    tilt = fig.add_subplot(3, 2, 6, sharex=thrust)
     tilt.plot(times, [np.degrees(tilt_angle(q)) for q in traj.states[:, 3:7]], color="tab:purple")
-    tilt.set_ylabel("tilt Z [deg]")
+    tilt.set_ylabel("tilt from upright [deg]")
     tilt.set_xlabel("t [s]")
     for a in (thrust, vel, tilt):
         for t in passages:
             a.axvline(t, color="tab:red", ls="--", lw=0.8)
-    fig.tight_layout()
-    save(fig, out)
+    return fig
+
+
+def plot_flight(scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14) -> None:
+    """Write :func:`flight_figure` to ``out`` (format by extension, :data:`PLOT_FORMATS`)."""
+    save(flight_figure(scene, traj, passages, robots), out)
