@@ -316,3 +316,9 @@ def test_the_flight_picture_has_nothing_clipped_or_overlapping(tmp_path: Path) -
     assert [a.get_ylabel() for a in fig.axes if a.name != "3d" and a is not colour_bar][-1] == "tilt from upright [deg]"
     plot_flight(scene, traj, [5.0, 11.0], tmp_path / "f.png")
     assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
+
+
+def test_propagator_of_a_geometric_space_information_is_none() -> None:
+    from kat_ompl.problem import geometric_setup
+
+    assert propagator_of(geometric_setup(load_scene(SCENES / "one_wall_0.toml")).getSpaceInformation()) is None

@@ -89,8 +89,8 @@ def propagator_of(si: oc.SpaceInformation) -> QuadrotorPropagator | None:
     propagator callable set on ``si`` runs once for that step (its result is
     discarded) and the answer is ``None``, as it is when ``si`` has no propagator.
     """
-    if si.getStatePropagator() is None:
-        return None
+    if getattr(si, "getStatePropagator", None) is None or si.getStatePropagator() is None:
+        return None  # a geometric SpaceInformation, or no propagator set
     state, result, control = si.allocState(), si.allocState(), si.allocControl()
     si.getStateSpace().allocDefaultStateSampler().sampleUniform(state)
     si.getControlSpace().allocDefaultControlSampler().sample(control)
