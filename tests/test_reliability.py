@@ -322,3 +322,23 @@ def test_propagator_of_a_geometric_space_information_is_none() -> None:
     from kat_ompl.problem import geometric_setup
 
     assert propagator_of(geometric_setup(load_scene(SCENES / "one_wall_0.toml")).getSpaceInformation()) is None
+
+
+def test_resume_removes_the_temporary_files_of_a_killed_sweep(tmp_path: Path) -> None:
+    from kat_ompl.bench.sweep import Sweep, prepare_out
+
+    sweep = Sweep.create([SCENES / "one_wall_0.toml"], ["rrt"], runs=1, time=1.0)
+    out = tmp_path / "out"
+    prepare_out(out, sweep, resume=False)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    pid = int(dead.stdout)
+    stale = [
+        out / f".benchmark.db.{pid}.tmp.db",
+        out / "runs" / "one_wall_0" / "rrt" / f".run_0000.json.{pid}.tmp.json",
+    ]
+    for path in stale:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("cut off")
+    prepare_out(out, sweep, resume=True)
+    assert not any(path.exists() for path in stale)
+    assert (out / "sweep.json").exists()
