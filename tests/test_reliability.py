@@ -342,3 +342,16 @@ def test_resume_removes_the_temporary_files_of_a_killed_sweep(tmp_path: Path) ->
     prepare_out(out, sweep, resume=True)
     assert not any(path.exists() for path in stale)
     assert (out / "sweep.json").exists()
+
+
+def test_trajectory_files_are_written_as_a_pair_or_not_at_all(tmp_path: Path) -> None:
+    import numpy as np
+
+    from kat_ompl.io.trajectory import Trajectory, write_files
+
+    traj = Trajectory(np.zeros((2, 13)), np.zeros((1, 4)), np.ones(1))
+    with pytest.raises(TypeError):
+        write_files(tmp_path / "t.csv", traj, {"not serializable": object()})
+    assert list(tmp_path.iterdir()) == []
+    write_files(tmp_path / "t.csv", traj, {"scene": "s.toml"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.json"]

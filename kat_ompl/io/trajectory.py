@@ -25,7 +25,7 @@ import numpy as np
 from ompl import control as oc
 
 from ..dynamics.spaces import state_to_array
-from ..files import write_atomic
+from ..files import replacing
 
 HEADER = ["t", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "f1", "f2", "f3", "f4", "dt"]
 
@@ -84,9 +84,15 @@ def read_csv(path: str | Path) -> Trajectory:
 
 
 def write_files(csv_path: Path, traj: Trajectory, meta: dict[str, Any]) -> Path:
-    """Write ``csv_path`` and the JSON beside it (same stem); return the JSON path."""
+    """Write ``csv_path`` and the JSON beside it (same stem); return the JSON path.
+
+    Both go to temporary files first and are renamed only when both are
+    complete, so a failure or an interruption leaves neither (never a CSV
+    without its JSON).
+    """
     json_path = csv_path.with_suffix(".json")
     meta = dict(meta, csv=csv_path.name)
-    write_atomic(csv_path, csv_text(traj))
-    write_atomic(json_path, json.dumps(meta, indent=2) + "\n")
+    with replacing(csv_path) as csv_tmp, replacing(json_path) as json_tmp:
+        csv_tmp.write_text(csv_text(traj))
+        json_tmp.write_text(json.dumps(meta, indent=2) + "\n")
     return json_path
