@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     try:
         args = build_parser().parse_args(argv)
-    except SystemExit as exc:  # --help and --version: already printed
+    except SystemExit as exc:  # --help: already printed
         return exc.code if isinstance(exc.code, int) else 0
     except KATError as exc:
         return _error(exc)
