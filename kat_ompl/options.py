@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
 
 from .errors import OptionsError
@@ -58,7 +59,7 @@ def option(
 _BOOL_TEXT = "true or false (also " + ", ".join(f"{t}/{f}" for t, f in zip(_TRUE[1:], _FALSE[1:], strict=True)) + ")"
 
 
-def _range_text(meta: dict[str, Any]) -> str:
+def _range_text(meta: Mapping[str, Any]) -> str:
     if meta["choices"]:
         return "one of " + ", ".join(meta["choices"])
     low, high = meta["low"], meta["high"]
@@ -168,6 +169,9 @@ class ConfigurablePlanner:
     """
 
     options: Options
+
+    def clear(self) -> None:  # supplied by ompl.base.Planner in the planners that borrow these methods
+        raise NotImplementedError
 
     def setParam(self, name: str, value: Any) -> None:  # noqa: N802 (OMPL's name)
         """Set one option by name; ``value`` may be a string, as in OMPL."""

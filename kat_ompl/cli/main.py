@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 from ..bench.command import add_bench_parser
 from ..errors import KATError
 from ..files import Terminated, check_target, terminate_as_exception
+from ..typed import Vector
 from .plan import add_plan_parser
 from .view import add_view_parser
 
@@ -57,7 +57,7 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
-def _fmt(values: Sequence[float]) -> str:
+def _fmt(values: Vector) -> str:
     return "(" + ", ".join(f"{v:g}" for v in values) + ")"
 
 

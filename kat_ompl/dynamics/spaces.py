@@ -14,13 +14,13 @@ its states (or the pose part of a compound state) to ``[x y z qw qx qy qz]``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
 
+from ..typed import Vector
 from .model import QuadrotorModel
 
 VELOCITY_WEIGHT = 0.3
@@ -52,7 +52,7 @@ class PositionProjection(ob.ProjectionEvaluator):
         projection[2] = pose.getZ()
 
 
-def _bounds(low: Sequence[float], high: Sequence[float]) -> ob.RealVectorBounds:
+def _bounds(low: Vector, high: Vector) -> ob.RealVectorBounds:
     b = ob.RealVectorBounds(len(low))
     for i, (lo, hi) in enumerate(zip(low, high, strict=True)):
         b.setLow(i, float(lo))
@@ -70,7 +70,7 @@ def _register_projection(space: ob.StateSpace, compound: bool) -> None:
     space.registerDefaultProjection(PositionProjection(space, compound))
 
 
-def make_se3_space(low: Sequence[float], high: Sequence[float]) -> ob.SE3StateSpace:
+def make_se3_space(low: Vector, high: Vector) -> ob.SE3StateSpace:
     """Geometric ``SE3StateSpace`` with position bounds ``low``, ``high`` [m] and a position projection."""
     space = ob.SE3StateSpace()
     space.setBounds(_bounds(low, high))
@@ -79,7 +79,7 @@ def make_se3_space(low: Sequence[float], high: Sequence[float]) -> ob.SE3StateSp
 
 
 def make_state_space(
-    low: Sequence[float], high: Sequence[float], max_speed: float = 20.0, max_angular_speed: float = 30.0
+    low: Vector, high: Vector, max_speed: float = 20.0, max_angular_speed: float = 30.0
 ) -> ob.CompoundStateSpace:
     """Compound ``SE(3) x R^3 x R^3`` space with position and velocity bounds.
 
@@ -120,7 +120,7 @@ def pose_to_array(pose: Any) -> np.ndarray:
     return np.array([pose.getX(), pose.getY(), pose.getZ(), r.w, r.x, r.y, r.z])
 
 
-def array_to_pose(vec: Sequence[float], pose: Any) -> None:
+def array_to_pose(vec: Vector, pose: Any) -> None:
     """Write ``[x y z qw qx qy qz]`` into an SE3 state (the quaternion is normalized)."""
     x, y, z, qw, qx, qy, qz = (float(v) for v in vec[:7])
     n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
@@ -136,7 +136,7 @@ def state_to_array(state: Any) -> np.ndarray:
     return np.array([pose.getX(), pose.getY(), pose.getZ(), r.w, r.x, r.y, r.z, v[0], v[1], v[2], w[0], w[1], w[2]])
 
 
-def array_to_state(vec: Sequence[float], state: Any) -> None:
+def array_to_state(vec: Vector, state: Any) -> None:
     """Write a 13-vector into a compound quadrotor state (the quaternion is normalized)."""
     array_to_pose(vec, state[0])
     v, w = state[1], state[2]
@@ -144,7 +144,7 @@ def array_to_state(vec: Sequence[float], state: Any) -> None:
     w[0], w[1], w[2] = float(vec[10]), float(vec[11]), float(vec[12])
 
 
-def state_gap(a: Sequence[float], b: Sequence[float]) -> float:
+def state_gap(a: Vector, b: Vector) -> float:
     """Largest difference between two states: position [m], attitude angle [rad], velocity [m/s], body rate [rad/s]."""
     dp = math.dist(a[:3], b[:3])
     dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7], strict=True))))

@@ -4,7 +4,6 @@ window passages marked. Uses matplotlib's Agg backend (no screen needed)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -19,6 +18,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from ..dynamics.rotations import quat_to_matrix, tilt_angle  # noqa: E402
 from ..files import replacing  # noqa: E402
 from ..io.trajectory import Trajectory  # noqa: E402
+from ..typed import Vector
 from ..world.scene import Scene  # noqa: E402
 
 PLOT_FORMATS = tuple(sorted(FigureCanvasAgg.get_supported_filetypes()))
@@ -43,7 +43,7 @@ def draw_scene(ax: Axes3D, scene: Scene) -> None:
     ax.view_init(elev=22, azim=-70)
 
 
-def draw_robot(ax: Axes3D, scene: Scene, pose: Sequence[float], color: str, alpha: float = 0.6) -> None:
+def draw_robot(ax: Axes3D, scene: Scene, pose: Vector, color: str, alpha: float = 0.6) -> None:
     """The robot's collision body at a pose ``[x y z qw qx qy qz]``."""
     body = scene.robot.mesh()
     verts = body.vertices @ quat_to_matrix(pose[3:7]).T + np.asarray(pose[:3])
@@ -59,7 +59,7 @@ def save(fig: plt.Figure, out: Path) -> None:
         plt.close(fig)
 
 
-def flight_figure(scene: Scene, traj: Trajectory, passages: Sequence[float], robots: int = 14) -> plt.Figure:
+def flight_figure(scene: Scene, traj: Trajectory, passages: Vector, robots: int = 14) -> plt.Figure:
     """The two-panel figure of ``traj`` in ``scene``; ``passages`` are the window passage times [s].
 
     Left, the scene in 3D with the path coloured by speed (colour bar below it)
@@ -68,7 +68,7 @@ def flight_figure(scene: Scene, traj: Trajectory, passages: Sequence[float], rob
     axis labels and the colour bar from overlapping or leaving the figure.
     """
     fig = plt.figure(figsize=(15, 7), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=(1.0, 1.0))
+    left, right = fig.subfigures(1, 2, width_ratios=(1.0, 1.0))  # type: ignore[misc]
     ax = left.add_subplot(projection="3d")
     draw_scene(ax, scene)
     ax.set_xlabel("x [m]", labelpad=12)
@@ -103,6 +103,6 @@ def flight_figure(scene: Scene, traj: Trajectory, passages: Sequence[float], rob
     return fig
 
 
-def plot_flight(scene: Scene, traj: Trajectory, passages: Sequence[float], out: Path, robots: int = 14) -> None:
+def plot_flight(scene: Scene, traj: Trajectory, passages: Vector, out: Path, robots: int = 14) -> None:
     """Write :func:`flight_figure` to ``out`` (format by extension, :data:`PLOT_FORMATS`)."""
     save(flight_figure(scene, traj, passages, robots), out)

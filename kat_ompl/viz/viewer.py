@@ -450,7 +450,7 @@ def build_figure(flight: Flight) -> go.Figure:
 
     jump = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
     real_time_ms = 1000.0 * float(times[-1] - times[0]) / max(1, len(rows) - 1)
-    buttons = [
+    buttons: list[dict[str, Any]] = [
         {
             "label": f"▶ {speed_up}×",
             "method": "animate",
@@ -471,17 +471,17 @@ def build_figure(flight: Flight) -> go.Figure:
         {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(rows, r)))], jump]}
         for i, r in enumerate(pass_rows)
     ]
-    lo, hi = scene.bounds_low, scene.bounds_high
-    extent = hi - lo
+    low, high = scene.bounds_low, scene.bounds_high
+    extent = np.asarray(high - low)
     fig.update_layout(
         height=760,
         margin={"l": 10, "r": 10, "t": 30, "b": 10},
         legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
         legend2={"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
         scene={
-            "xaxis": {"range": [lo[0], hi[0]], "title": {"text": "x [m]"}},
-            "yaxis": {"range": [lo[1], hi[1]], "title": {"text": "y [m]"}},
-            "zaxis": {"range": [lo[2], hi[2]], "title": {"text": "z [m]"}},
+            "xaxis": {"range": [low[0], high[0]], "title": {"text": "x [m]"}},
+            "yaxis": {"range": [low[1], high[1]], "title": {"text": "y [m]"}},
+            "zaxis": {"range": [low[2], high[2]], "title": {"text": "z [m]"}},
             "aspectmode": "manual",
             "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
             "camera": _OVERVIEW,

@@ -161,7 +161,9 @@ class Scene:
         """All obstacles as one triangle mesh in the world frame (empty without obstacles)."""
         if not self.obstacles:
             return trimesh.Trimesh()
-        return trimesh.util.concatenate([ob.mesh() for ob in self.obstacles])
+        merged = trimesh.util.concatenate([ob.mesh() for ob in self.obstacles])
+        assert isinstance(merged, trimesh.Trimesh)
+        return merged
 
     def export(self, path: str | Path) -> Path:
         """Write :meth:`mesh` to ``path``; the format follows the extension (``.stl``, ``.obj``, ``.ply``...).
@@ -192,9 +194,9 @@ class Scene:
         folder = path.parent
         if not folder.is_dir():
             raise SceneError(f"{path}: cannot export: folder {folder} does not exist")
-        data = self.mesh().export(file_type=ext)
-        if isinstance(data, str):
-            data = data.encode()
+        exported = self.mesh().export(file_type=ext)
+        data = exported.encode() if isinstance(exported, str) else exported
+        assert isinstance(data, bytes)
         try:
             write_atomic(path, data)
         except OSError as exc:
