@@ -35,7 +35,8 @@ def main(scene_file: str | Path = SCENE) -> int:
     duration = sum(path.getControlDuration(i) for i in range(path.getControlCount()))
     end = path.getState(path.getStateCount() - 1)
     print(f"solution: {path.getStateCount()} states, {path.getControlCount()} controls, duration {duration:.2f} s")
-    print(f"final position: ({end[0].getX():.2f}, {end[0].getY():.2f}, {end[0].getZ():.2f}) m")
+    x, y, z = (round(v, 2) + 0.0 for v in (end[0].getX(), end[0].getY(), end[0].getZ()))  # + 0.0: no "-0.00"
+    print(f"final position: ({x:.2f}, {y:.2f}, {z:.2f}) m")
     return 0
 
 

@@ -159,6 +159,9 @@ def _hand_made_setup(low: list[float], high: list[float], start_x: float, goal_x
 
 
 def test_kat_plans_with_a_plain_python_validity_function() -> None:
+    from ompl import util as ou
+
+    ou.RNG.setSeed(1)
     ss, si, start = _hand_made_setup([-1.0, -2.0, 0.0], [7.0, 2.0, 3.0], 0.0, 6.0, 1.5)
 
     def valid(state) -> bool:

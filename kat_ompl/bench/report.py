@@ -97,7 +97,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "time_q1": _rounded(float(q1)),
                 "time_q3": _rounded(float(q3)),
                 **{
-                    f"{key}_median": _median([r[key] for r in good if r[key] is not None])
+                    f"{key}_median": _median([r[key] for r in good if r.get(key) is not None])
                     for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length", "min_clearance")
                 },
             }

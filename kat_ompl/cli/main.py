@@ -124,6 +124,10 @@ def run_scene(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh)
     for line in scene_summary(scene):
         print(line)
+    from ..world.passability import impassable_windows
+
+    for problem in impassable_windows(scene.obstacles, scene.robot):
+        print(f"warning: {problem}", file=sys.stderr)
     if args.export:
         path = scene.export(args.export)
         print(f"exported: {path} ({len(scene.mesh().faces)} triangles)")

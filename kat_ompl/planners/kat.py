@@ -46,7 +46,16 @@ from ..planning.view import PlanningInterrupted, ProblemView
 from ..stages.connection import Flight, FlightLimits, Piece, fly_path, local_boundary
 from ..stages.dual_direction import LocalPath, plan_forward_backward
 from ..stages.escape_velocity import escape_direction
-from ..stages.holonomic import PointClearance, lead_setup, lift, se3_setup, solve_path
+from ..stages.holonomic import (
+    LiftFailed,
+    PointClearance,
+    attitude_probe,
+    core_probe,
+    lead_setup,
+    lift,
+    se3_setup,
+    solve_path,
+)
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import cluster, find_narrow_points
 from ..typed import Vector
@@ -82,8 +91,7 @@ class KATOptions(Options):
     holonomic_planner: str = option("whitelist_rrt", "geometric planner of stage 1", choices=tuple(GEOMETRIC_PLANNERS))
     holonomic_space: str = option(
         "auto",
-        "stage 1 in SE(3) directly (se3, the paper) or a lead path lifted to SE(3) (lifted); "
-        "auto: lifted when a point_clearance query exists",
+        "stage 1 in SE(3) directly (se3, the paper) or a lead path lifted to SE(3) (lifted; auto is lifted)",
         choices=("auto", "se3", "lifted"),
     )
     core_radius: float = option(
@@ -226,6 +234,10 @@ def _capped(ptc: ob.PlannerTerminationCondition, seconds: float) -> ob.PlannerTe
     return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(lambda: time.monotonic() > deadline))
 
 
+PLANNING_FALLBACK_RESOLUTION = 0.005
+"""Body travel [m] between validity checks along the planner's own motions when the checker gives no
+clearance; the final :func:`~kat_ompl.planning.verify.check_path` checks at 1 mm."""
+
 DEFAULT_BODY_RADIUS = 0.5
 """Body radius [m] assumed when neither the option nor the validity checker gives one."""
 
@@ -345,6 +357,13 @@ class KAT(ob.Planner):
         rng = np.random.default_rng(seed)
         view = ProblemView(self._csi, o.resolution, self.body_radius(), interrupt=lambda: bool(ptc()))
         view.probe_clearance(start[:7])
+        blocked: list[str] = getattr(self._csi.getStateValidityChecker(), "impassable_windows", lambda m: [])(
+            o.safety_margin
+        )
+        if blocked:
+            self.report.failure = f"impassable window: {blocked[0]}"
+            ou.OMPL_ERROR(f"KAT: {self.report.failure}")
+            return ob.PlannerStatus(ob.PlannerStatus.INFEASIBLE)
         if view.has_clearance:
             for label, pose, status in (
                 ("start", start[:7], ob.PlannerStatus.INVALID_START),
@@ -468,14 +487,13 @@ class _Attempt:
                 "call si.setPropagationStepSize(0.02)"
             )
         self.step = planner.integration_step()
-        self.point_clearance = planner.point_clearance()
-        self.lifted = o.holonomic_space == "lifted" or (
-            o.holonomic_space == "auto" and self.point_clearance is not None
+        self.lifted = o.holonomic_space in ("auto", "lifted")
+        point_clearance = planner.point_clearance()
+        self.open_point = (
+            core_probe(point_clearance, o.core_radius)
+            if point_clearance is not None
+            else attitude_probe(view, yaw_of(start[3:7]))
         )
-        if self.lifted and self.point_clearance is None:
-            raise KATError(
-                "KAT.holonomic_space: 'lifted' needs a point_clearance query (constructor or validity checker)"
-            )
         self.report = planner.report
         self.certifier = MotionCertifier(
             lambda s, u, d: integrate(model, s, u, d, self.step),
@@ -484,6 +502,7 @@ class _Attempt:
             motion_bounds(model),
             view.body_radius,
             o.safety_margin,
+            fallback_resolution=PLANNING_FALLBACK_RESOLUTION,
         )
         self.limits = FlightLimits(
             max_speed=o.max_speed,
@@ -509,22 +528,16 @@ class _Attempt:
         t0 = time.perf_counter()
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
-        if self.lifted and self.point_clearance is not None:
+        if self.lifted:
             ss = lead_setup(
-                self.point_clearance,
-                o.core_radius,
-                o.core_radius / 2,
-                self.low,
-                self.high,
-                self.start[:3],
-                self.goal_pose[:3],
-                tol,
+                self.open_point, o.core_radius / 2, self.low, self.high, self.start[:3], self.goal_pose[:3], tol
             )
             lead, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
-            dense = (
-                None
-                if lead is None
-                else lift(
+            if lead is None:
+                self._timed("holonomic", t0)
+                raise _Failed("stage 1: no lead path found")
+            try:
+                dense = lift(
                     view,
                     lead,
                     self.start[3:7],
@@ -535,7 +548,9 @@ class _Attempt:
                     o.lift_offset,
                     o.lift_tries,
                 )
-            )
+            except LiftFailed as exc:
+                self._timed("holonomic", t0)
+                raise _Failed(str(exc)) from None
         else:
             ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
             path, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
@@ -543,7 +558,7 @@ class _Attempt:
         r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
         self._timed("holonomic", t0)
         if dense is None:
-            raise _Failed("no holonomic path")
+            raise _Failed("stage 1: no holonomic path found in SE(3)")
         self.planner.holonomic_path = dense
         ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
 
@@ -596,9 +611,8 @@ class _Attempt:
                 f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
             )
             if local is None:
-                raise _Failed(
-                    f"passage {i + 1}: no escape speed up to {o.speed_max} m/s keeps the {o.safety_margin} m margin"
-                )
+                keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
+                raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
             ou.OMPL_INFORM(
                 f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
                 f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"

@@ -10,7 +10,7 @@ whose validity checker is a plain Python function.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from ompl import base as ob
@@ -76,6 +76,25 @@ class ProblemView:
         return bool(self.si.satisfiesBounds(self._scratch) and self.si.isValid(self._scratch))
 
     pose_valid = state_valid
+
+    def first_valid_attitude(self, position: Vector, attitudes: Sequence[Vector], first: int = 0) -> int:
+        """Index of a valid attitude ``[w, x, y, z]`` of the robot at rest at ``position``, or -1.
+
+        ``attitudes[first]`` is tried first. The position is written once and only the rotation
+        changes between checks (cheaper than :meth:`pose_valid` per attitude).
+        """
+        self._write([*position[:3], 1.0, 0.0, 0.0, 0.0])
+        if not self.si.satisfiesBounds(self._scratch):
+            return -1
+        rot = self._scratch[0].rotation()
+        for k in (first, *(i for i in range(len(attitudes)) if i != first)):
+            self.checks += 1
+            if not self.checks & 63 and self.interrupt():
+                raise PlanningInterrupted
+            rot.w, rot.x, rot.y, rot.z = (float(v) for v in attitudes[k])
+            if self.si.isValid(self._scratch):
+                return k
+        return -1
 
     def clearance(self, pose: Vector) -> float:
         """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""

@@ -26,6 +26,7 @@ from ..dynamics.propagator import QuadrotorPropagator, attach
 from ..dynamics.spaces import array_to_pose, array_to_state, make_control_space, make_se3_space, make_state_space
 from ..typed import Vector
 from ..world.collision import CollisionChecker, PointClearance
+from ..world.passability import impassable_windows
 from ..world.scene import Scene
 
 DEFAULT_PROPAGATION_STEP = 0.02
@@ -74,6 +75,10 @@ class SceneValidityChecker(ob.StateValidityChecker):
             return False
         p, q = self._pose(state)
         return not self._checker.in_collision(p, q)
+
+    def impassable_windows(self, margin: float) -> list[str]:
+        """Windows no attitude of the robot can pass with ``margin`` [m] (see :mod:`kat_ompl.world.passability`)."""
+        return impassable_windows(self._checker.obstacles, self._checker.robot, margin)
 
     @property
     def body_radius(self) -> float:

@@ -8,13 +8,16 @@ Two ways to get it, chosen by KAT's ``holonomic_space`` option:
     checker about the pose at rest, solved by any OMPL geometric planner
     (the planner is handed in; KAT's default is the paper's white-listed RRT).
 
-``lifted`` (this package's default when a workspace query exists)
+``lifted`` (this package's default)
     Uniform sampling in SE(3) almost never lands in a window that admits the
     robot only within about ten degrees of one attitude: on the bundled
     scenes OMPL's RRTConnect found no SE(3) path in 20 s. So the same planner
-    first finds a lead path in R^3 for the robot's core, a sphere of radius
-    ``core_radius`` (a query ``point_clearance(x, y, z)``, which the package's
-    validity checker provides), and the path is then lifted to SE(3): where
+    first finds a lead path in R^3 through open points: with a workspace
+    query ``point_clearance(x, y, z)`` (the package's validity checker has
+    one) where the robot's core, a sphere of radius ``core_radius``, fits
+    (:func:`core_probe`); with nothing but ``isValid``, where the robot fits
+    in one of a small set of attitudes (:func:`attitude_probe`). The path is
+    then lifted to SE(3): where
     the hover attitude collides along it (a "blocked run"), one attitude and
     one lateral offset valid over the whole run are found by sampling, and
     the attitude is blended in and out over ``lead_in`` metres of free path
@@ -41,6 +44,46 @@ from ..planning.paths import densify, perpendicular_basis, tangents
 from ..planning.view import ProblemView
 
 PointClearance = Callable[[float, float, float], float]
+"""``point_clearance(x, y, z) -> float``: distance [m] from a point to the obstacles (0 inside one)."""
+
+OpenPoint = Callable[[float, float, float], bool]
+"""``open_point(x, y, z) -> bool``: whether the lead path may pass the point."""
+
+PROBE_ANGLES_DEG = tuple(range(-90, 91, 15))
+"""Roll and pitch angles [deg] of the attitudes :func:`attitude_probe` tries (each about body x and y)."""
+
+
+def core_probe(point_clearance: PointClearance, core_radius: float) -> OpenPoint:
+    """A point is open when the robot's core sphere (radius ``core_radius`` [m]) fits there."""
+    return lambda x, y, z: bool(point_clearance(x, y, z) > core_radius)
+
+
+def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
+    """A point is open when the robot fits there in some attitude of a small set, by ``isValid`` alone.
+
+    The set: the hover attitude with heading ``yaw`` [rad] rolled, and pitched, by each of
+    :data:`PROBE_ANGLES_DEG` (25 attitudes; 15 degrees apart, since a 0.50 x 0.12 m body fits a
+    0.70 x 0.25 m window up to about 14 degrees off its angle). The attitude that worked last is
+    tried first, so a free region costs one check per point. Any validity checker gives this, so
+    the lifted stage works without a clearance query.
+    """
+    level = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    attitudes: list[np.ndarray] = []
+    for deg in PROBE_ANGLES_DEG:
+        half = math.radians(deg) / 2
+        for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
+            q = quat_mul(level, np.array([math.cos(half), *(math.sin(half) * a for a in axis)]))
+            if not any(np.allclose(q, r) for r in attitudes):
+                attitudes.append(q)
+    last = [0]
+
+    def open_point(x: float, y: float, z: float) -> bool:
+        k = view.first_valid_attitude((x, y, z), attitudes, last[0])
+        if k >= 0:
+            last[0] = k
+        return k >= 0
+
+    return open_point
 
 
 def se3_setup(
@@ -59,8 +102,7 @@ def se3_setup(
 
 
 def lead_setup(
-    point_clearance: PointClearance,
-    core_radius: float,
+    open_point: OpenPoint,
     resolution: float,
     low: Any,
     high: Any,
@@ -68,7 +110,7 @@ def lead_setup(
     goal: np.ndarray,
     tolerance: float,
 ) -> og.SimpleSetup:
-    """The lead-path problem: points in R^3 whose clearance exceeds ``core_radius``.
+    """The lead-path problem: points in R^3 where ``open_point`` holds (:func:`core_probe`, :func:`attitude_probe`).
 
     ``resolution`` spaces the points checked along a motion [m]; KAT uses half
     the core radius, since the lifted path is checked again in full.
@@ -80,7 +122,7 @@ def lead_setup(
         b.setHigh(i, float(high[i]))
     space.setBounds(b)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: bool(point_clearance(s[0], s[1], s[2]) > core_radius))
+    ss.setStateValidityChecker(lambda s: bool(open_point(s[0], s[1], s[2])))
     ss.getSpaceInformation().setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
     s, g = space.allocState(), space.allocState()
     for i in range(3):
@@ -129,6 +171,10 @@ def _random_quaternion(rng: np.random.Generator) -> np.ndarray:
     return -q if q[0] < 0 else q
 
 
+class LiftFailed(Exception):
+    """The lead path could not be lifted to SE(3); the message says where."""
+
+
 def lift(
     view: ProblemView,
     lead: np.ndarray,
@@ -140,7 +186,7 @@ def lift(
     offset_radius: float,
     tries: int,
 ) -> np.ndarray | None:
-    """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions, or None.
+    """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions.
 
     The attitude is the start's along free path (blended to the goal's at the
     end); each blocked run gets one sampled attitude and lateral offset,
@@ -154,12 +200,15 @@ def lift(
     ok = np.array([view.pose_valid(np.concatenate([p, q])) for p, q in zip(pts, base_q, strict=True)])
     poses = np.hstack([pts, base_q])
     tan = tangents(np.hstack([pts, base_q]))
-    for a, b in _blocked_runs(ok):
+    runs = _blocked_runs(ok)
+    for k, (a, b) in enumerate(runs, start=1):
         if a == 0 or b == n:
-            return None  # the start or the goal itself is blocked
+            raise LiftFailed("lift: the start or the goal pose itself is blocked along the lead path")
         direction = pts[b - 1] - pts[a] if b - 1 > a else tan[a]
         direction = direction / (np.linalg.norm(direction) or 1.0)
         n1, n2 = perpendicular_basis(direction)
+        near = [i for i in range(n) if max(arc[a] - arc[i], arc[i] - arc[b - 1], 0.0) < lead_in]
+        lo, hi = near[0], near[-1] + 1
         found = None
         for _ in range(tries):
             q = _random_quaternion(rng)
@@ -168,23 +217,48 @@ def lift(
             mid = (a + b) // 2
             if not view.pose_valid(np.concatenate([pts[mid] + off, q])):
                 continue
-            run = np.hstack([pts[a:b] + off, np.tile(q, (b - a, 1))])
-            if view.path_valid(run):
-                found = (q, off)
+            if not view.path_valid(np.hstack([pts[a:b] + off, np.tile(q, (b - a, 1))])):
+                continue
+            flipped = quat_mul(q, FLIP_B1)
+            if tilt_angle(q) > math.pi / 2 and view.path_valid(
+                np.hstack([pts[a:b] + off, np.tile(flipped, (b - a, 1))])
+            ):
+                q = flipped  # the same body turned upside down: prefer thrust pointing up
+            blended = _blend(poses[lo:hi], pts[lo:hi], arc[lo:hi], arc[a], arc[b - 1], q, off, lead_in)
+            # the blend in and out must be free too (and meet the poses either side), else sample again
+            window = np.vstack([poses[max(lo - 1, 0) : lo], blended, poses[hi : hi + 1]])
+            if view.path_valid(window):
+                found = blended
                 break
         if found is None:
-            return None
-        q, off = found
-        flipped = quat_mul(q, FLIP_B1)
-        if tilt_angle(q) > math.pi / 2 and view.path_valid(np.hstack([pts[a:b] + off, np.tile(flipped, (b - a, 1))])):
-            q = flipped  # the same body turned upside down: prefer thrust pointing up
-        for i in range(n):
-            d = max(arc[a] - arc[i], arc[i] - arc[b - 1], 0.0)
-            if d < lead_in:
-                w = 0.5 * (1 + math.cos(math.pi * d / lead_in))  # 1 inside the run, 0 at lead_in away
-                qi = slerp(poses[i, 3:], _nearer(q, poses[i, 3:]), w)
-                poses[i] = np.concatenate([pts[i] + w * off, qi])
-    return poses if view.path_valid(poses) else None
+            x, y, z = pts[(a + b) // 2]
+            raise LiftFailed(
+                f"lift: no attitude valid through blocked run {k} of {len(runs)} (crossing at "
+                f"({x:.2f}, {y:.2f}, {z:.2f}) m, {arc[b - 1] - arc[a]:.2f} m long) in {tries} samples"
+            )
+        poses[lo:hi] = found
+    if not view.path_valid(poses):
+        raise LiftFailed("lift: the blended attitudes collide between the blocked runs")
+    return poses
+
+
+def _blend(
+    poses: np.ndarray,
+    pts: np.ndarray,
+    arc: np.ndarray,
+    run_start: float,
+    run_end: float,
+    q: np.ndarray,
+    off: np.ndarray,
+    lead_in: float,
+) -> np.ndarray:
+    """Poses with ``q`` and ``off`` inside the run, blended (raised cosine) to the given ones ``lead_in`` away."""
+    out = poses.copy()
+    for i in range(len(out)):
+        d = max(run_start - arc[i], arc[i] - run_end, 0.0)
+        w = 0.5 * (1 + math.cos(math.pi * min(d, lead_in) / lead_in))  # 1 inside the run, 0 at lead_in away
+        out[i] = np.concatenate([pts[i] + w * off, slerp(poses[i, 3:], _nearer(q, poses[i, 3:]), w)])
+    return out
 
 
 def _nearer(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -1,0 +1,141 @@
+"""Any OMPL script: hand-built problems, KAT finding its model, plain checkers, impassable windows, statuses."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from ompl import base as ob
+from ompl import control as oc
+
+from kat_ompl import KAT, QuadrotorModel, QuadrotorPropagator, control_setup, load_scene
+from kat_ompl.dynamics.spaces import make_control_space, make_state_space
+from kat_ompl.world.passability import impassable_windows, rectangle_fits
+from kat_ompl.world.scene import Scene
+
+from .conftest import ROOT, SCENES
+
+SMALL = QuadrotorModel(mass=0.03, inertia=(1.5e-5, 1.5e-5, 2.8e-5), arm_length=0.1, max_thrust=0.147)
+
+
+def hand_built(model: QuadrotorModel) -> oc.SimpleSetup:
+    """An ordinary oc.SimpleSetup through OMPL's own calls: no control_setup, no attach."""
+    space = make_state_space([-1.0, -1.0, 0.0], [1.0, 1.0, 2.0])
+    ss = oc.SimpleSetup(make_control_space(space, model))
+    ss.setStatePropagator(QuadrotorPropagator(model, 0.005))
+    ss.setStateValidityChecker(lambda s: True)
+    ss.getSpaceInformation().setPropagationStepSize(0.02)
+    return ss
+
+
+def test_kat_finds_its_model_from_set_state_propagator() -> None:
+    ss = hand_built(SMALL)
+    assert KAT(ss.getSpaceInformation()).model() is SMALL
+
+
+def test_model_keyword_wins() -> None:
+    ss = hand_built(SMALL)
+    other = QuadrotorModel(mass=1.0)
+    assert KAT(ss.getSpaceInformation(), model=other).model() is other
+
+
+def test_rectangle_fits_by_hand() -> None:
+    assert rectangle_fits(0.5, 0.12, 0.7, 0.25)  # the bundled windows
+    assert not rectangle_fits(0.5, 0.12, 0.4, 0.1)
+    assert not rectangle_fits(0.5, 0.3, 0.7, 0.25)  # too thick for the short side
+    # a long thin stick fits diagonally in a square it cannot enter straight
+    assert rectangle_fits(1.3, 0.05, 1.0, 1.0) and not rectangle_fits(1.5, 0.05, 1.0, 1.0)
+
+
+def small_window_scene(width: float, height: float) -> Scene:
+    return Scene.from_dict(
+        {
+            "name": "small_window",
+            "bounds": {"low": [-1.0, -3.0, 0.0], "high": [9.0, 3.0, 5.0]},
+            "robot": {"box": [0.5, 0.5, 0.12]},
+            "start": {"position": [0.0, 0.0, 2.5]},
+            "goal": {"position": [8.0, 0.0, 2.5]},
+            "obstacles": [
+                {
+                    "type": "wall",
+                    "position": [4.0, 0.0, 2.5],
+                    "normal": [1.0, 0.0, 0.0],
+                    "size": [6.0, 5.0],
+                    "thickness": 0.1,
+                    "window": {"width": width, "height": height, "angle_deg": 30.0},
+                }
+            ],
+        }
+    )
+
+
+def test_an_impassable_window_is_named_and_kat_fails_fast() -> None:
+    scene = small_window_scene(0.40, 0.10)
+    assert impassable_windows(scene.obstacles, scene.robot) != []
+    assert impassable_windows(small_window_scene(0.70, 0.25).obstacles, scene.robot) == []
+    # 0.62 x 0.16 fits the 0.5 x 0.12 face, but not with 2.5 cm on every side
+    tight = small_window_scene(0.62, 0.16)
+    assert impassable_windows(tight.obstacles, tight.robot, 0.0) == []
+    assert impassable_windows(tight.obstacles, tight.robot, 0.025) != []
+    ss = control_setup(scene)
+    planner = KAT(ss.getSpaceInformation())
+    ss.setPlanner(planner)
+    status = ss.solve(30.0)
+    assert status == ob.PlannerStatus.INFEASIBLE
+    assert planner.report.attempts == 0  # refused before any planning, not after the time limit
+    assert "obstacles[0]" in planner.report.failure and "0.4 x 0.1 m" in planner.report.failure
+
+
+def test_kat_scene_warns_about_an_impassable_window(tmp_path) -> None:
+    text = (SCENES / "one_wall_30.toml").read_text()
+    assert "width = 0.70" in text and "height = 0.25" in text
+    path = tmp_path / "tiny.toml"
+    path.write_text(text.replace("width = 0.70", "width = 0.40").replace("height = 0.25", "height = 0.10"))
+    kat = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
+    run = subprocess.run([*kat, "scene", str(path)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0
+    assert run.stderr.startswith("warning: obstacles[") and "too small" in run.stderr
+
+
+def test_ompl_prints_abort_and_infeasible_as_unknown() -> None:
+    """Binding limit (OMPL 2.0.1): these statuses print as "Unknown status"; KAT's report.failure says why."""
+    assert ob.PlannerStatus(ob.PlannerStatus.ABORT).asString() == "Unknown status"
+    assert ob.PlannerStatus(ob.PlannerStatus.INFEASIBLE).asString() == "Unknown status"
+    assert ob.PlannerStatus(ob.PlannerStatus.INVALID_START).asString() == "Invalid start"
+
+
+@pytest.mark.slow
+def test_the_plain_checker_example_solves_without_a_clearance_query() -> None:
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "plain_checker.py"), "--seed", "1"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr[-1500:]
+    assert "status: Exact solution" in run.stdout
+    assert "clearance certified: no (plain isValid checker)" in run.stdout
+
+
+def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:
+    """The lifted stage's isValid-only probe opens the window and closes the wall."""
+    from kat_ompl.planning.view import ProblemView
+    from kat_ompl.stages.holonomic import attitude_probe
+
+    scene = load_scene(SCENES / "two_walls_50.toml")
+    checker = scene.collision_checker()
+    space = make_state_space(scene.bounds_low, scene.bounds_high)
+    si = oc.SpaceInformation(space, make_control_space(space, scene.model))
+    si.setStateValidityChecker(
+        lambda s: (
+            not checker.in_collision(
+                (s[0].getX(), s[0].getY(), s[0].getZ()),
+                (s[0].rotation().w, s[0].rotation().x, s[0].rotation().y, s[0].rotation().z),
+            )
+        )
+    )
+    open_point = attitude_probe(ProblemView(si, 0.02, 0.36))
+    assert open_point(5.0, 0.0, 2.5)  # the window centre: the robot fits rolled by about 45-60 degrees
+    assert not open_point(5.0, 1.5, 2.5)  # inside the wall
+    assert open_point(2.0, 0.0, 2.5)  # free space
