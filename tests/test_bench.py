@@ -106,6 +106,7 @@ def interrupted_sweep(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return {"root": root, "out": out, "before": before, "resumed": resumed}
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_without_losing_or_repeating_runs(interrupted_sweep: dict) -> None:
     out, before, resumed = interrupted_sweep["out"], interrupted_sweep["before"], interrupted_sweep["resumed"]
     assert 2 <= len(before) < RUNS
@@ -246,6 +247,7 @@ def test_an_output_folder_is_never_overwritten_by_another_sweep(interrupted_swee
     assert "not empty and holds no kat bench sweep" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_same_sweep_on_a_dask_cluster(interrupted_sweep: dict, tmp_path: Path) -> None:
     distributed = pytest.importorskip("dask.distributed", reason="dask[distributed] is not installed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
@@ -263,6 +265,7 @@ def test_the_same_sweep_on_a_dask_cluster(interrupted_sweep: dict, tmp_path: Pat
     assert not list(tmp_path.glob("*.console"))
 
 
+@pytest.mark.slow
 def test_holonomic_sweep_keeps_the_two_whitelist_variants_apart(tmp_path: Path) -> None:
     done = kat(
         "bench",

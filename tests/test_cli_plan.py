@@ -91,6 +91,7 @@ def test_plan_two_walls_50_writes_a_reflyable_trajectory(tmp_path: Path) -> None
     assert (tmp_path / "traj.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_same_seed_same_path(tmp_path: Path) -> None:
     runs = []
     for name in ("a.csv", "b.csv"):

@@ -68,6 +68,7 @@ def test_the_usage_page_shows_the_three_commands() -> None:
         assert any(c.startswith(f"kat {name} ") for c in commands), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("page", "commands"), _pages())
 def test_every_kat_command_in_the_docs_succeeds(page: Path, commands: list[str], tmp_path: Path) -> None:
     for command in commands:

@@ -60,6 +60,7 @@ def test_check_path_rejects_a_tampered_path() -> None:
     assert not bad.ok and "control 3" in bad.reason
 
 
+@pytest.mark.slow
 def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)  # Benchmark writes console files into the working folder
     ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
@@ -158,6 +159,7 @@ def _hand_made_setup(low: list[float], high: list[float], start_x: float, goal_x
     return ss, si, start
 
 
+@pytest.mark.slow
 def test_kat_plans_with_a_plain_python_validity_function() -> None:
     from ompl import util as ou
 
