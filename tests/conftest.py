@@ -54,3 +54,36 @@ def benchmark_log(ss, planners: list, log: Path, max_time: float, runs: int) -> 
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(autouse=True)
+def seeded_ompl() -> None:
+    """Every test starts from the same OMPL generator state, so a failure replays."""
+    from ompl import util as ou
+
+    ou.RNG.setSeed(20261215)
+
+
+class CountingCondition:
+    """A termination condition that fires at its ``fire_at``-th poll and counts the polls after that.
+
+    Tests of deadlines use it instead of wall time: a planner honours a deadline when it returns
+    within a few polls of the condition firing.
+    """
+
+    def __init__(self, fire_at: int) -> None:
+        self.fire_at = fire_at
+        self.polls = 0
+
+    def __call__(self) -> bool:
+        self.polls += 1
+        return self.polls >= self.fire_at
+
+    @property
+    def polls_after_firing(self) -> int:
+        return max(0, self.polls - self.fire_at)
+
+    def condition(self):  # noqa: ANN201 (an ob.PlannerTerminationCondition)
+        from ompl import base as ob
+
+        return ob.PlannerTerminationCondition(self)

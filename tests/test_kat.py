@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ from kat_ompl.planning.verify import check_path
 from kat_ompl.problem import control_setup
 from kat_ompl.world.scene import load_scene
 
-from .conftest import SCENES, benchmark_log
+from .conftest import SCENES, CountingCondition, benchmark_log
 
 
 def test_kat_solves_two_walls_50_in_simple_setup() -> None:
@@ -75,14 +74,15 @@ def test_kat_runs_in_ompl_benchmark_next_to_rrt(tmp_path: Path, monkeypatch: pyt
     assert values["correct solution"] == "1"  # OMPL's own PathControl::check: junctions below float epsilon
 
 
-def test_termination_within_a_short_deadline() -> None:
+def test_termination_within_a_few_polls_of_the_deadline() -> None:
     ss = control_setup(load_scene(SCENES / "two_walls_85.toml"))
     ss.setPlanner(KAT(ss.getSpaceInformation(), holonomic_space="se3"))  # se3 cannot finish this fast
-    t0 = time.perf_counter()
-    status = ss.solve(0.5)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.5 + 0.2
-    assert status.asString() in {"Timeout", "Approximate solution"}
+    ss.setup()
+    deadline = CountingCondition(fire_at=2000)
+    status = ss.getPlanner().solve(deadline.condition())
+    assert deadline.polls >= deadline.fire_at  # it did plan until the condition fired
+    assert deadline.polls_after_firing < 50  # and then returned at once
+    assert status.asString() == "Timeout"
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +15,7 @@ import pytest
 from kat_ompl.errors import KATError, OptionsError
 from kat_ompl.planners.whitelist_rrt import WhitelistRRT, WhitelistRRTOptions
 
-from .conftest import benchmark_log
+from .conftest import CountingCondition, benchmark_log
 
 Status = ob.PlannerStatus.PlannerStatusType
 START = (-1.5, 0.0, 0.0)
@@ -121,10 +120,12 @@ def test_solves_real_vector_goal_region_without_goal_bias() -> None:
     assert planner.goal_bias_nodes == []  # a goal region cannot be sampled: no goal-biased extension
 
 
-def goal_bias_run(whitelist: bool, seconds: float = 0.3) -> WhitelistRRT:
+def goal_bias_run(whitelist: bool, iterations: int = 2000) -> WhitelistRRT:
+    """A run of a fixed number of iterations (the planner polls its condition once per iteration)."""
     ss = se3_setup(shell_around_goal)
     planner = with_planner(ss, whitelist=whitelist, goal_bias=0.5)
-    ss.solve(seconds)
+    ss.setup()
+    planner.solve(CountingCondition(fire_at=iterations).condition())
     return planner
 
 
@@ -165,10 +166,10 @@ def test_same_seed_gives_the_same_path() -> None:
 def test_short_time_limit_returns_on_time_with_an_approximate_solution() -> None:
     ss = se3_setup(shell_around_goal)
     with_planner(ss)
-    t0 = time.perf_counter()
-    status = ss.solve(0.3)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.3 + 0.2
+    ss.setup()
+    deadline = CountingCondition(fire_at=3000)
+    status = ss.getPlanner().solve(deadline.condition())
+    assert deadline.polls >= deadline.fire_at and deadline.polls_after_firing < 5
     assert status.getStatus() == Status.APPROXIMATE_SOLUTION
     pdef = ss.getProblemDefinition()
     assert pdef.hasApproximateSolution() and not pdef.hasExactSolution()
