@@ -63,16 +63,17 @@ from kat_ompl.world.scene import load_scene
 from kat_ompl.problem import control_setup
 from kat_ompl.planners.kat import KATOptions
 from kat_ompl.planners.whitelist_rrt import WhitelistRRT
-from kat_ompl.stages.holonomic import lead_setup, se3_setup
+from kat_ompl.stages.holonomic import core_probe, lead_setup, se3_setup
 from kat_ompl.planning.view import ProblemView
 scene = load_scene(sys.argv[1]); o = KATOptions()
 css = control_setup(scene); si = css.getSpaceInformation()
-view = ProblemView(si, o.resolution, o.body_radius)
+view = ProblemView(si, o.resolution, si.getStateValidityChecker().body_radius)
 start = np.concatenate([scene.start.position, scene.start.quaternion])
 goal = np.concatenate([scene.goal.position, scene.goal.quaternion])
 if sys.argv[4] == "lead":
-    ss = lead_setup(si.getStateValidityChecker().point_clearance, o.core_radius, o.resolution,
-                    scene.bounds_low, scene.bounds_high, start[:3], goal[:3], scene.goal_tolerance)
+    ss = lead_setup(core_probe(si.getStateValidityChecker().point_clearance, o.core_radius), resolution=o.resolution,
+                    low=scene.bounds_low, high=scene.bounds_high, start=start[:3], goal=goal[:3],
+                    tolerance=scene.goal_tolerance)
 else:
     ss = se3_setup(view, scene.bounds_low, scene.bounds_high, start, goal, scene.goal_tolerance)
 p = WhitelistRRT(ss.getSpaceInformation(), whitelist=sys.argv[5] == "on")

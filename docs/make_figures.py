@@ -50,7 +50,16 @@ def main() -> None:
     rng = np.random.default_rng(a.seed)
     passages = cluster(path, find_narrow_points(path, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
     margins = [
-        max_margin_pose(view, p, rng, o.margin_samples, o.delta, o.margin_rotation, o.tilt_weight) for p in passages
+        max_margin_pose(
+            view,
+            p,
+            rng,
+            samples=o.margin_samples,
+            radius=o.delta,
+            rotation=o.margin_rotation,
+            tilt_weight=o.tilt_weight,
+        )
+        for p in passages
     ]
     traj = Trajectory.from_path(ss.getSolutionPath())
     IMG.mkdir(exist_ok=True)
@@ -88,7 +97,9 @@ def main() -> None:
     for p, m in zip(passages, margins, strict=True):
         if m is None:
             continue
-        esc = escape_direction(view, m.pose, p.tangent, rng, o.escape_directions, o.mu_nar, o.sigma_nar)
+        esc = escape_direction(
+            view, m.pose, p.tangent, rng, directions=o.escape_directions, mu=o.mu_nar, sigma=o.sigma_nar
+        )
         draw_robot(ax, scene, m.pose, "tab:green", 0.8)
         ax.quiver(*m.pose[:3], *(1.5 * esc.direction), color="tab:red", lw=2)
     save(fig, IMG / "stage4_escape.png")

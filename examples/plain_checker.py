@@ -52,7 +52,7 @@ def main() -> int:
         return bool(inside and not checker.in_collision((pose.getX(), pose.getY(), pose.getZ()), (r.w, r.x, r.y, r.z)))
 
     ss.setStateValidityChecker(isStateValid)
-    ss.setStatePropagator(QuadrotorPropagator(model, 0.005))
+    ss.setStatePropagator(QuadrotorPropagator(model))  # RK4 step: DEFAULT_INTEGRATION_STEP, 5 ms
     si.setPropagationStepSize(0.02)
     si.setMinMaxControlDuration(1, 10)
     start, goal = si.allocState(), si.allocState()

@@ -30,8 +30,19 @@ def test_forward_and_backward_closed_loops_reach_near_hover(rng: np.random.Gener
     for _ in range(60):
         s = random_aggressive_state(rng, max_tilt_deg=85.0, max_speed=8.0, max_rate=5.0)
         stop = lambda x, t: HOLO.contains(x)  # noqa: E731
-        fwd = fly(MODEL, lambda x, t: CTRL.forward(x), s, 0.01, 0.005, TIME_BOUND, stop)
-        bwd = fly(MODEL, lambda x, t: CTRL.backward(x), s, 0.01, 0.005, TIME_BOUND, stop, backward=True)
+        fwd = fly(
+            MODEL, lambda x, t: CTRL.forward(x), s, control_period=0.01, step=0.005, max_time=TIME_BOUND, stop=stop
+        )
+        bwd = fly(
+            MODEL,
+            lambda x, t: CTRL.backward(x),
+            s,
+            control_period=0.01,
+            step=0.005,
+            max_time=TIME_BOUND,
+            stop=stop,
+            backward=True,
+        )
         assert fwd.reached and HOLO.contains(fwd.states[-1])
         assert bwd.reached and HOLO.contains(bwd.states[0])
         assert np.allclose(fwd.states[0], s) and np.allclose(bwd.states[-1], s)
@@ -40,7 +51,9 @@ def test_forward_and_backward_closed_loops_reach_near_hover(rng: np.random.Gener
 
 def test_closed_loop_converges_to_hover_not_just_near_it(rng: np.random.Generator) -> None:
     s = random_aggressive_state(rng)
-    fwd = fly(MODEL, lambda x, t: CTRL.forward(x), s, 0.01, 0.005, 8.0, lambda x, t: False)
+    fwd = fly(
+        MODEL, lambda x, t: CTRL.forward(x), s, control_period=0.01, step=0.005, max_time=8.0, stop=lambda x, t: False
+    )
     end = fwd.states[-1]
     assert np.linalg.norm(end[7:13]) < 1e-5
     assert HOLO.measure(end) < 1e-5
@@ -49,15 +62,32 @@ def test_closed_loop_converges_to_hover_not_just_near_it(rng: np.random.Generato
 def test_hover_is_an_equilibrium_of_both_controllers() -> None:
     assert np.allclose(CTRL.forward(HOVER), [MODEL.hover_thrust] * 4)
     assert np.allclose(CTRL.backward(HOVER), [MODEL.hover_thrust] * 4)
-    fwd = fly(MODEL, lambda x, t: CTRL.forward(x), HOVER, 0.01, 0.005, 2.0, lambda x, t: False)
+    fwd = fly(
+        MODEL,
+        lambda x, t: CTRL.forward(x),
+        HOVER,
+        control_period=0.01,
+        step=0.005,
+        max_time=2.0,
+        stop=lambda x, t: False,
+    )
     assert np.allclose(fwd.states, HOVER, atol=1e-10)
 
 
 def test_backward_loop_is_the_mirror_of_the_forward_loop(rng: np.random.Generator) -> None:
     s = random_aggressive_state(rng)
     never = lambda x, t: False  # noqa: E731
-    bwd = fly(MODEL, lambda x, t: CTRL.backward(x), s, 0.01, 0.005, 1.0, never, backward=True)
-    fwd = fly(MODEL, lambda x, t: CTRL.forward(x), mirror(s), 0.01, 0.005, 1.0, never)
+    bwd = fly(
+        MODEL,
+        lambda x, t: CTRL.backward(x),
+        s,
+        control_period=0.01,
+        step=0.005,
+        max_time=1.0,
+        stop=never,
+        backward=True,
+    )
+    fwd = fly(MODEL, lambda x, t: CTRL.forward(x), mirror(s), control_period=0.01, step=0.005, max_time=1.0, stop=never)
     # the backward flight read in reverse time is the forward flight of the mirrored state
     mirrored = np.array([mirror(x) for x in bwd.states[::-1]])
     assert np.allclose(mirrored, fwd.states, atol=1e-9)
@@ -66,7 +96,16 @@ def test_backward_loop_is_the_mirror_of_the_forward_loop(rng: np.random.Generato
 
 def test_backward_rollout_replays_forward(rng: np.random.Generator) -> None:
     s = random_aggressive_state(rng)
-    bwd = fly(MODEL, lambda x, t: CTRL.backward(x), s, 0.02, 0.005, 1.0, lambda x, t: False, backward=True)
+    bwd = fly(
+        MODEL,
+        lambda x, t: CTRL.backward(x),
+        s,
+        control_period=0.02,
+        step=0.005,
+        max_time=1.0,
+        stop=lambda x, t: False,
+        backward=True,
+    )
     from kat_ompl.dynamics.model import integrate
 
     for k in range(len(bwd.controls)):
@@ -90,7 +129,7 @@ def test_tracking_controller_holds_a_setpoint() -> None:
     s = list(HOVER)
     s[0] += 0.5
     track = lambda x, t: CTRL.track(x, HOVER[:3], [0, 0, 0], [0, 0, 0], 0.3)  # noqa: E731
-    fl = fly(MODEL, track, s, 0.02, 0.005, 8.0, lambda x, t: False)
+    fl = fly(MODEL, track, s, control_period=0.02, step=0.005, max_time=8.0, stop=lambda x, t: False)
     end = fl.states[-1]
     assert np.allclose(end[:3], HOVER[:3], atol=1e-4)
     yaw = math.atan2(2 * (end[3] * end[6] + end[4] * end[5]), 1 - 2 * (end[5] ** 2 + end[6] ** 2))

@@ -80,7 +80,7 @@ def test_max_margin_pose_has_more_clearance_than_the_centre(problem) -> None:
     passages = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)
     rng = np.random.default_rng(0)
     for p in passages:
-        result = max_margin_pose(view, p, rng, 400, 0.12, 0.25, 0.05)
+        result = max_margin_pose(view, p, rng, samples=400, radius=0.12, rotation=0.25, tilt_weight=0.05)
         assert result is not None
         assert view.pose_valid(result.pose)
         assert result.clearance == pytest.approx(view.clearance(result.pose))
@@ -100,7 +100,9 @@ def test_max_margin_prefers_upright_of_symmetric_poses(problem) -> None:
         members=passage.members,
         length=passage.length,
     )
-    result = max_margin_pose(view, flipped, np.random.default_rng(1), 400, 0.12, 0.25, 0.05)
+    result = max_margin_pose(
+        view, flipped, np.random.default_rng(1), samples=400, radius=0.12, rotation=0.25, tilt_weight=0.05
+    )
     assert result is not None and math.degrees(tilt_angle(result.pose[3:])) < 70
 
 
@@ -109,7 +111,7 @@ def test_escape_direction_points_through_the_window(problem) -> None:
     rng = np.random.default_rng(2)
     pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
     slanted = np.array([math.cos(0.5), math.sin(0.5), 0.0])  # a holonomic path crossing at 29 deg
-    esc = escape_direction(view, pose, slanted, rng, 2000, 0.3, 0.1)
+    esc = escape_direction(view, pose, slanted, rng, directions=2000, mu=0.3, sigma=0.1)
     assert esc.kept > 20
     assert esc.direction @ [1.0, 0.0, 0.0] > math.cos(math.radians(10))
     assert np.linalg.norm(esc.direction) == pytest.approx(1.0)
@@ -122,8 +124,8 @@ def _local_path(view, model, speeds, hold: bool, margin: float = 0.02):
         view.state_clearance,
         view.state_valid,
         motion_bounds(model),
-        view.body_radius,
-        margin,
+        body_radius=view.body_radius,
+        margin=margin,
     )
     pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
     local = plan_forward_backward(
@@ -169,7 +171,17 @@ def test_lift_turns_a_lead_path_into_a_valid_se3_path(problem) -> None:
     _, _, view = problem
     lead = np.array([[0.0, 0.0, 2.5], [16.0, 0.0, 2.5]])
     start_q = np.array([1.0, 0.0, 0.0, 0.0])
-    path = lift(view, lead, start_q, start_q, np.random.default_rng(3), 0.02, 0.8, 0.12, 20000)
+    path = lift(
+        view,
+        lead,
+        start_q,
+        start_q,
+        np.random.default_rng(3),
+        spacing=0.02,
+        lead_in=0.8,
+        offset_radius=0.12,
+        tries=20000,
+    )
     assert path is not None
     assert view.path_valid(path)
     for wall in (5.0, 11.0):

@@ -193,6 +193,7 @@ class GeometricController:
         v_d: Vector,
         a_d: Vector,
         yaw_d: float,
+        *,
         j_d: Vector | None = None,
         yaw_rate_d: float = 0.0,
     ) -> tuple[float, float, float, float]:

@@ -25,6 +25,8 @@ from ..errors import DynamicsError
 from ..typed import Vector
 
 STATE_DIM = 13
+DEFAULT_INTEGRATION_STEP = 0.005
+"""RK4 step [s] of the propagator and of KAT's rollouts unless one is given."""
 CONTROL_DIM = 4
 
 

@@ -26,7 +26,7 @@ from typing import Any
 from ompl import control as oc
 
 from ..errors import KATError
-from .model import QuadrotorModel, integrate
+from .model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
 from .spaces import array_to_state, state_to_array
 
 
@@ -52,7 +52,7 @@ class QuadrotorPropagator:
         saturate.
     """
 
-    def __init__(self, model: QuadrotorModel, step: float = 0.005) -> None:
+    def __init__(self, model: QuadrotorModel, step: float = DEFAULT_INTEGRATION_STEP) -> None:
         if not step > 0:
             raise KATError(f"propagator.step: must be > 0, got {step!r}")
         self.model = model

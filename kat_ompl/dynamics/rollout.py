@@ -57,6 +57,7 @@ def fly(
     model: QuadrotorModel,
     policy: Policy,
     start: Vector,
+    *,
     control_period: float,
     step: float,
     max_time: float,

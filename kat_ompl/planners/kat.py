@@ -32,7 +32,7 @@ from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController
 from ..dynamics.limits import motion_bounds, point_mass_time
-from ..dynamics.model import QuadrotorModel, integrate
+from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
 from ..dynamics.rotations import tilt_angle, yaw_of
@@ -317,6 +317,15 @@ class KAT(ob.Planner):
             return self._point_clearance
         return getattr(self._csi.getStateValidityChecker(), "point_clearance", None)
 
+    @property
+    def gains(self) -> ControllerGains:
+        """Gains of ``C_f``, ``C_b`` and the tracking controller."""
+        return self._gains
+
+    def control_space_information(self) -> oc.SpaceInformation:
+        """The control SpaceInformation KAT was built on (``getSpaceInformation`` returns the base class)."""
+        return self._csi
+
     def body_radius(self) -> float:
         """Radius of a sphere around the centre holding the robot [m]: the option, else the checker's robot."""
         if self.options.body_radius > 0:
@@ -328,7 +337,7 @@ class KAT(ob.Planner):
         if self.options.integration_step > 0:
             return self.options.integration_step
         prop = propagator_of(self._csi)
-        return prop.step if prop is not None else 0.005
+        return prop.step if prop is not None else DEFAULT_INTEGRATION_STEP
 
     # ------------------------------------------------------------------ solve
     def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
@@ -474,9 +483,9 @@ class _Attempt:
         o = planner.options
         self.planner, self.o, self.model, self.view, self.rng = planner, o, model, view, rng
         self.start, self.goal, self.goal_state, self.goal_pose, self.ptc = start, goal, goal_state, goal_pose, ptc
-        self.ctrl = GeometricController(model, planner._gains)
+        self.ctrl = GeometricController(model, planner.gains)
         self.near_hover = NearHoverSet(w_v=o.w_v, w_omega=o.w_omega, w_r=o.w_r, epsilon=o.epsilon)
-        si = planner._csi
+        si = planner.control_space_information()
         bounds = si.getStateSpace().getSubspace(0).getBounds()
         self.low, self.high = list(bounds.low), list(bounds.high)
         self.period = si.getPropagationStepSize()
@@ -500,8 +509,8 @@ class _Attempt:
             view.state_clearance if view.has_clearance else None,
             view.state_valid,
             motion_bounds(model),
-            view.body_radius,
-            o.safety_margin,
+            body_radius=view.body_radius,
+            margin=o.safety_margin,
             fallback_resolution=PLANNING_FALLBACK_RESOLUTION,
         )
         self.limits = FlightLimits(
@@ -530,7 +539,13 @@ class _Attempt:
         tol = self.goal.getThreshold()
         if self.lifted:
             ss = lead_setup(
-                self.open_point, o.core_radius / 2, self.low, self.high, self.start[:3], self.goal_pose[:3], tol
+                self.open_point,
+                resolution=o.core_radius / 2,
+                low=self.low,
+                high=self.high,
+                start=self.start[:3],
+                goal=self.goal_pose[:3],
+                tolerance=tol,
             )
             lead, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
             if lead is None:
@@ -543,10 +558,10 @@ class _Attempt:
                     self.start[3:7],
                     self.goal_pose[3:7],
                     self.rng,
-                    o.path_spacing,
-                    o.lead_in,
-                    o.lift_offset,
-                    o.lift_tries,
+                    spacing=o.path_spacing,
+                    lead_in=o.lead_in,
+                    offset_radius=o.lift_offset,
+                    tries=o.lift_tries,
                 )
             except LiftFailed as exc:
                 self._timed("holonomic", t0)
@@ -573,14 +588,26 @@ class _Attempt:
         for i, passage in enumerate(passages):
             t0 = time.perf_counter()
             margin = max_margin_pose(
-                view, passage, self.rng, o.margin_samples, o.delta, o.margin_rotation, o.tilt_weight
+                view,
+                passage,
+                self.rng,
+                samples=o.margin_samples,
+                radius=o.delta,
+                rotation=o.margin_rotation,
+                tilt_weight=o.tilt_weight,
             )
             self._timed("margin", t0)
             if margin is None:
                 raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
             t0 = time.perf_counter()
             esc = escape_direction(
-                view, margin.pose, passage.tangent, self.rng, o.escape_directions, o.mu_nar, o.sigma_nar
+                view,
+                margin.pose,
+                passage.tangent,
+                self.rng,
+                directions=o.escape_directions,
+                mu=o.mu_nar,
+                sigma=o.sigma_nar,
             )
             self._timed("escape", t0)
             t0 = time.perf_counter()
@@ -642,7 +669,7 @@ class _Attempt:
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero), local=None))
         dist_tol = 0.2 * self.goal.getThreshold()
-        si = self.planner._csi
+        si = self.planner.control_space_information()
         scratch = si.allocState()
 
         def at_goal(s: Any) -> bool:
@@ -656,14 +683,14 @@ class _Attempt:
             self.certifier,
             self.start,
             pieces,
-            goal_yaw,
-            at_goal,
-            self.limits,
-            self.period,
-            self.step,
-            o.hold_time,
-            self.low,
-            self.high,
-            _capped(self.ptc, o.connection_time),
-            o.simplify_time,
+            goal_yaw=goal_yaw,
+            arrived=at_goal,
+            limits=self.limits,
+            period=self.period,
+            step=self.step,
+            hold_time=o.hold_time,
+            low=self.low,
+            high=self.high,
+            ptc=_capped(self.ptc, o.connection_time),
+            simplify_time=o.simplify_time,
         )

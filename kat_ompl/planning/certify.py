@@ -104,6 +104,7 @@ class MotionCertifier:
         clearance: Callable[[Vector], float] | None,
         valid: Callable[[Vector], bool],
         bounds: MotionBounds,
+        *,
         body_radius: float,
         margin: float,
         fallback_resolution: float = 0.001,

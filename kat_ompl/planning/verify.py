@@ -88,6 +88,7 @@ class PathCheck:
 def check_path(
     si: oc.SpaceInformation,
     path: oc.PathControl,
+    *,
     start: Any = None,
     goal: Any = None,
     near_hover: NearHoverSet | None = None,
@@ -155,8 +156,8 @@ def check_path(
         clearance if has_clearance else None,
         valid,
         motion_bounds(prop.model),
-        radius,
-        margin,
+        body_radius=radius,
+        margin=margin,
         fallback_resolution=FALLBACK_RESOLUTION,
     )
     if start is not None and np.max(np.abs(states[0] - state_to_array(start))) > 1e-9:

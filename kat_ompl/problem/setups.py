@@ -22,6 +22,7 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import geometric as og
 
+from ..dynamics.model import DEFAULT_INTEGRATION_STEP
 from ..dynamics.propagator import QuadrotorPropagator, attach
 from ..dynamics.spaces import array_to_pose, array_to_state, make_control_space, make_se3_space, make_state_space
 from ..typed import Vector
@@ -31,8 +32,6 @@ from ..world.scene import Scene
 
 DEFAULT_PROPAGATION_STEP = 0.02
 """Control period of the control setups [s]; KAT uses it as the zero-order-hold period."""
-DEFAULT_INTEGRATION_STEP = 0.005
-"""RK4 step of the propagator [s]."""
 MOTION_CHECK_STEP = 0.01
 """Spacing of the states checked along a geometric motion, in SE(3) distance (about metres)."""
 

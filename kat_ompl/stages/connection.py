@@ -297,6 +297,7 @@ def fly_path(
     certifier: MotionCertifier,
     start: Vector,
     pieces: Sequence[Piece],
+    *,
     goal_yaw: float,
     arrived: Callable[[Vector], bool],
     limits: FlightLimits,
@@ -391,7 +392,7 @@ def _fly_legs(
         for k in range(round(q.duration / period)):
             p, v, a = q(k * period)
             j = q.jerk(k * period)
-            u = ctrl.track(rec.states[-1], p[:3], v[:3], a[:3], float(p[3]), j[:3], float(v[3]))
+            u = ctrl.track(rec.states[-1], p[:3], v[:3], a[:3], float(p[3]), j_d=j[:3], yaw_rate_d=float(v[3]))
             if not rec.step(model, u, period, step):
                 return False
     return True

@@ -196,15 +196,15 @@ def plan_forward_backward(
         check = _Certified(certifier)
         release = free_to_level(view, ctrl, release_margin, certifier.margin, False) if hold else None
         fwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, release, False), s0, control_period, step,
-            max_time, done, motion_ok=check,
+            model, _HoldThenStabilize(ctrl, pose, release, False), s0,
+            control_period=control_period, step=step, max_time=max_time, stop=done, motion_ok=check,
         )  # fmt: skip
         if not fwd.reached:
             continue
         release = free_to_level(view, ctrl, release_margin, certifier.margin, True) if hold else None
         bwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, release, True), s0, control_period, step,
-            max_time, done, backward=True, motion_ok=check,
+            model, _HoldThenStabilize(ctrl, pose, release, True), s0,
+            control_period=control_period, step=step, max_time=max_time, stop=done, backward=True, motion_ok=check,
         )  # fmt: skip
         if not bwd.reached:
             continue

@@ -31,6 +31,7 @@ def escape_direction(
     pose: np.ndarray,
     tangent: np.ndarray,
     rng: np.random.Generator,
+    *,
     directions: int,
     mu: float,
     sigma: float,

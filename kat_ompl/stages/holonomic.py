@@ -103,6 +103,7 @@ def se3_setup(
 
 def lead_setup(
     open_point: OpenPoint,
+    *,
     resolution: float,
     low: Any,
     high: Any,
@@ -181,6 +182,7 @@ def lift(
     start_q: np.ndarray,
     goal_q: np.ndarray,
     rng: np.random.Generator,
+    *,
     spacing: float,
     lead_in: float,
     offset_radius: float,

@@ -41,6 +41,7 @@ def max_margin_pose(
     view: ProblemView,
     passage: NarrowPassage,
     rng: np.random.Generator,
+    *,
     samples: int,
     radius: float,
     rotation: float,
