@@ -36,7 +36,7 @@ import numpy as np
 from ..options import Options, option
 from ..typed import Vector
 from .model import QuadrotorModel
-from .rotations import matrix_quaternion, quat_to_matrix
+from .rotations import cross, matrix_quaternion, norm3, quat_to_matrix
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -126,7 +126,7 @@ class GeometricController:
         if h > h_max:
             horiz = horiz * (h_max / h)
         out = np.array([horiz[0], horiz[1], fz])
-        n = np.linalg.norm(out)
+        n = norm3(out)
         return out * (self.f_reach / n) if n > self.f_reach else out
 
     def _attitude(
@@ -138,24 +138,24 @@ class GeometricController:
         e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
         j = np.array(self.model.inertia)
         e_w = w if w_d is None else w - r.T @ r_d @ w_d
-        moment = -self.k_r * e_r - self.k_w * e_w + np.cross(w, j * w)
+        moment = -self.k_r * e_r - self.k_w * e_w + cross(w, j * w)
         f = max(0.0, float(f_world @ r[:, 2]))
         return allocate(self.model, f, moment)
 
     @staticmethod
     def _desired_rotation(b3: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        b2 = np.cross(b3, heading)
-        n = np.linalg.norm(b2)
+        b2 = cross(b3, heading)
+        n = norm3(b2)
         if n < 1e-6:
-            b2 = np.cross(b3, np.array([0.0, 1.0, 0.0]))
-            n = np.linalg.norm(b2)
+            b2 = cross(b3, np.array([0.0, 1.0, 0.0]))
+            n = norm3(b2)
         b2 /= n
-        return np.column_stack([np.cross(b2, b3), b2, b3])
+        return np.column_stack([cross(b2, b3), b2, b3])
 
     def _stabilizing_target(self, s: Vector) -> tuple[np.ndarray, np.ndarray]:
         m, g = self.model.mass, self.model.gravity
         force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[7:10]))
-        b3 = force / np.linalg.norm(force)
+        b3 = force / norm3(force)
         r = quat_to_matrix(s[3:7])
         heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
         return self._desired_rotation(b3, heading), force
@@ -211,7 +211,7 @@ class GeometricController:
             + m * np.asarray(a_d)
         )
         force = self._limit_force(force)
-        n = float(np.linalg.norm(force))
+        n = norm3(force)
         b3 = force / n
         heading = np.array([math.cos(yaw_d), math.sin(yaw_d), 0.0])
         r_d = self._desired_rotation(b3, heading)
@@ -239,7 +239,7 @@ class GeometricController:
             - self.k_x * (np.array(s[0:3]) - np.asarray(ref[0:3]))
             - self.k_v_track * (np.array(s[7:10]) - np.asarray(ref[7:10]))
         )
-        n = float(np.linalg.norm(force))
+        n = norm3(force)
         b3 = force / n if n > 1e-9 else r_ref[:, 2]
         r_d = self._desired_rotation(b3, r_ref[:, 0])
         r = quat_to_matrix(s[3:7])

@@ -95,3 +95,13 @@ def matrix_quaternion(r: np.ndarray) -> list[float]:
     q[1 + j] = (r[j, i] + r[i, j]) / s
     q[1 + k] = (r[k, i] + r[i, k]) / s
     return q
+
+
+def cross(a: Vector, b: Vector) -> np.ndarray:
+    """(3,) float cross product of two 3-vectors (scalar arithmetic: ``np.cross`` costs tens of us per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def norm3(a: Vector) -> float:
+    """Euclidean norm of a 3-vector."""
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
