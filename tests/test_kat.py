@@ -193,8 +193,9 @@ def test_impossible_configurations_abort_cleanly() -> None:
     assert si.getPropagationStepSize() > 0.05
     assert ss.solve(5.0).getStatus() == ob.PlannerStatus.ABORT  # OMPL spells ABORT "Unknown status"
     si.setPropagationStepSize(0.02)
+    # the lifted stage needs no point_clearance: with a plain checker it probes attitudes by isValid
     ss.setPlanner(KAT(si, holonomic_space="lifted"))
-    assert ss.solve(5.0).getStatus() == ob.PlannerStatus.ABORT
+    assert ss.solve(5.0).getStatus() == ob.PlannerStatus.EXACT_SOLUTION
     # with the paper's SE(3) stage the same free-space problem solves
     ss.setPlanner(KAT(si, holonomic_space="se3"))
     assert ss.solve(20.0).asString() == "Exact solution"
