@@ -115,6 +115,7 @@ class GeometricController:
         self.k_x = model.mass * g.position_frequency**2
         self.k_v_track = 2.0 * g.position_damping * g.position_frequency * model.mass
         self.tan_tilt = math.tan(math.radians(g.max_tilt_deg))
+
         self.f_reach = 4.0 * model.max_thrust * 0.9
 
     def _limit_force(self, force: np.ndarray) -> np.ndarray:
@@ -222,15 +223,22 @@ class GeometricController:
             w_d = np.array([-(db3 @ r_d[:, 1]), db3 @ r_d[:, 0], yaw_rate_d * b3[2]])
         return self._attitude(s, r_d, force, w_d)
 
-    def follow(self, s: Vector, ref: Vector, thrusts: Vector) -> tuple[float, float, float, float]:
+    def follow(
+        self, s: Vector, ref: Vector, thrusts: Vector, max_turn: float = math.pi
+    ) -> tuple[float, float, float, float]:
         """Rotor thrusts that follow a reference state ``ref`` flown with ``thrusts``, fed forward.
 
         The desired force is the reference's own ``f_ref R_ref e3`` corrected by
-        the tracking gains on position and velocity; the desired attitude keeps
-        the reference's heading; the moment is the reference's plus attitude and
-        body-rate feedback. On the reference itself (``s == ref``) the feedback
-        terms vanish and the result is ``thrusts`` (when they are inside the
-        rotor bounds), so following a flown rollout reproduces it exactly.
+        the tracking gains on position and velocity; its direction is kept
+        within ``max_turn`` [rad] of the reference's thrust axis (rolled far
+        over, a quadrotor has little thrust and a position correction would
+        turn the body a lot; near an obstacle that turn is what sweeps it into
+        the edge, so the caller bounds it by the clearance the reference has);
+        the desired attitude keeps the reference's heading; the moment is the
+        reference's plus attitude and body-rate feedback. On the reference
+        itself (``s == ref``) the feedback terms vanish and the result is
+        ``thrusts`` (when they are inside the rotor bounds), so following a
+        flown rollout reproduces it exactly.
         """
         f_ref, m1, m2, m3 = self.model.wrench(thrusts)
         r_ref = quat_to_matrix(ref[3:7])
@@ -241,6 +249,11 @@ class GeometricController:
         )
         n = norm3(force)
         b3 = force / n if n > 1e-9 else r_ref[:, 2]
+        cos_turn = float(b3 @ r_ref[:, 2])
+        if max_turn < math.pi and cos_turn < math.cos(max_turn):  # back onto the cone around the reference's axis
+            side = b3 - cos_turn * r_ref[:, 2]
+            side /= norm3(side) or 1.0
+            b3 = math.cos(max_turn) * r_ref[:, 2] + math.sin(max_turn) * side
         r_d = self._desired_rotation(b3, r_ref[:, 0])
         r = quat_to_matrix(s[3:7])
         w = np.array(s[10:13])

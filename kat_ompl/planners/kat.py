@@ -78,7 +78,7 @@ class KATOptions(Options):
         ),
         "stage 5, local paths": (
             "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
-            "speed_candidates", "w_v", "w_omega", "w_r", "epsilon",
+            "speed_candidates", "tracking_allowance", "w_v", "w_omega", "w_r", "epsilon",
         ),
         "stage 6, flight": (
             "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
@@ -139,6 +139,9 @@ class KATOptions(Options):
     )
     safety_margin: float = option(
         0.02, "clearance every exact path keeps from the obstacles in continuous time [m]", 0.0, 1.0
+    )
+    tracking_allowance: float = option(
+        0.005, "clearance the local paths keep beyond safety_margin, for the flight's tracking error [m]", 0.0, 1.0
     )
     connection_time: float = option(3.0, "time limit of one connection waypoint search [s]", 0.0, None, low_open=True)
     max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
@@ -513,6 +516,8 @@ class _Attempt:
             margin=o.safety_margin,
             fallback_resolution=PLANNING_FALLBACK_RESOLUTION,
         )
+        # local paths keep a little more than the margin: the flight follows them with a small error
+        self.local_certifier = self.certifier.with_margin(o.safety_margin + o.tracking_allowance)
         self.limits = FlightLimits(
             max_speed=o.max_speed,
             thrust_fraction=o.thrust_fraction,
@@ -595,6 +600,7 @@ class _Attempt:
                 radius=o.delta,
                 rotation=o.margin_rotation,
                 tilt_weight=o.tilt_weight,
+                heading=yaw_of(self.start[3:7]),
             )
             self._timed("margin", t0)
             if margin is None:
@@ -618,7 +624,7 @@ class _Attempt:
                 view,
                 self.ctrl,
                 self.near_hover,
-                self.certifier,
+                self.local_certifier,
                 margin.pose,
                 directions,
                 speeds,
@@ -668,7 +674,7 @@ class _Attempt:
         goal_yaw = yaw_of(self.goal_pose[3:7])
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero), local=None))
-        dist_tol = 0.2 * self.goal.getThreshold()
+        dist_tol = 0.5 * self.goal.getThreshold()
         si = self.planner.control_space_information()
         scratch = si.allocState()
 

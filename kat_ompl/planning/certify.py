@@ -34,6 +34,7 @@ certified: states along the motion are checked for validity at most
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Callable
@@ -119,6 +120,12 @@ class MotionCertifier:
         self.fallback_resolution = fallback_resolution
         self.min_duration = min_duration
         self.checks = 0
+
+    def with_margin(self, margin: float) -> MotionCertifier:
+        """The same certifier with another margin [m]."""
+        other = copy.copy(self)
+        other.margin = margin
+        return other
 
     @property
     def certified(self) -> bool:

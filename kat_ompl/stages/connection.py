@@ -401,13 +401,23 @@ def _fly_legs(
 def _follow(
     rec: _Recorder, local: Rollout | None, model: QuadrotorModel, ctrl: GeometricController, period: float, step: float
 ) -> bool:
-    """Follow a local path's states with its thrusts fed forward (nothing to do for the goal piece)."""
+    """Follow a local path's states with its thrusts fed forward (nothing to do for the goal piece).
+
+    The thrust axis may turn away from the reference's by at most half of what the reference's
+    clearance beyond the margin and the position error afford at the body radius (none at all where
+    they leave nothing).
+    """
     if local is None:
         return True
-    return all(
-        rec.step(model, ctrl.follow(rec.states[-1], local.states[k], local.controls[k]), period, step)
-        for k in range(len(local.controls))
-    )
+    cert = rec.certifier
+    for k in range(len(local.controls)):
+        ref, s = local.states[k], rec.states[-1]
+        room = cert.state_clearance(ref) - cert.margin - math.dist(s[:3], ref[:3])
+        turn = min(math.pi, max(0.0, room) / (2.0 * cert.body_radius))
+        u = ctrl.follow(rec.states[-1], local.states[k], local.controls[k], max_turn=turn)
+        if not rec.step(model, u, period, step):
+            return False
+    return True
 
 
 def _finish(rec: _Recorder, local_starts: list[int], model: QuadrotorModel, period: float, failure: str) -> Flight:

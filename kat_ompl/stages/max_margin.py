@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..dynamics.rotations import FLIP_B1, quat_mul, rotvec_quat, tilt_angle
+from ..dynamics.rotations import FLIP_B1, quat_mul, rotvec_quat, tilt_angle, yaw_of
 from ..planning.paths import perpendicular_basis
 from ..planning.view import ProblemView
 from .narrow_points import NarrowPassage
@@ -46,8 +46,15 @@ def max_margin_pose(
     radius: float,
     rotation: float,
     tilt_weight: float,
+    heading: float | None = None,
 ) -> MarginResult | None:
-    """Sample around a passage's centre and return the valid pose with the largest margin (None if none is valid)."""
+    """Sample around a passage's centre and return the valid pose with the largest margin (None if none is valid).
+
+    With ``heading`` [rad], the chosen pose is turned about its own ``b3`` by a quarter or half
+    turn when the robot occupies the same space that way (its validity and clearance unchanged:
+    a box is symmetric under a half turn, a square one under a quarter turn) and its heading then
+    lies nearer ``heading``; the flight then has less yaw to turn.
+    """
     n1, n2 = perpendicular_basis(passage.tangent)
     centre = passage.centre
     bases = (centre[3:], quat_mul(centre[3:], FLIP_B1))
@@ -75,4 +82,20 @@ def max_margin_pose(
         margin = np.full(len(free), radius)
     score = margin - tilt_weight * np.array([tilt_angle(p[3:]) for p in free])
     best = int(np.argmax(score))
-    return MarginResult(pose=free[best], clearance=float(margin[best]), valid_samples=int(ok.sum()), samples=samples)
+    pose = free[best] if heading is None else _nearest_symmetric_heading(view, free[best], float(margin[best]), heading)
+    return MarginResult(pose=pose, clearance=float(margin[best]), valid_samples=int(ok.sum()), samples=samples)
+
+
+def _nearest_symmetric_heading(view: ProblemView, pose: np.ndarray, clearance: float, heading: float) -> np.ndarray:
+    """``pose`` turned about ``b3`` by 0, +-90 or 180 degrees (where a symmetry of the robot), nearest ``heading``."""
+    best, best_gap = pose, abs(math.remainder(yaw_of(pose[3:]) - heading, 2 * math.pi))
+    for turn in (math.pi, math.pi / 2, -math.pi / 2):
+        q = quat_mul(pose[3:], np.array([math.cos(turn / 2), 0.0, 0.0, math.sin(turn / 2)]))
+        candidate = np.concatenate([pose[:3], q])
+        gap = abs(math.remainder(yaw_of(q) - heading, 2 * math.pi))
+        if gap >= best_gap - 1e-9 or not view.pose_valid(candidate):
+            continue
+        if view.has_clearance and abs(view.clearance(candidate) - clearance) > 1e-6:
+            continue  # not a symmetry of this robot
+        best, best_gap = candidate, gap
+    return best
