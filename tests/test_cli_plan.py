@@ -65,6 +65,7 @@ def _refly_segment(meta: dict, s: np.ndarray, u: np.ndarray, dt: float) -> np.nd
     return x
 
 
+@pytest.mark.slow
 def test_plan_two_walls_50_writes_a_reflyable_trajectory(tmp_path: Path) -> None:
     out = kat("plan", str(SCENES / "two_walls_50.toml"), "--out", "traj.csv", "--plot", "traj.png", cwd=tmp_path)
     assert out.returncode == 0, out.stderr

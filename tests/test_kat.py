@@ -23,6 +23,7 @@ from kat_ompl.world.scene import load_scene
 from .conftest import SCENES, CountingCondition, benchmark_log
 
 
+@pytest.mark.slow
 def test_kat_solves_two_walls_50_in_simple_setup() -> None:
     ss = control_setup(load_scene(SCENES / "two_walls_50.toml"))
     planner = KAT(ss.getSpaceInformation())
