@@ -5,6 +5,8 @@ model parameter) is a :class:`KATError`; the command line turns it into one
 line on stderr and exit status 2.
 """
 
+__all__ = ["DynamicsError", "KATError", "OptionsError", "SceneError"]
+
 
 class KATError(Exception):
     """Base class of every error raised on purpose by kat_ompl."""

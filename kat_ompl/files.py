@@ -28,6 +28,17 @@ from typing import NoReturn
 
 from .errors import KATError
 
+__all__ = [
+    "Terminated",
+    "check_target",
+    "remove_stale_temporaries",
+    "replacing",
+    "temporary_path",
+    "terminate_as_exception",
+    "write_atomic",
+]
+
+
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.tmp(?:\.[^.]*)?$")
 
 

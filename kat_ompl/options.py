@@ -20,6 +20,9 @@ from typing import Any, ClassVar, TypeVar
 
 from .errors import OptionsError
 
+__all__ = ["ConfigurablePlanner", "LARGEST", "Options", "T", "option"]
+
+
 T = TypeVar("T", bound="Options")
 
 _TRUE = ("true", "yes", "on", "1")

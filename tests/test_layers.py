@@ -123,3 +123,19 @@ def test_public_api_from_the_top() -> None:
     for name in kat_ompl.__all__:
         assert getattr(kat_ompl, name) is not None
     from kat_ompl import KAT, control_setup, load_scene  # noqa: F401
+
+
+def test_every_module_declares_what_it_exports() -> None:
+    import importlib
+
+    for path in sorted(PACKAGE.rglob("*.py")):
+        name = module_name(path)
+        if name.endswith("__main__"):
+            continue
+        module = importlib.import_module(name)
+        public = [n for n in vars(module) if not n.startswith("_")]
+        if not getattr(module, "__all__", None) and path.name != "__init__.py":
+            own = [n for n in public if getattr(getattr(module, n), "__module__", None) == name]
+            assert not own, f"{name} defines {own} but has no __all__"
+        for n in getattr(module, "__all__", []):
+            assert hasattr(module, n), f"{name}.__all__ names {n}, which it does not define"

@@ -15,6 +15,8 @@ from pathlib import Path
 from ..errors import KATError
 from .defaults import DEFAULT_PLANNERS
 
+__all__ = ["add_bench_parser", "run_bench"]
+
 
 def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``kat bench``."""

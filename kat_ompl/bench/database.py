@@ -37,6 +37,9 @@ from ..planners.kat import KATReport
 from .results import ExperimentRuns, run_row
 from .runner import RECORD_FIELDS
 
+__all__ = ["EXTRA_TABLES", "OMPL_TABLES", "build_database"]
+
+
 OMPL_TABLES = ("experiments", "plannerConfigs", "enums", "runs", "progress")
 """The tables ``readBenchmarkLog`` makes, which Planner Arena reads."""
 EXTRA_TABLES = ("bench_runs", "kat_runs", "planner_settings")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+__all__ = ["DEFAULT_PLANNERS"]
+
+
 DEFAULT_PLANNERS = {
     False: ("kat", "rrt", "kpiece", "est"),
     True: ("whitelist_rrt", "whitelist_rrt_off", "rrt", "rrtconnect", "kpiece"),

@@ -33,6 +33,8 @@ from typing import Any
 
 from ..errors import KATError
 
+__all__ = ["BenchmarkLog", "PlannerLog", "format_log", "merge_logs", "parse_log"]
+
 
 @dataclasses.dataclass
 class PlannerLog:

@@ -26,6 +26,18 @@ import numpy as np
 
 from ..files import write_atomic
 
+__all__ = [
+    "SUMMARY_COLUMNS",
+    "SUMMARY_DIGITS",
+    "angle_sweeps",
+    "plot_angle_sweep",
+    "plot_scene",
+    "summarize",
+    "summary_markdown",
+    "write_csv",
+]
+
+
 SUMMARY_COLUMNS = (
     "scene",
     "planner",

@@ -8,6 +8,9 @@ from typing import Any
 
 from .runner import RECORD_FIELDS
 
+__all__ = ["ExperimentRuns", "RUN_COLUMNS", "run_row"]
+
+
 RUN_COLUMNS = (
     "scene",
     "scene_file",

@@ -53,6 +53,29 @@ from ..planning.verify import check_path
 from ..problem import control_setup, geometric_setup, hover_vector
 from ..world.scene import Scene, load_scene
 
+__all__ = [
+    "CONTROL_PLANNERS",
+    "HOLONOMIC_PLANNERS",
+    "PR_SET_PDEATHSIG",
+    "RECORD_FIELDS",
+    "RUN_TIMEOUT_EXTRA",
+    "RUN_TIMEOUT_FACTOR",
+    "RunSpec",
+    "allow_runs",
+    "check_geometric",
+    "die_with_parent",
+    "failure",
+    "make_planner",
+    "ompl_version",
+    "path_figures",
+    "planner_table",
+    "run_isolated",
+    "run_one",
+    "run_shard",
+    "stop_runs",
+]
+
+
 PlannerFactory = Callable[[Any], ob.Planner]
 
 

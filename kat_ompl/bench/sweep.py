@@ -53,6 +53,24 @@ from .report import (
 from .results import ExperimentRuns, run_row
 from .runner import RunSpec, allow_runs, failure, make_planner, run_isolated, run_shard, stop_runs
 
+__all__ = [
+    "CONNECT_TIMEOUT",
+    "MAX_SEED",
+    "SHARDS_PER_THREAD",
+    "SceneEntry",
+    "Sweep",
+    "SweepOutcome",
+    "connect",
+    "load_finished",
+    "prepare_out",
+    "run_file",
+    "run_sweep",
+    "shards",
+    "slug",
+    "write_outputs",
+]
+
+
 MAX_SEED = 2**31 - 1
 SHARDS_PER_THREAD = 2
 """A Dask sweep is cut into this many shards per worker thread of the cluster."""

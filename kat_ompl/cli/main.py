@@ -33,6 +33,19 @@ from ..typed import Vector
 from .plan import add_plan_parser
 from .view import add_view_parser
 
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+    "Parser",
+    "UsageError",
+    "build_parser",
+    "main",
+    "run_scene",
+    "scene_summary",
+]
+
+
 if TYPE_CHECKING:
     from ..world.scene import Scene
 

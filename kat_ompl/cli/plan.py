@@ -10,6 +10,9 @@ from typing import Any
 from ..errors import KATError
 from ..files import check_target
 
+__all__ = ["DESCRIPTION", "SEED_RULE", "add_plan_parser", "run_plan"]
+
+
 DESCRIPTION = (
     "Plan a scene with KAT and print whether it was solved, the stage times, the path's duration, "
     "largest speed and tilt, and the escape speed at each window. With --out, write the trajectory "

@@ -7,6 +7,9 @@ from pathlib import Path
 
 from ..files import check_target
 
+__all__ = ["DESCRIPTION", "add_view_parser", "run_view"]
+
+
 DESCRIPTION = (
     "Write an interactive, self-contained HTML page of a planned flight. The page (plotly.js inlined, "
     "opens from disk with no network) shows the scene, the path coloured by speed and the robot moving "

@@ -38,6 +38,9 @@ from ..typed import Vector
 from .model import QuadrotorModel
 from .rotations import cross, matrix_quaternion, norm3, quat_to_matrix
 
+__all__ = ["ControllerGains", "E3", "GeometricController", "allocate", "mirror"]
+
+
 E3 = np.array([0.0, 0.0, 1.0])
 
 

@@ -24,6 +24,17 @@ import numpy as np
 from ..errors import DynamicsError
 from ..typed import Vector
 
+__all__ = [
+    "CONTROL_DIM",
+    "DEFAULT_INTEGRATION_STEP",
+    "QuadrotorModel",
+    "STATE_DIM",
+    "derivative",
+    "integrate",
+    "rk4_step",
+]
+
+
 STATE_DIM = 13
 DEFAULT_INTEGRATION_STEP = 0.005
 """RK4 step [s] of the propagator and of KAT's rollouts unless one is given."""

@@ -17,6 +17,8 @@ from ..options import Options, option
 from ..typed import Vector
 from .rotations import tilt_angle
 
+__all__ = ["NearHoverSet"]
+
 
 @dataclasses.dataclass(frozen=True)
 class NearHoverSet(Options):

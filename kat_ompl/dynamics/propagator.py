@@ -29,6 +29,8 @@ from ..errors import KATError
 from .model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
 from .spaces import array_to_state, state_to_array
 
+__all__ = ["QuadrotorPropagator", "attach", "propagator_of"]
+
 
 class _Question(threading.local):
     """The open :func:`propagator_of` question of this thread: ``asking`` and the ``answer``."""

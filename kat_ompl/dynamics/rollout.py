@@ -16,6 +16,9 @@ import numpy as np
 from ..typed import Vector
 from .model import QuadrotorModel, integrate
 
+__all__ = ["Rollout", "fly"]
+
+
 Policy = Callable[[Vector, float], Vector]
 """``policy(state, elapsed_time) -> (f1, f2, f3, f4)``; elapsed time is >= 0 in both directions."""
 

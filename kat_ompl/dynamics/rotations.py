@@ -8,6 +8,21 @@ import numpy as np
 
 from ..typed import Vector
 
+__all__ = [
+    "FLIP_B1",
+    "cross",
+    "level_quaternion",
+    "matrix_quaternion",
+    "norm3",
+    "quat_mul",
+    "quat_to_matrix",
+    "rotvec_quat",
+    "slerp",
+    "tilt_angle",
+    "yaw_of",
+]
+
+
 FLIP_B1 = np.array([0.0, 1.0, 0.0, 0.0])
 """The rotation by 180 degrees about body ``b1`` (the same box body turned upside down)."""
 

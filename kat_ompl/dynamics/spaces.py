@@ -23,6 +23,21 @@ from ompl import control as oc
 from ..typed import Vector
 from .model import QuadrotorModel
 
+__all__ = [
+    "PositionProjection",
+    "RATE_WEIGHT",
+    "VELOCITY_WEIGHT",
+    "array_to_pose",
+    "array_to_state",
+    "make_control_space",
+    "make_se3_space",
+    "make_state_space",
+    "pose_to_array",
+    "state_gap",
+    "state_to_array",
+]
+
+
 VELOCITY_WEIGHT = 0.3
 RATE_WEIGHT = 0.1
 

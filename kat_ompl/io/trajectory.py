@@ -27,6 +27,9 @@ from ompl import control as oc
 from ..dynamics.spaces import state_to_array
 from ..files import replacing
 
+__all__ = ["HEADER", "Trajectory", "csv_text", "read_csv", "write_files"]
+
+
 HEADER = ["t", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "f1", "f2", "f3", "f4", "dt"]
 
 

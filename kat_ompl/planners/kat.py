@@ -61,6 +61,8 @@ from ..stages.narrow_points import cluster, find_narrow_points
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS
 
+__all__ = ["DEFAULT_BODY_RADIUS", "KAT", "KATOptions", "KATReport", "PLANNING_FALLBACK_RESOLUTION"]
+
 
 @dataclasses.dataclass(frozen=True)
 class KATOptions(Options):

@@ -24,6 +24,9 @@ import ompl.util as ou
 from ..options import ConfigurablePlanner, Options, option
 from ..planning.nearest import NearestNeighbors, embedding_for
 
+__all__ = ["WhitelistRRT", "WhitelistRRTOptions"]
+
+
 _NAME = "WhitelistRRT"
 _Status = ob.PlannerStatus.PlannerStatusType
 

@@ -54,6 +54,9 @@ from scipy.spatial import cKDTree
 
 from ..errors import KATError
 
+__all__ = ["NearestNeighbors", "RealVectorEmbedding", "SE3Embedding", "StateEmbedding", "embedding_for"]
+
+
 _WASTE_PER_ROW = 0.25  # rebuild once queries stepping over dead rows have fetched this many rows per kd-tree row
 
 

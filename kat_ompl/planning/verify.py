@@ -37,6 +37,9 @@ from ..dynamics.propagator import propagator_of
 from ..dynamics.spaces import array_to_state, state_gap, state_to_array
 from .certify import MotionCertifier
 
+__all__ = ["FALLBACK_RESOLUTION", "PathCheck", "check_path"]
+
+
 FALLBACK_RESOLUTION = 0.001
 """Body travel [m] between the validity checks along a motion when no margin can be certified."""
 

@@ -20,6 +20,9 @@ from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
 from ..typed import Vector
 
+__all__ = ["PlanningInterrupted", "ProblemView", "ZERO_RATES"]
+
+
 ZERO_RATES = (0.0,) * 6
 
 

@@ -30,6 +30,16 @@ from ..world.collision import CollisionChecker, PointClearance
 from ..world.passability import impassable_windows
 from ..world.scene import Scene
 
+__all__ = [
+    "DEFAULT_PROPAGATION_STEP",
+    "MOTION_CHECK_STEP",
+    "SceneValidityChecker",
+    "control_setup",
+    "geometric_setup",
+    "hover_vector",
+]
+
+
 DEFAULT_PROPAGATION_STEP = 0.02
 """Control period of the control setups [s]; KAT uses it as the zero-order-hold period."""
 MOTION_CHECK_STEP = 0.01

@@ -46,6 +46,8 @@ from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
 
+__all__ = ["LocalPath", "free_to_level", "plan_forward_backward"]
+
 
 @dataclasses.dataclass(frozen=True)
 class LocalPath:

@@ -16,6 +16,8 @@ import numpy as np
 
 from ..planning.view import ProblemView
 
+__all__ = ["EscapeDirection", "escape_direction"]
+
 
 @dataclasses.dataclass(frozen=True)
 class EscapeDirection:

@@ -43,6 +43,18 @@ from ..dynamics.spaces import array_to_pose, make_se3_space, pose_to_array
 from ..planning.paths import densify, perpendicular_basis, tangents
 from ..planning.view import ProblemView
 
+__all__ = [
+    "LiftFailed",
+    "PROBE_ANGLES_DEG",
+    "attitude_probe",
+    "core_probe",
+    "lead_setup",
+    "lift",
+    "se3_setup",
+    "solve_path",
+]
+
+
 PointClearance = Callable[[float, float, float], float]
 """``point_clearance(x, y, z) -> float``: distance [m] from a point to the obstacles (0 inside one)."""
 

@@ -26,6 +26,8 @@ from ..planning.paths import perpendicular_basis
 from ..planning.view import ProblemView
 from .narrow_points import NarrowPassage
 
+__all__ = ["MarginResult", "max_margin_pose"]
+
 
 @dataclasses.dataclass(frozen=True)
 class MarginResult:

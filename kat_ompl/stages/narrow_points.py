@@ -20,6 +20,8 @@ import numpy as np
 from ..planning.paths import perpendicular_basis, tangents
 from ..planning.view import ProblemView
 
+__all__ = ["NarrowPassage", "cluster", "find_narrow_points"]
+
 
 @dataclasses.dataclass(frozen=True)
 class NarrowPassage:

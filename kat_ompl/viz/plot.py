@@ -21,6 +21,9 @@ from ..io.trajectory import Trajectory  # noqa: E402
 from ..typed import Vector
 from ..world.scene import Scene  # noqa: E402
 
+__all__ = ["PLOT_FORMATS", "draw_robot", "draw_scene", "flight_figure", "plot_flight", "save"]
+
+
 PLOT_FORMATS = tuple(sorted(FigureCanvasAgg.get_supported_filetypes()))
 """Extensions :func:`plot_flight` can write (matplotlib's Agg canvas: png, pdf, svg, ...)."""
 

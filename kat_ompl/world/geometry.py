@@ -20,6 +20,9 @@ from .fields import (
     _vector,
 )
 
+__all__ = ["Pose", "RobotGeometry", "quaternion_from_rpy_deg"]
+
+
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 

@@ -30,6 +30,8 @@ from .geometry import (
     _winding_number,
 )
 
+__all__ = ["BoxObstacle", "MeshObstacle", "WallObstacle", "Window"]
+
 
 class _Solid:
     """Shared part of the obstacle types: a cached world-frame mesh."""
