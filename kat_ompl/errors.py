@@ -27,3 +27,11 @@ class OptionsError(KATError, ValueError):
 
 class DynamicsError(KATError):
     """A model or integration request is physically impossible."""
+
+
+class SimulationError(KATError):
+    """A closed-loop execution request is malformed: a bad disturbance file, a missing simulator.
+
+    The message names the file and the field, e.g.
+    ``wind.toml: disturbance.gust_std: got -1, allowed range [0, 20]``.
+    """

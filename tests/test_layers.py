@@ -18,6 +18,7 @@ LAYERS = [
     ("kat_ompl.planners",),
     ("kat_ompl.io",),
     ("kat_ompl.viz",),
+    ("kat_ompl.sim",),
     ("kat_ompl.bench",),
     ("kat_ompl.cli",),
     ("kat_ompl", "kat_ompl.__main__"),

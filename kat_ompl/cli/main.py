@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from ..bench.command import add_bench_parser
 from ..errors import KATError
 from ..world.scene import Scene, load_scene
+from .fly import add_fly_parser
 from .plan import add_plan_parser
 from .view import add_view_parser
 
@@ -97,6 +98,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_plan_parser(subparsers)
     add_bench_parser(subparsers)
     add_view_parser(subparsers)
+    add_fly_parser(subparsers)
     return parser
 
 

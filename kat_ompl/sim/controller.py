@@ -1,0 +1,120 @@
+"""A tracking controller for a planned flight: the planned thrusts fed forward, geometric feedback on the error.
+
+It is this package's geometric SO(3) controller
+(:class:`kat_ompl.dynamics.controllers.GeometricController`, Lee, Leok and
+McClamroch 2010) turned to follow a full planned state with its rotor thrusts.
+With the planned state ``(p_r, R_r, v_r, W_r)`` and thrusts ``u_r`` (wrench
+``[f_r, M_r] = mixer u_r``), z-up:
+
+* force correction ``dF = -k_x (p - p_r) - k_v (v - v_r)``, world frame;
+* desired thrust axis ``b3_d = normalize(max(f_r, floor) R_r e3 + dF)``, with
+  ``floor = thrust_floor * m g`` so that a plan coasting at zero thrust is
+  not asked to turn around on a tiny force; ``R_d`` is ``R_r`` turned by the
+  smallest rotation taking ``R_r e3`` to ``b3_d``;
+* collective thrust ``f = (f_r R_r e3 + dF) . R e3`` (at least 0);
+* moment ``M = M_r - k_R e_R - k_W (W - R^T R_d W_r)``,
+  ``e_R = vee(R_d^T R - R^T R_d) / 2``;
+* rotor thrusts by :func:`kat_ompl.dynamics.controllers.allocate`
+  (roll and pitch first, then thrust, then yaw, inside the rotor bounds).
+
+With no error the command is exactly ``u_r``. Gains are frequencies, as in
+:class:`~kat_ompl.dynamics.controllers.ControllerGains`:
+``k_x = m w_pos^2``, ``k_v = 2 zeta_pos m w_pos``, ``k_R = J w_att^2``,
+``k_W = 2 zeta_att J w_att``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..dynamics.controllers import allocate
+from ..dynamics.model import QuadrotorModel
+from ..dynamics.rotations import quat_to_matrix
+from ..options import Options, option
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingGains(Options):
+    """Gains of :class:`TrackingController` (recorded with every ``kat fly`` result)."""
+
+    owner = "tracking"
+    position_frequency: float = option(4.0, "position loop natural frequency [rad/s]", 0.0, 50.0, low_open=True)
+    position_damping: float = option(1.0, "position loop damping ratio", 0.0, 5.0, low_open=True)
+    attitude_frequency: float = option(25.0, "attitude loop natural frequency [rad/s]", 0.0, 200.0, low_open=True)
+    attitude_damping: float = option(0.9, "attitude loop damping ratio", 0.0, 5.0, low_open=True)
+    thrust_floor: float = option(0.5, "least thrust assumed when turning the thrust axis, fraction of m g", 0.0, 2.0)
+
+
+def _half_vee(a: np.ndarray) -> np.ndarray:
+    """``vee(a) / 2`` of a skew-symmetric (3, 3) matrix."""
+    return 0.5 * np.array([a[2, 1], a[0, 2], a[1, 0]])
+
+
+def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    c = float(a @ b)
+    if s < 1e-12:
+        return np.eye(3)
+    k = axis / s
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
+
+
+class TrackingController:
+    """Follow a planned state, feeding forward its rotor thrusts.
+
+    Parameters
+    ----------
+    model : QuadrotorModel
+        The planning model: the controller knows only the nominal vehicle.
+    gains : TrackingGains, optional
+    """
+
+    def __init__(self, model: QuadrotorModel, gains: TrackingGains | None = None) -> None:
+        self.model = model
+        self.gains = gains or TrackingGains()
+        g = self.gains
+        j = np.array(model.inertia)
+        self.k_x = model.mass * g.position_frequency**2
+        self.k_v = 2.0 * g.position_damping * g.position_frequency * model.mass
+        self.k_r = j * g.attitude_frequency**2
+        self.k_w = 2.0 * g.attitude_damping * g.attitude_frequency * j
+        self.floor = g.thrust_floor * model.mass * model.gravity
+        self.mixer = model.mixer
+
+    def thrusts(self, s: np.ndarray, ref: np.ndarray, u_ref: np.ndarray) -> tuple[float, float, float, float]:
+        """Rotor thrusts [N] for the (estimated) state ``s`` tracking ``ref`` with planned thrusts ``u_ref``.
+
+        Parameters
+        ----------
+        s, ref : (13,) float
+            States ``[x y z qw qx qy qz vx vy vz wx wy wz]``.
+        u_ref : (4,) float
+            Planned rotor thrusts [N].
+        """
+        wrench = self.mixer @ u_ref
+        f_r, m_r = float(wrench[0]), wrench[1:]
+        r_ref = quat_to_matrix(ref[3:7])
+        r = quat_to_matrix(s[3:7])
+        b3_r = r_ref[:, 2]
+        d_f = -self.k_x * (s[0:3] - ref[0:3]) - self.k_v * (s[7:10] - ref[7:10])
+        axis = max(f_r, self.floor) * b3_r + d_f
+        n = float(np.linalg.norm(axis))
+        r_d = _turn(b3_r, axis / n) @ r_ref if n > 1e-9 else r_ref
+        f = max(0.0, float((f_r * b3_r + d_f) @ r[:, 2]))
+        e_r = _half_vee(r_d.T @ r - r.T @ r_d)
+        e_w = s[10:13] - r.T @ r_d @ ref[10:13]
+        moment = m_r - self.k_r * e_r - self.k_w * e_w
+        return allocate(self.model, f, moment)
+
+
+def attitude_error_deg(q: np.ndarray, q_ref: np.ndarray) -> float:
+    """Angle between two unit quaternions ``[w, x, y, z]`` [deg]."""
+    return math.degrees(2.0 * math.acos(min(1.0, abs(float(q @ q_ref)))))

@@ -1,0 +1,445 @@
+"""Fly a planned trajectory closed-loop in RotorPy, one trial at a time, and check the executed flight with FCL.
+
+A trial (:func:`fly_trial`):
+
+1. draws the vehicle (mass, inertia) and the mean wind from the disturbance
+   model and ``(seed, trial)``, and builds a RotorPy multirotor from the
+   planning model (:mod:`kat_ompl.sim.vehicle`);
+2. starts exactly at the plan's first state and steps the flight in steps of
+   at most ``step`` seconds (1 ms by default; each planned control interval
+   is split into equal steps). At each step the controller
+   (:class:`~kat_ompl.sim.controller.TrackingController`, knowing only the
+   nominal model) gets the true state plus estimate noise and the planned
+   state and thrusts at that instant (the plan re-flown through this
+   package's model from its row, :func:`build_reference`), and commands rotor
+   speeds ``sqrt(f_i / k_eta)``;
+3. checks the robot's collision geometry against each obstacle of the scene
+   after every step (:class:`ClearanceMonitor`), and stops at the first
+   contact: that trial failed at the window (or obstacle) it touched.
+
+The tracking error at a step is the distance between the executed and the
+planned position [m] and the angle between the executed and the planned
+attitude [deg].
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..dynamics.model import QuadrotorModel
+from ..dynamics.model import rk4_step as model_rk4_step
+from ..dynamics.rotations import quat_mul, rotvec_quat, slerp
+from ..errors import KATError
+from ..io.trajectory import Trajectory
+from ..viz.viewer import load_flight
+from ..world.collision import CollisionChecker
+from ..world.obstacles import WallObstacle
+from ..world.scene import Scene
+from . import vehicle as rp
+from .controller import TrackingController, TrackingGains, attitude_error_deg
+from .disturbances import Disturbance, Gust, draw, trial_generators
+
+STEP = 0.001
+"""Default simulation and control step [s]."""
+
+PATH_PERIOD = 0.02
+"""Executed positions are recorded about this often [s] (for figures)."""
+
+NEAR = 0.3
+"""Clearance to an obstacle is measured when the robot's bounding sphere is within this of its box [m]."""
+
+SUBSTEP_TRAVEL = 0.0005
+"""Largest body-point travel between the poses checked inside a step that might graze [m]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A planned flight as ``kat plan --out`` wrote it.
+
+    Attributes
+    ----------
+    json_path : Path
+    scene : Scene
+    model : QuadrotorModel
+        The model the plan was made with (from the JSON).
+    trajectory : Trajectory
+    passages : (m,) float
+        Planned window passage times [s], in window order.
+    """
+
+    json_path: Path
+    scene: Scene
+    model: QuadrotorModel
+    trajectory: Trajectory
+    passages: np.ndarray
+
+
+def load_plan(json_path: str | Path, scene_path: str | Path | None = None) -> Plan:
+    """Read ``traj.json``, its CSV and its scene (as ``kat view`` does) and the plan's model.
+
+    Raises
+    ------
+    KATError
+        A malformed file, a missing scene, or a model the JSON does not describe.
+    """
+    flight = load_flight(json_path, scene_path)
+    raw = flight.meta.get("model")
+    names = [f.name for f in dataclasses.fields(QuadrotorModel)]
+    if not isinstance(raw, dict) or any(n not in raw for n in names):
+        raise KATError(f"{json_path}: model: expected the fields {', '.join(names)}")
+    try:
+        model = QuadrotorModel(**{n: tuple(raw[n]) if n == "inertia" else raw[n] for n in names})
+    except (TypeError, KATError) as exc:
+        raise KATError(f"{json_path}: {exc}") from None
+    return Plan(Path(json_path), flight.scene, model, flight.trajectory, flight.passages)
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """The plan at every simulation step.
+
+    Attributes
+    ----------
+    times : (N + 1,) float
+        [s]
+    states : (N + 1, 13) float
+        Planned state at each time.
+    controls : (N, 4) float
+        Planned rotor thrusts over each step [N].
+    steps : (N,) float
+        Step lengths [s].
+    """
+
+    times: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    steps: np.ndarray
+
+
+def build_reference(traj: Trajectory, model: QuadrotorModel, step: float = STEP) -> Reference:
+    """Split each planned interval into equal steps of at most ``step`` and fly it through the model from its row.
+
+    Each row restarts from the planned state, so the reference never drifts
+    from the plan; inside a row it is the plan's own model under the row's
+    thrusts (classical RK4 at the step).
+    """
+    states: list[Sequence[float]] = []
+    controls: list[np.ndarray] = []
+    steps: list[float] = []
+    for k, dt in enumerate(traj.durations):
+        n = max(1, math.ceil(float(dt) / step - 1e-9))
+        h = float(dt) / n
+        s: Sequence[float] = traj.states[k]
+        u = traj.controls[k]
+        for _ in range(n):
+            states.append(s)
+            controls.append(u)
+            steps.append(h)
+            s = model_rk4_step(model, s, u, h)
+    states.append(traj.states[-1])
+    steps_arr = np.array(steps)
+    return Reference(np.concatenate([[0.0], np.cumsum(steps_arr)]), np.array(states), np.array(controls), steps_arr)
+
+
+class ClearanceMonitor:
+    """Contact and clearance of the robot against each obstacle along an executed flight.
+
+    After each step, for every obstacle whose bounding box (grown by the
+    robot's bounding radius plus :data:`NEAR`) holds the robot's centre, the
+    clearance at the new pose is computed with FCL
+    (:meth:`kat_ompl.world.collision.CollisionChecker.clearance`). A step
+    whose end clearances are both no larger than the largest travel of any
+    body point over it (``|dp| + r angle``, ``r`` the bounding radius) might
+    hide a graze, so poses interpolated along it (linear position, slerp
+    attitude; the executed motion departs from these by micrometres over a
+    1 ms step) are checked too, at most :data:`SUBSTEP_TRAVEL` apart.
+
+    Parameters
+    ----------
+    scene : Scene
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        robot = scene.robot
+        self.radius = robot.bounding_radius
+        grow = self.radius + NEAR
+        self.window_of: list[int | None] = []
+        self._entries = []
+        w = 0
+        for ob in scene.obstacles:
+            lo, hi = (np.asarray(b, dtype=float) for b in ob.mesh().bounds)
+            self._entries.append((CollisionChecker([ob], robot), lo - grow, hi + grow))
+            if isinstance(ob, WallObstacle):
+                self.window_of.append(w)
+                w += 1
+            else:
+                self.window_of.append(None)
+        self.min_clearance = np.full(len(self._entries), math.inf)
+        self._last = np.full(len(self._entries), math.inf)
+
+    def label(self, obstacle: int) -> str:
+        """``window i`` (1-based, for a wall) or ``obstacle j`` (0-based, the scene file's index)."""
+        w = self.window_of[obstacle]
+        return f"window {w + 1}" if w is not None else f"obstacle {obstacle}"
+
+    def step(self, p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray) -> int | None:
+        """Check the step from pose 0 to pose 1; return the index of an obstacle touched, else None.
+
+        Positions (3,) [m], quaternions (4,) ``[w, x, y, z]``.
+        """
+        travel = float(np.linalg.norm(p1 - p0)) + self.radius * math.radians(attitude_error_deg(q0, q1))
+        for j, (checker, lo, hi) in enumerate(self._entries):
+            if np.any(p1 < lo) or np.any(p1 > hi):
+                self._last[j] = math.inf
+                continue
+            d1 = checker.clearance(p1, q1)
+            best = d1
+            d0 = self._last[j] if math.isfinite(self._last[j]) else checker.clearance(p0, q0)
+            if d1 > 0.0 and d0 <= travel and d1 <= travel:
+                k = max(2, math.ceil(travel / SUBSTEP_TRAVEL))
+                for m in range(1, k):
+                    t = m / k
+                    d = checker.clearance(p0 + t * (p1 - p0), slerp(q0, q1, t))
+                    best = min(best, d)
+                    if d <= 0.0:
+                        break
+            self._last[j] = d1
+            self.min_clearance[j] = min(self.min_clearance[j], best)
+            if best <= 0.0:
+                return j
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialResult:
+    """One executed flight.
+
+    Attributes
+    ----------
+    trial : int
+    passed : bool
+        No contact with any obstacle over the whole flight.
+    failed_at : str
+        ``""`` when passed, else ``window i`` or ``obstacle j`` (the first contact).
+    contact_time : float or None
+        Time of the first contact [s].
+    windows_passed : tuple of bool
+        Per window: passed (the flight went past its planned passage time and did not touch it).
+    min_clearance : float
+        Smallest clearance to any obstacle along the executed flight [m] (0 at contact).
+    min_clearance_at : str
+        Where it happened (``window i`` or ``obstacle j``).
+    window_clearance : tuple of float
+        Smallest clearance to each window's wall [m] (``inf`` if never within reach).
+    max_position_error : float
+        Largest distance between executed and planned position [m].
+    max_attitude_error_deg : float
+        Largest angle between executed and planned attitude [deg].
+    duration : float
+        Simulated time [s] (the plan's duration unless the flight stopped at a contact).
+    disturbance : dict
+        The drawn vehicle and mean wind.
+    path : (k, 3) float
+        Executed positions about every :data:`PATH_PERIOD` [m] (not in :meth:`record`).
+    """
+
+    trial: int
+    passed: bool
+    failed_at: str
+    contact_time: float | None
+    windows_passed: tuple[bool, ...]
+    min_clearance: float
+    min_clearance_at: str
+    window_clearance: tuple[float, ...]
+    max_position_error: float
+    max_attitude_error_deg: float
+    duration: float
+    disturbance: dict[str, Any]
+    path: np.ndarray = dataclasses.field(repr=False, compare=False)
+
+    def record(self) -> dict[str, Any]:
+        """Plain values for JSON (``inf`` clearances as None)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "path"}
+        out["windows_passed"] = list(self.windows_passed)
+        out["window_clearance"] = [c if math.isfinite(c) else None for c in self.window_clearance]
+        if not math.isfinite(self.min_clearance):
+            out["min_clearance"] = None
+        return out
+
+
+def fly_trial(
+    plan: Plan,
+    reference: Reference,
+    disturbance: Disturbance,
+    seed: int,
+    trial: int,
+    gains: TrackingGains | None = None,
+) -> TrialResult:
+    """Execute the plan once under a disturbance drawn from ``(seed, trial)``.
+
+    Parameters
+    ----------
+    plan : Plan
+    reference : Reference
+        ``build_reference(plan.trajectory, plan.model, step)``.
+    disturbance : Disturbance
+    seed, trial : int
+        Together they fix every random draw of the trial.
+    gains : TrackingGains, optional
+
+    Returns
+    -------
+    TrialResult
+    """
+    model = plan.model
+    params_rng, noise_rng, gust_rng = trial_generators(seed, trial)
+    drawn = draw(disturbance, model.mass, model.inertia, params_rng)
+    params = rp.rotorpy_params(
+        model, drawn.mass, drawn.inertia, disturbance.motor_time_constant, disturbance.aerodynamics
+    )
+    vehicle = rp.make_vehicle(params, disturbance.aerodynamics)
+    k_eta = params["k_eta"]
+    ideal_motors = disturbance.motor_time_constant == 0.0
+    controller = TrackingController(model, gains)
+    monitor = ClearanceMonitor(plan.scene)
+    gust = Gust(disturbance.gust_std, disturbance.gust_time_constant, gust_rng)
+    wind_mean = np.array(drawn.wind_mean)
+    sigma = np.concatenate(
+        [
+            np.full(3, disturbance.position_noise),
+            np.full(3, math.radians(disturbance.attitude_noise_deg)),
+            np.full(3, disturbance.velocity_noise),
+            np.full(3, math.radians(disturbance.rate_noise_deg)),
+        ]
+    )
+
+    s = np.array(reference.states[0], dtype=float)
+    r = rp.to_rotorpy(s, np.sqrt(np.maximum(reference.controls[0], 0.0) / k_eta), wind_mean + gust.value)
+    every = max(1, round(PATH_PERIOD / float(np.median(reference.steps))))
+    path = [s[0:3].copy()]
+    max_pos = max_att = 0.0
+    contact: int | None = None
+    t = 0.0
+    for i, h in enumerate(reference.steps):
+        noise = sigma * noise_rng.standard_normal(12)
+        est = s.copy()
+        est[0:3] += noise[0:3]
+        est[3:7] = quat_mul(s[3:7], rotvec_quat(noise[3:6]))
+        est[7:13] += noise[6:12]
+        u = np.asarray(controller.thrusts(est, reference.states[i], reference.controls[i]))
+        speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
+        if ideal_motors:
+            r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
+        r[13:16] = wind_mean + gust.step(h)
+        r = rp.rk4_step(vehicle, r, speeds, h)
+        s_next = rp.from_rotorpy(r)
+        t = float(reference.times[i + 1])
+        ref = reference.states[i + 1]
+        max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
+        max_att = max(max_att, attitude_error_deg(s_next[3:7], ref[3:7]))
+        contact = monitor.step(s[0:3], s[3:7], s_next[0:3], s_next[3:7])
+        s = s_next
+        if (i + 1) % every == 0 or contact is not None:
+            path.append(s[0:3].copy())
+        if contact is not None:
+            break
+        if not np.isfinite(s).all():
+            raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
+    return _result(plan, monitor, trial, contact, t, max_pos, max_att, drawn.as_dict(), np.array(path))
+
+
+def _result(
+    plan: Plan,
+    monitor: ClearanceMonitor,
+    trial: int,
+    contact: int | None,
+    t: float,
+    max_pos: float,
+    max_att: float,
+    drawn: dict[str, Any],
+    path: np.ndarray,
+) -> TrialResult:
+    n_windows = len(plan.scene.windows)
+    failed_window = monitor.window_of[contact] if contact is not None else None
+    passed_windows = []
+    for w in range(n_windows):
+        reached = contact is None or (w < len(plan.passages) and plan.passages[w] < t)
+        passed_windows.append(bool(reached and failed_window != w))
+    window_clearance = [math.inf] * n_windows
+    for j, index in enumerate(monitor.window_of):
+        if index is not None:
+            window_clearance[index] = float(monitor.min_clearance[j])
+    j_min = int(np.argmin(monitor.min_clearance)) if len(monitor.min_clearance) else -1
+    return TrialResult(
+        trial=trial,
+        passed=contact is None,
+        failed_at=monitor.label(contact) if contact is not None else "",
+        contact_time=t if contact is not None else None,
+        windows_passed=tuple(passed_windows),
+        min_clearance=float(monitor.min_clearance[j_min]) if j_min >= 0 else math.inf,
+        min_clearance_at=monitor.label(j_min) if j_min >= 0 and math.isfinite(monitor.min_clearance[j_min]) else "",
+        window_clearance=tuple(window_clearance),
+        max_position_error=max_pos,
+        max_attitude_error_deg=max_att,
+        duration=t,
+        disturbance=drawn,
+        path=path,
+    )
+
+
+_WORKER: dict[str, Any] = {}
+"""Per-process plan and reference, set by :func:`_init_worker` so each worker reads the files once."""
+
+
+def _init_worker(json_path: str, scene_path: str | None, step: float) -> None:
+    plan = load_plan(json_path, scene_path)
+    _WORKER.update(plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
+
+
+def _worker_trial(disturbance: Disturbance, seed: int, trial: int, gains: TrackingGains | None) -> TrialResult:
+    return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains)
+
+
+def run_trials(
+    json_path: str | Path,
+    disturbance: Disturbance,
+    seed: int,
+    trials: int,
+    *,
+    scene_path: str | Path | None = None,
+    gains: TrackingGains | None = None,
+    workers: int = 1,
+    step: float = STEP,
+    on_result: Callable[[TrialResult], None] | None = None,
+) -> list[TrialResult]:
+    """Trials ``0 .. trials - 1`` of one plan, in ``workers`` local processes (in this one for 1).
+
+    ``on_result`` is called with each result as it finishes (in completion
+    order); the list returned is in trial order and does not depend on
+    ``workers``.
+    """
+    scene_arg = None if scene_path is None else str(scene_path)
+    results: list[TrialResult] = []
+    if workers <= 1:
+        _init_worker(str(json_path), scene_arg, step)
+        for i in range(trials):
+            results.append(_worker_trial(disturbance, seed, i, gains))
+            if on_result is not None:
+                on_result(results[-1])
+        return results
+    with concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, initializer=_init_worker, initargs=(str(json_path), scene_arg, step)
+    ) as pool:
+        futures = [pool.submit(_worker_trial, disturbance, seed, i, gains) for i in range(trials)]
+        for future in concurrent.futures.as_completed(futures):
+            results.append(future.result())
+            if on_result is not None:
+                on_result(results[-1])
+    return sorted(results, key=lambda r: r.trial)

@@ -1,0 +1,245 @@
+"""``kat fly``: the RotorPy vehicle mapping, the executed-flight collision check, reproducibility, disturbance files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kat_ompl.cli import main
+from kat_ompl.dynamics.controllers import GeometricController
+from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate
+from kat_ompl.errors import SimulationError
+from kat_ompl.io.trajectory import Trajectory, write_files
+
+from .conftest import ROOT, SCENES, random_aggressive_state
+
+pytest.importorskip("rotorpy", reason="kat fly needs RotorPy: pip install 'kat_ompl[sim]'")
+
+from kat_ompl.sim import vehicle as rp  # noqa: E402
+from kat_ompl.sim.disturbances import NAMED, load_disturbance  # noqa: E402
+from kat_ompl.sim.execute import (  # noqa: E402
+    ClearanceMonitor,
+    build_reference,
+    fly_trial,
+    load_plan,
+    run_trials,
+)
+from kat_ompl.sim.summary import wilson_interval  # noqa: E402
+
+# A box 0.2 m thick with its face at x = 1.0, 5 mm beyond the front of the robot (0.5 x 0.5 x 0.12) at the goal
+SCENE = """
+name = "box_near"
+[bounds]
+low = [-2.0, -2.0, 0.0]
+high = [3.0, 2.0, 3.0]
+[robot]
+box = [0.50, 0.50, 0.12]
+[start]
+position = [-1.0, 0.0, 1.5]
+[goal]
+position = [0.745, 0.0, 1.5]
+[[obstacles]]
+type = "box"
+size = [0.2, 1.0, 1.0]
+position = [1.1, 0.0, 1.5]
+"""
+
+
+def _flight(model: QuadrotorModel, goal: tuple[float, float, float], seconds: float = 5.0) -> Trajectory:
+    """A planned flight of ``model``: from hover at the scene's start towards ``goal`` with its tracking controller."""
+    ctrl = GeometricController(model)
+    s = [-1.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    states, controls = [s], []
+    for _ in range(round(seconds / 0.02)):
+        u = ctrl.track(s, goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        s = integrate(model, s, u, 0.02, 0.005)
+        states.append(s)
+        controls.append(u)
+    return Trajectory(np.array(states), np.array(controls), np.full(len(controls), 0.02))
+
+
+def _write_plan(folder: Path, traj: Trajectory, name: str = "traj") -> Path:
+    scene = folder / "box_near.toml"
+    scene.write_text(SCENE)
+    meta = {
+        "scene": str(scene),
+        "model": QuadrotorModel().as_dict(),
+        "robot": {"type": "box", "size": [0.5, 0.5, 0.12], "frame": "body, centred"},
+        "window_passage_times": [],
+    }
+    return write_files(folder / f"{name}.csv", traj, meta)
+
+
+@pytest.fixture(scope="module")
+def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 5 s flight from x = -1 to hover at x = 0.745, 5 mm from the box."""
+    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
+
+
+def test_rotorpy_allocation_is_our_mixer() -> None:
+    model = QuadrotorModel()
+    vehicle = rp.make_vehicle(rp.rotorpy_params(model), aerodynamics=False)
+    assert np.allclose(vehicle.f_to_TM, model.mixer, atol=1e-12)
+    assert math.isclose(vehicle.k_eta * rp.ROTOR_SPEED_MAX**2, model.max_thrust)
+
+
+def test_rotorpy_derivative_is_our_model() -> None:
+    """Frames, quaternion order, body rates and rotor geometry: RotorPy's state derivative equals the model's."""
+    model = dataclasses.replace(QuadrotorModel(), inertia=(0.007, 0.008, 0.012))
+    vehicle = rp.make_vehicle(rp.rotorpy_params(model), aerodynamics=False)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        s = random_aggressive_state(rng)
+        u = rng.uniform(0.0, model.max_thrust, 4)
+        r = rp.to_rotorpy(s, np.sqrt(u / vehicle.k_eta), np.zeros(3))
+        assert np.allclose(rp.from_rotorpy(r), s)
+        dr = vehicle._s_dot_fn(0.0, r, np.sqrt(u / vehicle.k_eta))
+        ours = np.array(derivative(model, s, u))
+        assert np.allclose(rp.from_rotorpy(dr), ours, atol=1e-9)
+
+
+def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
+    plan = load_plan(short_plan)
+    result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
+    assert result.passed and result.failed_at == ""
+    assert result.max_position_error < 0.01
+    assert result.max_attitude_error_deg < 1.0
+    # the closest approach is the plan's final hover, a few millimetres from the box
+    end = plan.trajectory.states[-1]
+    expected = plan.scene.collision_checker().clearance(end[0:3], end[3:7])
+    assert 0.002 < expected < 0.01
+    assert result.min_clearance_at == "obstacle 0"
+    assert result.min_clearance == pytest.approx(expected, abs=0.001)
+
+
+def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
+    traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5))
+    shifted = traj.states.copy()
+    shifted[:, 0] += 0.01  # a few millimetres into the box at the end
+    plan = load_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
+    result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
+    assert not result.passed
+    assert result.failed_at == "obstacle 0" and result.min_clearance == 0.0
+    assert 0.0 < result.contact_time < 5.0
+
+
+def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
+    """Both ends of a step clear the box, the straight move between them grazes its top face by 3 mm."""
+    monitor = ClearanceMonitor(load_plan(short_plan).scene)
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    # the box spans y in [-0.5, 0.5] and z up to 2.0; the level robot's bottom face is at z - 0.06
+    p0 = np.array([1.1, -0.8, 2.057])
+    p1 = np.array([1.1, 0.8, 2.057])
+    assert monitor._entries[0][0].clearance(p0, level) > 0.0
+    assert monitor._entries[0][0].clearance(p1, level) > 0.0
+    assert monitor.step(p0, level, p1, level) == 0
+
+
+def test_same_seed_same_trials(short_plan: Path) -> None:
+    a = run_trials(short_plan, NAMED["indoor"], 7, 2)
+    b = run_trials(short_plan, NAMED["indoor"], 7, 2, workers=2)
+    c = run_trials(short_plan, NAMED["indoor"], 8, 2)
+    assert [r.record() for r in a] == [r.record() for r in b]
+    assert a[0].disturbance != a[1].disturbance
+    assert a[0].record() != c[0].record()
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("gust_sdt = 1.0\naerodynamics = true\n", "unknown field 'gust_sdt' (did you mean gust_std?)"),
+        ("mass_error = 2.0\n", "disturbance.mass_error: got 2.0, allowed range [0, 0.5]"),
+        ('base = "indoor"\nmotor_time_constant = "fast"\n', "disturbance.motor_time_constant: expected a number"),
+        ('base = "inside"\n', "base: got 'inside', allowed: nominal, indoor, outdoor"),
+        ("gust_std = 1.0\n", "disturbance.aerodynamics: wind_speed or gust_std is set but wind needs aerodynamics"),
+        ("gust_std = [1, 2]\n", "disturbance.gust_std: expected a single value"),
+        ("gust_std = \n", "not valid TOML"),
+    ],
+)
+def test_bad_disturbance_file_is_one_line_naming_file_and_field(tmp_path: Path, text: str, expected: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SimulationError) as info:
+        load_disturbance(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: ") and expected in message
+
+
+def test_disturbance_file_from_a_base(tmp_path: Path) -> None:
+    path = tmp_path / "lag_only.toml"
+    path.write_text('base = "indoor"\ngust_std = 0\nposition_noise = 0.001\n')
+    name, model = load_disturbance(path)
+    assert name == "lag_only"
+    assert model == dataclasses.replace(NAMED["indoor"], gust_std=0.0, position_noise=0.001)
+    assert load_disturbance("outdoor") == ("outdoor", NAMED["outdoor"])
+
+
+def test_cli_bad_disturbance_exits_2_with_one_line(short_plan: Path, tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("mass_error = -1\n")
+    assert main(["fly", str(short_plan), "--disturbance", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(bad) in err and "mass_error" in err
+    assert main(["fly", str(short_plan), "--disturbance", "windy"]) == 2
+    assert "neither a named model (nominal, indoor, outdoor) nor a file" in capsys.readouterr().err
+
+
+def test_missing_rotorpy_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "rotorpy.vehicles", None)
+    with pytest.raises(SimulationError, match=r"^kat fly needs RotorPy: pip install 'kat_ompl\[sim\]'"):
+        rp.import_rotorpy()
+
+
+def test_wilson_interval_by_hand() -> None:
+    # 8 of 10, z = 1.96: centre (0.8 + 0.19207) / 1.38415 = 0.71674, half 1.96 sqrt(0.016 + 0.00960) / 1.38415 = 0.22658
+    low, high = wilson_interval(8, 10)
+    assert low == pytest.approx(0.49016, abs=1e-4) and high == pytest.approx(0.94332, abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((10 / (10 + 1.96**2), 1.0), abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    assert main(["fly", str(short_plan), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "all windows: 2/2 = 100%" in text
+    for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
+        assert (out / name).stat().st_size > 0
+    doc = json.loads((out / "fly.json").read_text())
+    assert doc["controller"]["position_frequency"] == 4.0
+    assert doc["summary"]["all"]["passed"] == 2 and len(doc["trials"]) == 2
+    assert doc["summary"]["position_error"]["worst"] < 0.01
+
+
+@pytest.mark.slow
+def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
+    """`kat plan scenes/two_walls_50.toml --seed 1`, flown with every disturbance off: within 1 cm and 1 degree."""
+    csv_path = tmp_path / "traj.csv"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "kat_ompl",
+            "plan",
+            str(SCENES / "two_walls_50.toml"),
+            "--seed",
+            "1",
+            "--out",
+            str(csv_path),
+        ],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+    )
+    plan = load_plan(csv_path.with_suffix(".json"), SCENES / "two_walls_50.toml")
+    result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
+    assert result.passed and all(result.windows_passed)
+    assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
