@@ -214,7 +214,7 @@ def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, 
     for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
         assert (out / name).stat().st_size > 0
     doc = json.loads((out / "fly.json").read_text())
-    assert doc["controller"]["position_frequency"] == 4.0
+    assert doc["controller"]["position_frequency"] == 8.0 and doc["controller"]["thrust_lead"] == 0.0
     assert doc["summary"]["all"]["passed"] == 2 and len(doc["trials"]) == 2
     assert doc["summary"]["position_error"]["worst"] < 0.01
 

@@ -52,7 +52,7 @@ def run_fly(args: argparse.Namespace) -> int:
     import_rotorpy()
     plan = load_plan(args.json, args.scene)
     out = args.out if args.out is not None else args.json.with_name(args.json.stem + "_fly")
-    gains = TrackingGains()
+    gains = TrackingGains(thrust_lead=disturbance.motor_time_constant)
     n_windows = len(plan.scene.windows)
     duration = float(plan.trajectory.times[-1])
     print(

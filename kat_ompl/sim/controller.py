@@ -21,6 +21,17 @@ With no error the command is exactly ``u_r``. Gains are frequencies, as in
 :class:`~kat_ompl.dynamics.controllers.ControllerGains`:
 ``k_x = m w_pos^2``, ``k_v = 2 zeta_pos m w_pos``, ``k_R = J w_att^2``,
 ``k_W = 2 zeta_att J w_att``.
+
+Motor lag. With first-order motors of time constant ``tau`` the thrusts lag
+the commands, and the planned thrusts jump by several newtons within tens of
+milliseconds at each window; ``thrust_lead`` feeds them forward that far
+ahead (``kat fly`` sets it to the disturbance model's motor time constant,
+which a real controller knows from its motors' data; it does not know the
+mass and inertia errors). Measured on the first window of ``two_walls_50``
+(seed 1), motor lag 0.02 s alone: largest tracking error 34 mm without the
+lead, 8 mm with it (gains 8 and 30 rad/s). Default gains: ``w_pos`` 8 rad/s
+and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
+45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
 """
 
 from __future__ import annotations
@@ -43,11 +54,14 @@ class TrackingGains(Options):
     """Gains of :class:`TrackingController` (recorded with every ``kat fly`` result)."""
 
     owner = "tracking"
-    position_frequency: float = option(4.0, "position loop natural frequency [rad/s]", 0.0, 50.0, low_open=True)
+    position_frequency: float = option(8.0, "position loop natural frequency [rad/s]", 0.0, 50.0, low_open=True)
     position_damping: float = option(1.0, "position loop damping ratio", 0.0, 5.0, low_open=True)
-    attitude_frequency: float = option(25.0, "attitude loop natural frequency [rad/s]", 0.0, 200.0, low_open=True)
+    attitude_frequency: float = option(30.0, "attitude loop natural frequency [rad/s]", 0.0, 200.0, low_open=True)
     attitude_damping: float = option(0.9, "attitude loop damping ratio", 0.0, 5.0, low_open=True)
     thrust_floor: float = option(0.5, "least thrust assumed when turning the thrust axis, fraction of m g", 0.0, 2.0)
+    thrust_lead: float = option(
+        0.0, "the planned thrusts are fed forward this far ahead, for the motors' lag [s]", 0.0, 0.5
+    )
 
 
 def _half_vee(a: np.ndarray) -> np.ndarray:

@@ -323,6 +323,8 @@ def fly_trial(
     s = np.array(reference.states[0], dtype=float)
     r = rp.to_rotorpy(s, np.sqrt(np.maximum(reference.controls[0], 0.0) / k_eta), wind_mean + gust.value)
     every = max(1, round(PATH_PERIOD / float(np.median(reference.steps))))
+    lead = round(controller.gains.thrust_lead / float(np.median(reference.steps)))
+    last = len(reference.controls) - 1
     path = [s[0:3].copy()]
     max_pos = max_att = 0.0
     contact: int | None = None
@@ -333,7 +335,7 @@ def fly_trial(
         est[0:3] += noise[0:3]
         est[3:7] = quat_mul(s[3:7], rotvec_quat(noise[3:6]))
         est[7:13] += noise[6:12]
-        u = np.asarray(controller.thrusts(est, reference.states[i], reference.controls[i]))
+        u = np.asarray(controller.thrusts(est, reference.states[i], reference.controls[min(i + lead, last)]))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
             r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
