@@ -343,6 +343,8 @@ def fly_trial(
         r = rp.rk4_step(vehicle, r, speeds, h)
         s_next = rp.from_rotorpy(r)
         t = float(reference.times[i + 1])
+        if not np.isfinite(s_next).all():
+            raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
         ref = reference.states[i + 1]
         max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
         max_att = max(max_att, attitude_error_deg(s_next[3:7], ref[3:7]))
@@ -352,8 +354,6 @@ def fly_trial(
             path.append(s[0:3].copy())
         if contact is not None:
             break
-        if not np.isfinite(s).all():
-            raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
     return _result(plan, monitor, trial, contact, t, max_pos, max_att, drawn.as_dict(), np.array(path))
 
 
