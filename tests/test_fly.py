@@ -151,6 +151,20 @@ def test_same_seed_same_trials(short_plan: Path) -> None:
     assert a[0].record() != c[0].record()
 
 
+def test_trials_on_a_dask_cluster_are_the_local_trials(short_plan: Path) -> None:
+    distributed = pytest.importorskip("distributed", reason="the Dask path needs dask[distributed]")
+    local = run_trials(short_plan, NAMED["indoor"], 3, 2)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            remote = run_trials(short_plan, NAMED["indoor"], 3, 2, client=client)
+    assert [r.record() for r in remote] == [r.record() for r in local]
+
+
+def test_cli_workers_and_scheduler_exclusive(short_plan: Path, capsys) -> None:
+    assert main(["fly", str(short_plan), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "--workers and --scheduler: give one of them" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("text", "expected"),
     [

@@ -28,13 +28,19 @@ def add_fly_parser(subparsers: argparse._SubParsersAction) -> None:
         help="nominal, indoor (default) or outdoor, or a TOML file (docs/usage.md#kat-fly)",
     )
     p.add_argument("--out", type=Path, help="output folder (default: <json stem>_fly beside the JSON)")
-    p.add_argument("--workers", type=int, default=1, help="local worker processes, default 1")
+    p.add_argument("--workers", type=int, help="local worker processes, default 1")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="send the trials to this Dask distributed scheduler (e.g. tcp://host:8786) instead",
+    )
     p.add_argument("--scene", type=Path, help="the scene file (default: the one named in the JSON)")
     p.set_defaults(func=run_fly)
 
 
 def run_fly(args: argparse.Namespace) -> int:
     """Run ``kat fly``; exit 0 when every trial ran (whatever their outcome), 2 on bad input."""
+    from ..bench.sweep import connect
     from ..sim.controller import TrackingGains
     from ..sim.disturbances import load_disturbance
     from ..sim.execute import TrialResult, load_plan, run_trials
@@ -44,20 +50,25 @@ def run_fly(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise KATError(f"--trials: must be >= 1, got {args.trials}")
-    if args.workers < 1:
-        raise KATError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise KATError("--workers and --scheduler: give one of them (the cluster has its own workers)")
+    workers = 1 if args.workers is None else args.workers
+    if workers < 1:
+        raise KATError(f"--workers: must be >= 1, got {workers}")
     if not 0 <= args.seed < 2**31:
         raise KATError(f"--seed: must be in [0, 2^31), got {args.seed}")
     name, disturbance = load_disturbance(args.disturbance)
     import_rotorpy()
     plan = load_plan(args.json, args.scene)
+    client = connect(args.scheduler) if args.scheduler is not None else None
     out = args.out if args.out is not None else args.json.with_name(args.json.stem + "_fly")
     gains = TrackingGains(thrust_lead=disturbance.motor_time_constant)
     n_windows = len(plan.scene.windows)
     duration = float(plan.trajectory.times[-1])
     print(
         f"plan: {args.json} ({plan.scene.name}, {duration:.2f} s, {n_windows} windows); disturbance: {name}; "
-        f"{args.trials} trials, seed {args.seed}, {args.workers} workers"
+        f"{args.trials} trials, seed {args.seed}, "
+        + (f"scheduler {args.scheduler}" if client else f"{workers} workers")
     )
     done = 0
     start = time.perf_counter()
@@ -73,16 +84,21 @@ def run_fly(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    results = run_trials(
-        args.json,
-        disturbance,
-        args.seed,
-        args.trials,
-        scene_path=args.scene,
-        gains=gains,
-        workers=args.workers,
-        on_result=progress,
-    )
+    try:
+        results = run_trials(
+            args.json,
+            disturbance,
+            args.seed,
+            args.trials,
+            scene_path=args.scene,
+            gains=gains,
+            workers=workers,
+            client=client,
+            on_result=progress,
+        )
+    finally:
+        if client is not None:
+            client.close()
     header = {
         "plan": str(args.json),
         "scene": plan.scene.name,

@@ -397,15 +397,22 @@ def _result(
 
 
 _WORKER: dict[str, Any] = {}
-"""Per-process plan and reference, set by :func:`_init_worker` so each worker reads the files once."""
+"""The plan and reference a worker process last loaded, so its trials of one plan read the files once."""
 
 
-def _init_worker(json_path: str, scene_path: str | None, step: float) -> None:
-    plan = load_plan(json_path, scene_path)
-    _WORKER.update(plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
-
-
-def _worker_trial(disturbance: Disturbance, seed: int, trial: int, gains: TrackingGains | None) -> TrialResult:
+def _trial_task(
+    json_path: str,
+    scene_path: str | None,
+    step: float,
+    disturbance: Disturbance,
+    seed: int,
+    trial: int,
+    gains: TrackingGains | None,
+) -> TrialResult:
+    key = (json_path, scene_path, step)
+    if _WORKER.get("key") != key:
+        plan = load_plan(json_path, scene_path)
+        _WORKER.update(key=key, plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
     return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains)
 
 
@@ -418,30 +425,53 @@ def run_trials(
     scene_path: str | Path | None = None,
     gains: TrackingGains | None = None,
     workers: int = 1,
+    client: Any = None,
     step: float = STEP,
     on_result: Callable[[TrialResult], None] | None = None,
 ) -> list[TrialResult]:
-    """Trials ``0 .. trials - 1`` of one plan, in ``workers`` local processes (in this one for 1).
+    """Trials ``0 .. trials - 1`` of one plan: in this process, in ``workers`` local processes, or on a Dask cluster.
 
-    ``on_result`` is called with each result as it finishes (in completion
-    order); the list returned is in trial order and does not depend on
-    ``workers``.
+    Parameters
+    ----------
+    json_path, scene_path : str or Path
+        As for :func:`load_plan`; with ``client`` they must be readable by the cluster's workers.
+    disturbance : Disturbance
+    seed, trials : int
+    gains : TrackingGains, optional
+    workers : int
+        Local worker processes (1: this process); ignored with ``client``.
+    client : dask.distributed.Client, optional
+        Send each trial to this cluster's workers instead.
+    step : float
+        Simulation step [s].
+    on_result : callable, optional
+        Called with each result as it finishes (in completion order).
+
+    Returns
+    -------
+    list of TrialResult
+        In trial order; the same whatever ``workers`` or ``client``.
     """
-    scene_arg = None if scene_path is None else str(scene_path)
+    args = (str(json_path), None if scene_path is None else str(scene_path), step, disturbance, seed)
     results: list[TrialResult] = []
-    if workers <= 1:
-        _init_worker(str(json_path), scene_arg, step)
+
+    def done(result: TrialResult) -> None:
+        results.append(result)
+        if on_result is not None:
+            on_result(result)
+
+    if client is not None:
+        from dask.distributed import as_completed
+
+        for future in as_completed([client.submit(_trial_task, *args, i, gains, pure=False) for i in range(trials)]):
+            done(future.result())
+    elif workers <= 1:
         for i in range(trials):
-            results.append(_worker_trial(disturbance, seed, i, gains))
-            if on_result is not None:
-                on_result(results[-1])
-        return results
-    with concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, initializer=_init_worker, initargs=(str(json_path), scene_arg, step)
-    ) as pool:
-        futures = [pool.submit(_worker_trial, disturbance, seed, i, gains) for i in range(trials)]
-        for future in concurrent.futures.as_completed(futures):
-            results.append(future.result())
-            if on_result is not None:
-                on_result(results[-1])
+            done(_trial_task(*args, i, gains))
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            for future in concurrent.futures.as_completed(
+                [pool.submit(_trial_task, *args, i, gains) for i in range(trials)]
+            ):
+                done(future.result())
     return sorted(results, key=lambda r: r.trial)
