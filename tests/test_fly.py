@@ -196,6 +196,17 @@ def test_disturbance_file_from_a_base(tmp_path: Path) -> None:
     assert load_disturbance("outdoor") == ("outdoor", NAMED["outdoor"])
 
 
+def test_the_disturbance_file_in_the_usage_page_loads(tmp_path: Path) -> None:
+    text = (ROOT / "docs" / "usage.md").read_text(encoding="utf-8")
+    block = text.split("## kat fly", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "lag.toml"
+    path.write_text(block)
+    assert load_disturbance(path) == (
+        "lag",
+        dataclasses.replace(NAMED["indoor"], gust_std=0.0, motor_time_constant=0.05),
+    )
+
+
 def test_cli_bad_disturbance_exits_2_with_one_line(short_plan: Path, tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("mass_error = -1\n")
