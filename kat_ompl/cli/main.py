@@ -30,6 +30,7 @@ from ..bench.command import add_bench_parser
 from ..errors import KATError
 from ..files import Terminated, check_target, terminate_as_exception
 from ..typed import Vector
+from .fly import add_fly_parser
 from .plan import add_plan_parser
 from .view import add_view_parser
 
@@ -159,6 +160,7 @@ def build_parser() -> Parser:
     add_plan_parser(subparsers)
     add_bench_parser(subparsers)
     add_view_parser(subparsers)
+    add_fly_parser(subparsers)
     return parser
 
 
