@@ -42,6 +42,7 @@ CHECK_TRAJ = ROOT.parent / "shared" / "tools" / "check_traj.py"
 KAT_MAIN = "import sys; from kat_ompl.cli import main; sys.exit(main())"
 PLANNING_TIME = re.compile(r"^planning time: ([0-9.]+) s", re.MULTILINE)
 LAST_FAILURE = re.compile(r"^last failure: (.*?)(?:; no files written)?$", re.MULTILINE)
+ATTEMPT_FAILED = re.compile(r"KAT: attempt \d+(?: failed:|: the path failed its check:) (.*)$", re.MULTILINE)
 
 
 def scene_files(names: str | None) -> list[Path]:
@@ -68,7 +69,7 @@ def run_kat_plan(scene: Path, seed: int, limit: float, run_dir: Path, sets: list
     """One `kat plan` run in a subprocess; its record (solved, times, failure)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-c", KAT_MAIN, "plan", str(scene.resolve()), "--seed", str(seed), "--time", str(limit)]
-    cmd += ["--out", str(run_dir / "traj.csv")]
+    cmd += ["--out", str(run_dir / "traj.csv"), "-v"]  # -v: KAT's "attempt N failed: ..." lines
     for s in sets:
         cmd += ["--set", s]
     t0 = time.perf_counter()
@@ -82,6 +83,7 @@ def run_kat_plan(scene: Path, seed: int, limit: float, run_dir: Path, sets: list
     rec["planning_time"] = float(m.group(1)) if m else None
     meta_path = run_dir / "traj.json"
     rec["solved"] = proc.returncode == 0 and meta_path.exists()
+    rec["attempt_failures"] = [m.strip() for m in ATTEMPT_FAILED.findall(proc.stderr + proc.stdout)]
     if rec["solved"]:
         meta = json.loads(meta_path.read_text())
         rec["path_duration"] = meta.get("path_duration")
@@ -113,7 +115,9 @@ def run_plain(scene: Path, seed: int, limit: float, run_dir: Path, sets: list[st
             "planning_time": None,
             "failure": f"exit status {proc.returncode}: {_tail(proc.stderr or proc.stdout)}",
         }
-    return json.loads(result.read_text())
+    rec = json.loads(result.read_text())
+    rec["attempt_failures"] = [m.strip() for m in ATTEMPT_FAILED.findall(proc.stderr + proc.stdout)]
+    return rec
 
 
 def worker(scene_file: str, seed: int, limit: float, result: str, sets: list[str]) -> None:
@@ -127,7 +131,7 @@ def worker(scene_file: str, seed: int, limit: float, result: str, sets: list[str
     options = KATOptions().replace(**changes).replace(seed=seed)
     scene = load_scene(scene_file)
     checker = scene.collision_checker()
-    ou.setLogLevel(ou.LOG_WARN)
+    ou.setLogLevel(ou.LOG_INFO)  # KAT's "attempt N failed: ..." lines, for the parent
     ou.RNG.setSeed(seed)
     ss = control_setup(scene)
     si = ss.getSpaceInformation()
@@ -217,6 +221,15 @@ def table(results: dict[str, list[dict]], args: argparse.Namespace, elapsed: flo
         "| " + " | ".join("---" for _ in head) + " |",
     ]
     lines += [row(name, runs, args.recheck) for name, runs in results.items()]
+    attempts = {
+        name: collections.Counter(m for r in runs for m in r.get("attempt_failures", []))
+        for name, runs in results.items()
+    }
+    if any(attempts.values()):
+        lines += ["", "Failed attempts (KAT retries within the time limit; solved runs included), per scene:", ""]
+        for name, counts in attempts.items():
+            if counts:
+                lines.append(f"- {name}: " + "; ".join(f"{n} x {_short(m)}" for m, n in counts.most_common()))
     return "\n".join(lines) + "\n"
 
 
