@@ -42,6 +42,7 @@ CHECK_TRAJ = ROOT.parent / "shared" / "tools" / "check_traj.py"
 KAT_MAIN = "import sys; from kat_ompl.cli import main; sys.exit(main())"
 PLANNING_TIME = re.compile(r"^planning time: ([0-9.]+) s", re.MULTILINE)
 LAST_FAILURE = re.compile(r"^last failure: (.*?)(?:; no files written)?$", re.MULTILINE)
+DECIMAL = re.compile(r"-?\d+\.\d+")
 ATTEMPT_FAILED = re.compile(r"KAT: attempt \d+(?: failed:|: the path failed its check:) (.*)$", re.MULTILINE)
 
 
@@ -222,11 +223,16 @@ def table(results: dict[str, list[dict]], args: argparse.Namespace, elapsed: flo
     ]
     lines += [row(name, runs, args.recheck) for name, runs in results.items()]
     attempts = {
-        name: collections.Counter(m for r in runs for m in r.get("attempt_failures", []))
+        name: collections.Counter(DECIMAL.sub("#", m) for r in runs for m in r.get("attempt_failures", []))
         for name, runs in results.items()
     }
     if any(attempts.values()):
-        lines += ["", "Failed attempts (KAT retries within the time limit; solved runs included), per scene:", ""]
+        lines += [
+            "",
+            "Failed attempts (KAT retries within the time limit; solved runs included; decimals shown as #, "
+            "the full lines are in the JSON), per scene:",
+            "",
+        ]
         for name, counts in attempts.items():
             if counts:
                 lines.append(f"- {name}: " + "; ".join(f"{n} x {_short(m)}" for m, n in counts.most_common()))
