@@ -502,7 +502,7 @@ class _Attempt:
             )
         self.step = planner.integration_step()
         self.lifted = o.holonomic_space in ("auto", "lifted")
-        point_clearance = planner.point_clearance()
+        self.point_clearance = point_clearance = planner.point_clearance()
         self.open_point = (
             core_probe(point_clearance, o.core_radius)
             if point_clearance is not None
@@ -569,6 +569,7 @@ class _Attempt:
                     lead_in=o.lead_in,
                     offset_radius=o.lift_offset,
                     tries=o.lift_tries,
+                    point_clearance=self.point_clearance,
                 )
             except LiftFailed as exc:
                 self._timed("holonomic", t0)

@@ -199,12 +199,16 @@ def lift(
     lead_in: float,
     offset_radius: float,
     tries: int,
+    point_clearance: PointClearance | None = None,
 ) -> np.ndarray | None:
     """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions.
 
     The attitude is the start's along free path (blended to the goal's at the
     end); each blocked run gets one sampled attitude and lateral offset,
-    blended in and out over ``lead_in`` metres.
+    blended in and out over ``lead_in`` metres. With ``point_clearance`` the
+    offsets are sampled around the point of the plane across the run (within
+    ``CENTRING_RADIUS`` of the lead path) farthest from the obstacles, so a
+    lead path that crosses an opening near its edge is moved to its middle.
     """
     pts = densify(np.hstack([lead, np.tile([1.0, 0, 0, 0], (len(lead), 1))]), spacing)[:, :3]
     n = len(pts)
@@ -223,12 +227,13 @@ def lift(
         n1, n2 = perpendicular_basis(direction)
         near = [i for i in range(n) if max(arc[a] - arc[i], arc[i] - arc[b - 1], 0.0) < lead_in]
         lo, hi = near[0], near[-1] + 1
+        mid = (a + b) // 2
+        centre = np.zeros(3) if point_clearance is None else _opening_centre(point_clearance, pts[mid], n1, n2, rng)
         found = None
         for _ in range(tries):
             q = _random_quaternion(rng)
             r, phi = offset_radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
-            off = r * (math.cos(phi) * n1 + math.sin(phi) * n2)
-            mid = (a + b) // 2
+            off = centre + r * (math.cos(phi) * n1 + math.sin(phi) * n2)
             if not view.pose_valid(np.concatenate([pts[mid] + off, q])):
                 continue
             if not view.path_valid(np.hstack([pts[a:b] + off, np.tile(q, (b - a, 1))])):
@@ -254,6 +259,24 @@ def lift(
     if not view.path_valid(poses):
         raise LiftFailed("lift: the blended attitudes collide between the blocked runs")
     return poses
+
+
+CENTRING_RADIUS = 0.4
+"""How far from the lead path [m] the lift looks for the middle of an opening."""
+
+
+def _opening_centre(
+    point_clearance: PointClearance, p: np.ndarray, n1: np.ndarray, n2: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """The offset (3,) in the plane ``p + s n1 + t n2`` (within ``CENTRING_RADIUS``) farthest from the obstacles."""
+    best, best_c = np.zeros(3), point_clearance(*p)
+    for _ in range(300):
+        r, phi = CENTRING_RADIUS * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        off = r * (math.cos(phi) * n1 + math.sin(phi) * n2)
+        c = point_clearance(*(p + off))
+        if c > best_c:
+            best, best_c = off, c
+    return best
 
 
 def _blend(
