@@ -242,9 +242,15 @@ class PointClearance:
     """
 
     def __init__(self, obstacles: Iterable[Obstacle]) -> None:
-        self._entries = [(ob_.fcl_object(), ob_.contains) for ob_ in obstacles]
+        self._entries = []
+        for ob_ in obstacles:
+            (lx, ly, lz), (hx, hy, hz) = (tuple(float(v) for v in row) for row in ob_.mesh().bounds)
+            self._entries.append((ob_.fcl_object(), ob_.contains, lx, ly, lz, hx, hy, hz))
         self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
         self._request = fcl.DistanceRequest()
+        # one result for every query, set so that python-fcl never copies nearest points into it
+        self._result = fcl.DistanceResult()
+        self._result.min_distance = -math.inf
         self._t = np.zeros(3)
 
     def __call__(self, x: float, y: float, z: float) -> float:
@@ -252,8 +258,13 @@ class PointClearance:
         t[0], t[1], t[2] = x, y, z
         self._point.setTranslation(t)
         best = math.inf
-        for obj, contains in self._entries:
+        for obj, contains, lx, ly, lz, hx, hy, hz in self._entries:
+            dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+            dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+            dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+            if math.sqrt(dx * dx + dy * dy + dz * dz) >= best:
+                continue  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
             if contains(x, y, z):
                 return 0.0
-            best = min(best, fcl.distance(self._point, obj, self._request, fcl.DistanceResult()))
+            best = min(best, fcl.distance(self._point, obj, self._request, self._result))
         return max(best, 0.0)
