@@ -209,3 +209,29 @@ def test_far_obstacles_are_skipped_but_still_counted_for_clearance():
     assert checker.clearance((0, 0, 0), LEVEL) == pytest.approx(1.25, abs=1e-9)
     assert checker.clearance((49, 0, 0), LEVEL) == pytest.approx(0.25, abs=1e-9)
     assert checker.in_collision((49.4, 0, 0), LEVEL) and not checker.in_collision((25, 0, 0), LEVEL)
+
+
+def test_point_clearance_equals_the_exhaustive_distance_on_random_worlds() -> None:
+    """The bounding-box skip and the reused result change nothing: every obstacle checked, as before."""
+    import fcl
+
+    from kat_ompl.world.collision import PointClearance
+
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        boxes = [
+            BoxObstacle(size=rng.uniform(0.1, 1.0, 3), position=rng.uniform(-3, 3, 3), quaternion=q / np.linalg.norm(q))
+            for q in rng.normal(size=(8, 4))
+        ]
+        fast = PointClearance(boxes)
+        point = fcl.CollisionObject(fcl.Sphere(1e-9))
+        request = fcl.DistanceRequest()
+        for p in rng.uniform(-4, 4, (300, 3)):
+            point.setTranslation(p)
+            inside = any(b.contains(*p) for b in boxes)
+            exact = (
+                0.0
+                if inside
+                else min(fcl.distance(point, b.fcl_object(), request, fcl.DistanceResult()) for b in boxes)
+            )
+            assert fast(*p) == max(exact, 0.0)
