@@ -247,7 +247,7 @@ def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, 
 @pytest.mark.slow
 def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     """`kat plan scenes/two_walls_50.toml --seed 1`, flown with every disturbance off: within 1 cm and 1 degree;
-    moved 3 cm down, it fails at the first window."""
+    moved down by more than its clearance at the first window, it fails there."""
     csv_path = tmp_path / "traj.csv"
     subprocess.run(
         [
@@ -269,10 +269,10 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and all(result.windows_passed)
     assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
-    # the same plan moved 3 cm down: the executed flight touches the first window's wall
+    # the same plan moved 8 cm down (its clearance at the windows is 2 to 5 cm): it touches the first window
     traj = plan.trajectory
     down = traj.states.copy()
-    down[:, 2] -= 0.03
+    down[:, 2] -= 0.08
     shifted = dataclasses.replace(plan, trajectory=Trajectory(down, traj.controls, traj.durations))
     grazing = fly_trial(shifted, build_reference(shifted.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not grazing.passed and grazing.failed_at == "window 1"
