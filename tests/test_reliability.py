@@ -207,13 +207,26 @@ def test_resume_cleanup_removes_only_dead_writers_files(tmp_path: Path) -> None:
 
 def test_ctrl_c_during_kat_plan_is_one_line_and_exit_130(tmp_path: Path) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-c", KAT, "plan", str(SCENES / "two_walls_85.toml"), "--time", "60", "--out", "t.csv"],
+        # se3 never finishes these windows within the limit, so the interrupt lands inside planning
+        [
+            sys.executable,
+            "-c",
+            KAT,
+            "plan",
+            str(SCENES / "two_walls_85.toml"),
+            "--time",
+            "60",
+            "--out",
+            "t.csv",
+            "--set",
+            "holonomic_space=se3",
+        ],  # fmt: skip
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(3.0)  # well inside planning
+    time.sleep(3.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
