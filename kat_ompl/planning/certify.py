@@ -35,45 +35,16 @@ certified: states along the motion are checked for validity at most
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from collections.abc import Callable
 
 from ..dynamics.limits import MotionBounds
 from ..typed import Vector
 
-__all__ = ["ClearanceRecord", "MotionCertifier"]
+__all__ = ["MotionCertifier"]
 
 Propagate = Callable[[Vector, Vector, float], Vector]
 """``propagate(state, thrusts, duration) -> state``: the model under one constant control."""
-
-
-@dataclasses.dataclass
-class ClearanceRecord:
-    """What certification measured along a sequence of motions.
-
-    Attributes
-    ----------
-    min_clearance : float
-        Smallest clearance measured at a checked state [m] (an upper bound of the continuous minimum).
-    min_index : int
-        Index of the motion (or of the state, for index 0) where it was measured.
-    min_time : float
-        Time of that state from the start of the record [s].
-    certified_clearance : float
-        Smallest proven lower bound over all motions [m] (``>= margin`` when every motion is certified).
-    per_motion : list of float
-        Smallest clearance measured along each motion, its end state included [m].
-    checks : int
-        Clearance (or validity) queries made.
-    """
-
-    min_clearance: float = math.inf
-    min_index: int = -1
-    min_time: float = 0.0
-    certified_clearance: float = math.inf
-    per_motion: list[float] = dataclasses.field(default_factory=list)
-    checks: int = 0
 
 
 class MotionCertifier:

@@ -38,7 +38,7 @@ from ..dynamics.controllers import GeometricController
 from ..dynamics.model import QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
 from ..dynamics.rotations import matrix_quaternion, yaw_of
-from ..planning.certify import ClearanceRecord, MotionCertifier
+from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
 
@@ -249,10 +249,9 @@ def _reference_clear(view: ProblemView, q: Quintic, model: QuadrotorModel) -> bo
 
 @dataclasses.dataclass
 class Flight:
-    """The flown path and what its certificate measured; ``failure`` is empty when it reached the goal."""
+    """The flown path, where each local path starts in it, and ``failure`` (empty when it reached the goal)."""
 
     rollout: Rollout
-    record: ClearanceRecord
     local_starts: list[int]
     failure: str = ""
 
@@ -265,28 +264,23 @@ class _Recorder:
         self.states: list[list[float]] = [list(start)]
         self.controls: list[Vector] = []
         self.clearances: list[float] = [certifier.state_clearance(start)]
-        self.record = ClearanceRecord()
-        self.lower: list[float] = []
 
     def mark(self) -> int:
         return len(self.controls)
 
     def rewind(self, mark: int) -> None:
-        del self.states[mark + 1 :], self.controls[mark:], self.clearances[mark + 1 :], self.lower[mark:]
-        del self.record.per_motion[mark:]
+        del self.states[mark + 1 :], self.controls[mark:], self.clearances[mark + 1 :]
 
     def step(self, model: QuadrotorModel, u: Vector, period: float, step: float) -> bool:
         a = self.states[-1]
         b = integrate(model, a, u, period, step)
         c_b = self.certifier.state_clearance(b)
-        ok, seen, lower = self.certifier.motion(a, u, period, b, self.clearances[-1], c_b)
+        ok, _, _ = self.certifier.motion(a, u, period, b, self.clearances[-1], c_b)
         if not ok:
             return False
         self.states.append(b)
         self.controls.append(u)
         self.clearances.append(c_b)
-        self.lower.append(lower)
-        self.record.per_motion.append(min(seen, c_b))
         return True
 
 
@@ -320,7 +314,7 @@ def fly_path(
     local_starts: list[int] = []
 
     def fail(why: str) -> Flight:
-        return _finish(rec, local_starts, model, period, why)
+        return _finish(rec, local_starts, period, why)
 
     for i, piece in enumerate(pieces):
         where = f"to passage {i + 1}" if piece.local is not None else "to the goal"
@@ -420,18 +414,8 @@ def _follow(
     return True
 
 
-def _finish(rec: _Recorder, local_starts: list[int], model: QuadrotorModel, period: float, failure: str) -> Flight:
+def _finish(rec: _Recorder, local_starts: list[int], period: float, failure: str) -> Flight:
     states = np.array(rec.states)
     controls = np.array(rec.controls, dtype=float).reshape(-1, 4)
-    r = rec.record
-    cl = np.array(rec.clearances)
-    k = int(np.argmin(cl))
-    r.min_clearance, r.min_index, r.min_time = float(cl[k]), k, k * period
-    if r.per_motion:
-        j = int(np.argmin(r.per_motion))
-        if r.per_motion[j] < r.min_clearance:
-            r.min_clearance, r.min_index, r.min_time = r.per_motion[j], j, j * period
-    r.certified_clearance = min(rec.lower, default=math.inf)
-    r.checks = rec.certifier.checks
     rollout = Rollout(states=states, controls=controls, durations=np.full(len(controls), period), reached=not failure)
-    return Flight(rollout=rollout, record=r, local_starts=local_starts, failure=failure)
+    return Flight(rollout=rollout, local_starts=local_starts, failure=failure)
