@@ -9,13 +9,15 @@ the six stages, each in its own module of :mod:`kat_ompl.stages`:
 3. maximum-margin configuration per passage (``max_margin``);
 4. escape-velocity direction (``escape_velocity``, Algorithm 3);
 5. dual-direction planning with ``C_f`` and ``C_b`` (``dual_direction``);
-6. near-hover connections from the start, between local paths and to the
-   goal (``connection``).
+6. one forward flight from the start hover through every local path to the
+   goal hover (``connection``).
 
 If a stage fails (no passage can be flown, a connection cannot be found) the
 attempt is abandoned and a new holonomic path is planned, until the
 termination condition fires. A solution is reported exact only after
-:func:`kat_ompl.planning.verify.check_path` confirms it is dynamically consistent.
+:func:`kat_ompl.planning.verify.check_path` confirms it is dynamically
+consistent and keeps ``safety_margin`` from the obstacles in continuous time;
+a path that fails it is never returned.
 """
 
 from __future__ import annotations
