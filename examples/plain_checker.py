@@ -21,8 +21,7 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import util as ou
 
-from kat_ompl import KAT, QuadrotorModel, QuadrotorPropagator, load_scene
-from kat_ompl.dynamics.spaces import make_control_space, make_state_space
+from kat_ompl import KAT, QuadrotorModel, QuadrotorPropagator, load_scene, make_control_space, make_state_space
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -38,6 +38,17 @@ _EXPORTS = {
     "ControllerGains": "kat_ompl.dynamics.controllers",
     "NearHoverSet": "kat_ompl.dynamics.near_hover",
     "KATError": "kat_ompl.errors",
+    "make_state_space": "kat_ompl.dynamics.spaces",
+    "make_control_space": "kat_ompl.dynamics.spaces",
+    "Trajectory": "kat_ompl.io.trajectory",
+    "read_csv": "kat_ompl.io.trajectory",
+    "write_files": "kat_ompl.io.trajectory",
+    "write_view": "kat_ompl.viz.viewer",
+    "Pose": "kat_ompl.world.scene",
+    "RobotGeometry": "kat_ompl.world.scene",
+    "BoxObstacle": "kat_ompl.world.scene",
+    "MeshObstacle": "kat_ompl.world.scene",
+    "WallObstacle": "kat_ompl.world.scene",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]
