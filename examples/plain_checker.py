@@ -47,7 +47,7 @@ def main() -> int:
     def isStateValid(state: ob.State) -> bool:  # noqa: N802 (OMPL's demo name)
         pose = state[0]
         r = pose.rotation()
-        inside = si.satisfiesBounds(state)
+        inside = space.satisfiesBounds(state)  # the space, not si: si holds this function (no reference cycle)
         return bool(inside and not checker.in_collision((pose.getX(), pose.getY(), pose.getZ()), (r.w, r.x, r.y, r.z)))
 
     ss.setStateValidityChecker(isStateValid)
