@@ -192,3 +192,19 @@ def test_lift_turns_a_lead_path_into_a_valid_se3_path(problem) -> None:
 def test_rotvec_roundtrip() -> None:
     q = rotvec_quat(np.array([0.3, 0.0, 0.0]))
     assert np.allclose(q, roll(0.3))
+
+
+def test_a_connection_whose_boundary_exceeds_the_limits_is_refused_not_stretched() -> None:
+    """A boundary asking for more thrust than the limits allow: no duration fits, and none is invented."""
+    import math
+
+    from kat_ompl.dynamics.model import QuadrotorModel
+    from kat_ompl.stages.connection import FlightLimits, timed_quintic
+
+    limits = FlightLimits(max_speed=8.0, thrust_fraction=0.6, max_tilt=math.radians(45), yaw_rate=4.0)
+    zero = np.zeros(4)
+    start = (np.zeros(4), zero, zero)
+    fine = timed_quintic(start, (np.array([3.0, 0.0, 0.0, 0.0]), zero, zero), QuadrotorModel(), limits, 0.02)
+    assert fine is not None and 0.5 < fine.duration < 5.0
+    hard = (np.array([3.0, 0.0, 0.0, 0.0]), zero, np.array([25.0, 0.0, 0.0, 0.0]))  # 25 m/s^2 sideways at the end
+    assert timed_quintic(start, hard, QuadrotorModel(), limits, 0.02) is None

@@ -140,6 +140,10 @@ def _within(q: Quintic, model: QuadrotorModel, limits: FlightLimits, samples: in
     return True
 
 
+MAX_CONNECTION_TIME = 60.0
+"""Longest connection leg [s] :func:`timed_quintic` considers before giving up."""
+
+
 def timed_quintic(
     start: tuple[np.ndarray, np.ndarray, np.ndarray],
     end: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -147,19 +151,20 @@ def timed_quintic(
     limits: FlightLimits,
     period: float,
     slow_down: float = 1.0,
-) -> Quintic:
+) -> Quintic | None:
     """The quintic between two boundaries with the shortest duration (a multiple of ``period``) inside ``limits``.
 
-    ``slow_down`` multiplies the duration found (to fly a connection again more gently).
+    ``slow_down`` multiplies the duration found (to fly a connection again more gently). None when
+    no duration up to :data:`MAX_CONNECTION_TIME` fits (a boundary itself asks for more than the
+    limits, for example).
     """
     length = float(np.linalg.norm(end[0][:3] - start[0][:3]))
     a_max = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
     t = max(period, 2.0 * math.sqrt(length / a_max), abs(end[0][3] - start[0][3]) / limits.yaw_rate)
-    while True:
-        q = Quintic(start, end, t)
-        if _within(q, model, limits) or t > 1e3:
-            break
+    while not _within(Quintic(start, end, t), model, limits):
         t *= 1.05
+        if t > MAX_CONNECTION_TIME:
+            return None
     steps = max(1, math.ceil(t * slow_down / period - 1e-9))
     return Quintic(start, end, steps * period)
 
@@ -326,12 +331,17 @@ def fly_path(
         )
         legs = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
         if legs is None:
-            return fail(f"no connection {where}")
+            return fail(f"no connection {where} (blocked, or not flyable within the flight limits)")
         mark = rec.mark()
+        room = (
+            [] if piece.local is None else [certifier.state_clearance(s) - certifier.margin for s in piece.local.states]
+        )
         for attempt in range(retries + 1):
             if attempt:  # fly the connection again, slower: a smaller tracking error into the local path
-                legs = [timed_quintic(q(0.0), q(q.duration), model, limits, period, 1.5**attempt) for q in legs]
-            if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, model, ctrl, period, step):
+                slower = [timed_quintic(q(0.0), q(q.duration), model, limits, period, 1.5**attempt) for q in legs]
+                if all(q is not None for q in slower):  # (slower legs stay inside the limits)
+                    legs = [q for q in slower if q is not None]
+            if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
                 break
             rec.rewind(mark)
         else:
@@ -364,6 +374,8 @@ def _legs(
 ) -> list[Quintic] | None:
     """The reference legs of one connection: one quintic when its poses are free, else stops at waypoints."""
     direct = timed_quintic(origin, entry, model, limits, period)
+    if direct is None:
+        return None
     if _reference_clear(view, direct, model):
         return [direct]
     pts = waypoints(view, origin[0], entry[0], low, high, ptc, simplify_time)
@@ -371,7 +383,8 @@ def _legs(
         return None
     zero = np.zeros(4)
     ends = [origin] + [(p, zero, zero) for p in pts[1:-1]] + [entry]
-    return [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+    legs = [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+    return None if any(q is None for q in legs) else [q for q in legs if q is not None]
 
 
 def _fly_legs(
@@ -393,23 +406,22 @@ def _fly_legs(
 
 
 def _follow(
-    rec: _Recorder, local: Rollout | None, model: QuadrotorModel, ctrl: GeometricController, period: float, step: float
+    rec: _Recorder, local: Rollout | None, room: Sequence[float], ctrl: GeometricController, period: float, step: float
 ) -> bool:
     """Follow a local path's states with its thrusts fed forward (nothing to do for the goal piece).
 
-    The thrust axis may turn away from the reference's by at most half of what the reference's
-    clearance beyond the margin and the position error afford at the body radius (none at all where
-    they leave nothing).
+    ``room[k]`` is the clearance of the local path's state ``k`` beyond the margin [m]. The thrust
+    axis may turn away from the reference's by at most half of what that room, less the position
+    error, leaves at the body radius (none at all where nothing is left).
     """
     if local is None:
         return True
-    cert = rec.certifier
+    radius = rec.certifier.body_radius
     for k in range(len(local.controls)):
         ref, s = local.states[k], rec.states[-1]
-        room = cert.state_clearance(ref) - cert.margin - math.dist(s[:3], ref[:3])
-        turn = min(math.pi, max(0.0, room) / (2.0 * cert.body_radius))
-        u = ctrl.follow(rec.states[-1], local.states[k], local.controls[k], max_turn=turn)
-        if not rec.step(model, u, period, step):
+        turn = min(math.pi, max(0.0, room[k] - math.dist(s[:3], ref[:3])) / (2.0 * radius))
+        u = ctrl.follow(s, ref, local.controls[k], max_turn=turn)
+        if not rec.step(ctrl.model, u, period, step):
             return False
     return True
 
