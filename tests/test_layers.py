@@ -26,16 +26,16 @@ LAYERS = [
 """Lowest first; a module may import its own layer (without a cycle) and the layers below it."""
 
 
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+def module_name(path: Path, root: Path = PACKAGE) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def imports(path: Path) -> set[str]:
+def imports(path: Path, root: Path = PACKAGE) -> set[str]:
     """Absolute names of the kat_ompl modules that ``path`` imports (at any depth in the file)."""
-    name = module_name(path)
+    name = module_name(path, root)
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -52,8 +52,8 @@ def imports(path: Path) -> set[str]:
             continue
         for c in candidates:
             if c.startswith("kat_ompl") and (
-                (PACKAGE.parent / c.replace(".", "/")).with_suffix(".py").exists()
-                or (PACKAGE.parent / c.replace(".", "/") / "__init__.py").exists()
+                (root.parent / c.replace(".", "/")).with_suffix(".py").exists()
+                or (root.parent / c.replace(".", "/") / "__init__.py").exists()
             ):
                 found.add(c)
     if name == "kat_ompl":  # the lazy public API: its table names the modules it loads
@@ -74,48 +74,67 @@ def layer_of(name: str) -> int:
     return rank
 
 
-def graph() -> dict[str, set[str]]:
-    return {module_name(p): imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+def graph(root: Path = PACKAGE) -> dict[str, set[str]]:
+    return {module_name(p, root): imports(p, root) for p in sorted(root.rglob("*.py"))}
 
 
-def test_imports_point_down_the_layers() -> None:
-    wrong = [
+def wrong_imports(g: dict[str, set[str]]) -> list[str]:
+    return [
         f"{a} (layer {layer_of(a)}) imports {b} (layer {layer_of(b)})"
-        for a, targets in graph().items()
+        for a, targets in g.items()
         for b in sorted(targets)
         if layer_of(b) > layer_of(a)
     ]
-    assert not wrong, "\n".join(wrong)
 
 
-def test_no_import_cycles() -> None:
-    g = graph()
-    # a package's __init__ re-exporting its modules is not a dependency of those modules on it
+def find_cycle(g: dict[str, set[str]]) -> list[str]:
+    """One import cycle of ``g`` (a package's ``__init__`` re-exporting its modules does not count), or []."""
     edges = {a: {b for b in bs if not (a.startswith(b + ".") and b in g)} for a, bs in g.items()}
     state: dict[str, int] = {}
     stack: list[str] = []
 
-    def visit(node: str) -> None:
+    def visit(node: str) -> list[str]:
         state[node] = 1
         stack.append(node)
         for nxt in sorted(edges.get(node, ())):
             if state.get(nxt) == 1:
-                cycle = stack[stack.index(nxt) :] + [nxt]
-                raise AssertionError("import cycle: " + " -> ".join(cycle))
-            if nxt not in state:
-                visit(nxt)
+                return stack[stack.index(nxt) :] + [nxt]
+            if nxt not in state and (cycle := visit(nxt)):
+                return cycle
         stack.pop()
         state[node] = 2
+        return []
 
     for node in sorted(edges):
-        if node not in state:
-            visit(node)
+        if node not in state and (cycle := visit(node)):
+            return cycle
+    return []
 
 
-def test_the_checker_sees_a_wrong_import(tmp_path: Path) -> None:
-    """The layer rule is not vacuous: a stage importing a planner is caught."""
-    assert layer_of("kat_ompl.stages.holonomic") < layer_of("kat_ompl.planners.whitelist_rrt")
-    assert "kat_ompl.planning.view" in imports(PACKAGE / "stages" / "holonomic.py")
+def test_imports_point_down_the_layers() -> None:
+    wrong = wrong_imports(graph())
+    assert not wrong, "\n".join(wrong)
+
+
+def test_no_import_cycles() -> None:
+    cycle = find_cycle(graph())
+    assert not cycle, "import cycle: " + " -> ".join(cycle)
+
+
+def test_the_checks_see_a_wrong_import_and_a_cycle(tmp_path: Path) -> None:
+    """The rules are not vacuous: on a small tree, a stage importing a planner and a circle are both caught."""
+    root = tmp_path / "kat_ompl"
+    for folder, files in {"stages": {"bad.py": "from ..planners.kat import KAT\n"}, "planners": {"kat.py": ""}}.items():
+        (root / folder).mkdir(parents=True)
+        for name, text in files.items():
+            (root / folder / name).write_text(text)
+    (root / "world").mkdir()
+    (root / "world" / "a.py").write_text("from .b import B\n")
+    (root / "world" / "b.py").write_text("from .a import A\n")
+    g = graph(root)
+    assert g["kat_ompl.stages.bad"] == {"kat_ompl.planners.kat"}
+    assert wrong_imports(g) == ["kat_ompl.stages.bad (layer 6) imports kat_ompl.planners.kat (layer 7)"]
+    assert find_cycle(g) in (["kat_ompl.world.a", "kat_ompl.world.b", "kat_ompl.world.a"],)
 
 
 def test_public_api_from_the_top() -> None:
