@@ -126,8 +126,13 @@ def test_interrupted_sweep_resumes_without_losing_or_repeating_runs(interrupted_
         (s, f"control_{p}", r) for s in ("one_wall_0", "one_wall_30") for p in ("KAT", "RRT") for r in (0, 1)
     )
     assert query(db, "SELECT COUNT(*) FROM runs") == [(RUNS,)]
+    # Each bench_runs row points at its own OMPL run: same time. Not compared with '=': readBenchmarkLog hands
+    # SQLite the log's text, and SQLite's text-to-REAL conversion (3.40) is off by one ulp for about 1 string
+    # in 10^4, where Python's float() of the same text is exact.
     assert query(
-        db, "SELECT COUNT(*) FROM runs JOIN bench_runs ON bench_runs.runid = runs.id WHERE runs.time = bench_runs.time"
+        db,
+        "SELECT COUNT(*) FROM runs JOIN bench_runs ON bench_runs.runid = runs.id "
+        "WHERE ABS(runs.time - bench_runs.time) <= 1e-12 * MAX(1.0, runs.time)",
     ) == [(RUNS,)]
     assert not (out / "tmp").exists() and not list(out.rglob("*.tmp*"))  # temporary files are named .NAME.PID.tmpSUFFIX
     assert not list(interrupted_sweep["root"].glob("*.console"))  # OMPL's console files went into --out
