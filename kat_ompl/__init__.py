@@ -33,6 +33,7 @@ _EXPORTS = {
     "SceneValidityChecker": "kat_ompl.problem",
     "check_path": "kat_ompl.planning.verify",
     "PathCheck": "kat_ompl.planning.verify",
+    "status_text": "kat_ompl.planning.status",
     "QuadrotorModel": "kat_ompl.dynamics.model",
     "QuadrotorPropagator": "kat_ompl.dynamics.propagator",
     "ControllerGains": "kat_ompl.dynamics.controllers",

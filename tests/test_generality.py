@@ -11,6 +11,7 @@ from ompl import control as oc
 
 from kat_ompl import KAT, QuadrotorModel, QuadrotorPropagator, control_setup, load_scene
 from kat_ompl.dynamics.spaces import make_control_space, make_state_space
+from kat_ompl.planning.status import status_text
 from kat_ompl.world.passability import impassable_windows, rectangle_fits
 from kat_ompl.world.scene import Scene
 
@@ -98,11 +99,24 @@ def test_kat_scene_warns_about_an_impassable_window(tmp_path) -> None:
     assert run.stderr.startswith("warning: obstacles[") and "too small" in run.stderr
 
 
-def test_ompl_prints_abort_and_infeasible_as_unknown() -> None:
-    """Binding limit (OMPL 2.0.1): these statuses print as "Unknown status"; KAT's report.failure says why."""
-    assert ob.PlannerStatus(ob.PlannerStatus.ABORT).asString() == "Unknown status"
-    assert ob.PlannerStatus(ob.PlannerStatus.INFEASIBLE).asString() == "Unknown status"
-    assert ob.PlannerStatus(ob.PlannerStatus.INVALID_START).asString() == "Invalid start"
+def test_every_refusal_status_has_a_name() -> None:
+    """OMPL 2.0.1's asString calls ABORT and INFEASIBLE "Unknown status" (C++); status_text names them."""
+    assert ob.PlannerStatus(ob.PlannerStatus.ABORT).asString() == "Unknown status"  # the upstream gap, pinned
+    assert status_text(ob.PlannerStatus.ABORT) == "Abort"
+    assert status_text(ob.PlannerStatus(ob.PlannerStatus.INFEASIBLE)) == "Infeasible"
+    assert status_text(ob.PlannerStatus.INVALID_START) == "Invalid start"
+    named = [status_text(getattr(ob.PlannerStatus, n)) for n in ("INVALID_GOAL", "TIMEOUT", "EXACT_SOLUTION", "CRASH")]
+    assert named == ["Invalid goal", "Timeout", "Exact solution", "Crash"]
+
+
+def test_kat_plan_prints_an_infeasible_refusal_by_name(tmp_path) -> None:
+    text = (SCENES / "one_wall_30.toml").read_text()
+    path = tmp_path / "tiny.toml"
+    path.write_text(text.replace("width = 0.70", "width = 0.40").replace("height = 0.25", "height = 0.10"))
+    kat = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
+    run = subprocess.run([*kat, "plan", str(path), "--time", "5"], capture_output=True, text=True, timeout=120)
+    assert "solved: no (Infeasible)" in run.stdout, run.stdout + run.stderr
+    assert "last failure: impassable window: obstacles[0]" in run.stdout
 
 
 @pytest.mark.slow

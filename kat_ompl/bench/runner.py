@@ -49,6 +49,7 @@ from ..errors import KATError
 from ..files import Terminated, terminate_as_exception, write_atomic
 from ..planners.kat import KAT
 from ..planners.registry import GEOMETRIC_PLANNERS
+from ..planning.status import status_text
 from ..planning.verify import check_path
 from ..problem import control_setup, geometric_setup, hover_vector
 from ..world.scene import Scene, load_scene
@@ -274,7 +275,7 @@ def _inspect(planner: ob.Planner, props: dict[str, str], start: Any, holonomic: 
     status = ob.PlannerStatus.PlannerStatusType(int(props["status ENUM"]))
     record: dict[str, Any] = dict.fromkeys(RECORD_FIELDS)
     record.update(
-        ompl_status=ob.PlannerStatus(status).asString(),
+        ompl_status=status_text(status),
         ompl_solved=props.get("solved BOOLEAN") == "1",
         approximate=props.get("approximate solution BOOLEAN") == "1",
         time=float(props["time REAL"]),

@@ -94,6 +94,7 @@ def run_plan(args: argparse.Namespace) -> int:
 
     from ..io.trajectory import Trajectory, write_files
     from ..planners.kat import KAT
+    from ..planning.status import status_text
     from ..problem import control_setup
     from ..world.scene import load_scene
 
@@ -108,7 +109,7 @@ def run_plan(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     r = planner.report
     solved = bool(status) and ss.haveExactSolutionPath()
-    print(f"scene: {scene.name}   seed: {args.seed}   solved: {'yes' if solved else 'no'} ({status.asString()})")
+    print(f"scene: {scene.name}   seed: {args.seed}   solved: {'yes' if solved else 'no'} ({status_text(status)})")
     print(f"planning time: {elapsed:.2f} s in {r.attempts} attempt(s)")
     print("stage times [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in r.stage_times.items()))
     if not solved:

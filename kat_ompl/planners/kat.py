@@ -63,7 +63,15 @@ from ..stages.narrow_points import cluster, find_narrow_points
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS
 
-__all__ = ["DEFAULT_BODY_RADIUS", "KAT", "KATOptions", "KATReport", "PLANNING_FALLBACK_RESOLUTION"]
+__all__ = [
+    "DEFAULT_BODY_RADIUS",
+    "KAT",
+    "KATOptions",
+    "KATReport",
+    "PLANNING_FALLBACK_RESOLUTION",
+    "REFERENCE_BODY_RADIUS",
+    "SCALED_LENGTHS",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,7 +96,8 @@ class KATOptions(Options):
             "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
         ),
         "checking and integration": (
-            "safety_margin", "resolution", "body_radius", "integration_step", "max_control_period", "seed",
+            "safety_margin", "resolution", "body_radius", "length_scale", "integration_step", "max_control_period",
+            "seed",
         ),
     }  # fmt: skip
     """The options by the part of KAT they tune (names stay flat, as OMPL's ``setParam`` wants them)."""
@@ -164,6 +173,12 @@ class KATOptions(Options):
     body_radius: float = option(
         0.0, "radius of a sphere containing the robot [m]; 0: the validity checker's robot, else 0.5", 0.0, None
     )
+    length_scale: float = option(
+        0.0,
+        "factor on the robot-size lengths (SCALED_LENGTHS); 0: body radius / 0.359 m, or 1 when the robot is unknown",
+        0.0,
+        100.0,
+    )
     integration_step: float = option(0.0, "RK4 step [s]; 0: the propagator's", 0.0, 1.0)
     max_control_period: float = option(
         0.05,
@@ -182,6 +197,34 @@ class KATOptions(Options):
         super().__post_init__()
         if self.speed_max < self.speed_min:
             raise KATError(f"KAT.speed_max: got {self.speed_max}, must be >= speed_min ({self.speed_min})")
+
+    def scaled(self, scale: float) -> KATOptions:
+        """The options with every length of :data:`SCALED_LENGTHS` multiplied by ``scale`` (the rest as they are)."""
+        if scale == 1.0:
+            return self
+        return dataclasses.replace(self, **{name: scale * getattr(self, name) for name in SCALED_LENGTHS})
+
+
+SCALED_LENGTHS = (
+    "core_radius",
+    "lead_in",
+    "lift_offset",
+    "narrow_offset",
+    "cluster_gap",
+    "delta",
+    "mu_nar",
+    "sigma_nar",
+    "release_margin",
+    "exit_clearance",
+)
+"""The options that are lengths of the robot's size [m]: their defaults fit the default robot (a
+0.50 x 0.50 x 0.12 m box, body radius :data:`REFERENCE_BODY_RADIUS`), and KAT multiplies them by
+``length_scale`` (by default the planning robot's body radius over the reference), so a small quadrotor
+in a small scene gets small probes, discs and clearances. The safety margin and the resolutions are not
+scaled: they are the user's tolerances, not the robot's size."""
+
+REFERENCE_BODY_RADIUS = math.sqrt(0.25**2 + 0.25**2 + 0.06**2)
+"""Body radius [m] of the robot the length defaults are tuned for (a 0.50 x 0.50 x 0.12 m box), 0.359 m."""
 
 
 @dataclasses.dataclass
@@ -339,6 +382,18 @@ class KAT(ob.Planner):
             return self.options.body_radius
         return float(getattr(self._csi.getStateValidityChecker(), "body_radius", DEFAULT_BODY_RADIUS))
 
+    def length_scale(self) -> float:
+        """Factor on the lengths of :data:`SCALED_LENGTHS`: the option, else the body radius over the reference.
+
+        1 when neither the option nor the validity checker gives the robot's size (a plain ``isValid``).
+        """
+        if self.options.length_scale > 0:
+            return self.options.length_scale
+        if self.options.body_radius <= 0 and not hasattr(self._csi.getStateValidityChecker(), "body_radius"):
+            return 1.0
+        scale = self.body_radius() / REFERENCE_BODY_RADIUS
+        return 1.0 if math.isclose(scale, 1.0, rel_tol=1e-9) else scale
+
     def integration_step(self) -> float:
         """RK4 step used to fly the model [s]: the option, else the attached propagator's."""
         if self.options.integration_step > 0:
@@ -487,7 +542,7 @@ class _Attempt:
         goal_pose: np.ndarray,
         ptc: ob.PlannerTerminationCondition,
     ) -> None:
-        o = planner.options
+        o = planner.options.scaled(planner.length_scale())
         self.planner, self.o, self.model, self.view, self.rng = planner, o, model, view, rng
         self.start, self.goal, self.goal_state, self.goal_pose, self.ptc = start, goal, goal_state, goal_pose, ptc
         self.ctrl = GeometricController(model, planner.gains)

@@ -30,6 +30,7 @@ Both simplify with OMPL's ``PathSimplifier``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -66,8 +67,26 @@ PROBE_ANGLES_DEG = tuple(range(-90, 91, 15))
 
 
 def core_probe(point_clearance: PointClearance, core_radius: float) -> OpenPoint:
-    """A point is open when the robot's core sphere (radius ``core_radius`` [m]) fits there."""
-    return lambda x, y, z: bool(point_clearance(x, y, z) > core_radius)
+    """A point is open when the robot's core sphere (radius ``core_radius`` [m]) fits there.
+
+    The last open point's free ball is remembered: a point ``x`` with ``|x - p| < c(p) - core_radius``
+    of it has clearance ``c(x) >= c(p) - |x - p| > core_radius``, so it is open without a query. The
+    points of one motion come one after another, ``resolution`` apart, so in free space most of them
+    are answered that way; the answers are the ones the query would give.
+    """
+    ball = [math.nan, math.nan, math.nan, 0.0]  # centre and free radius of the last open point
+
+    def open_point(x: float, y: float, z: float) -> bool:
+        cx, cy, cz, free = ball
+        if (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 < free * free:
+            return True
+        c = point_clearance(x, y, z)
+        if c <= core_radius:
+            return False
+        ball[:] = [x, y, z, c - core_radius]
+        return True
+
+    return open_point
 
 
 def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
@@ -224,26 +243,39 @@ def lift(
             raise LiftFailed("lift: the start or the goal pose itself is blocked along the lead path")
         direction = pts[b - 1] - pts[a] if b - 1 > a else tan[a]
         direction = direction / (np.linalg.norm(direction) or 1.0)
-        n1, n2 = perpendicular_basis(direction)
         near = [i for i in range(n) if max(arc[a] - arc[i], arc[i] - arc[b - 1], 0.0) < lead_in]
         lo, hi = near[0], near[-1] + 1
         mid = (a + b) // 2
-        centre = np.zeros(3) if point_clearance is None else _opening_centre(point_clearance, pts[mid], n1, n2, rng)
+        lead_basis = perpendicular_basis(direction)
+        crossings = [_Crossing(pts[lo:hi], *lead_basis)]
+        if point_clearance is not None:
+            axis = _crossing_axis(point_clearance, pts[mid], direction, 2 * view.body_radius)
+            if axis @ direction >= math.cos(math.radians(AXIS_SAME_DEG)):
+                centre = pts[mid] + _opening_centre(point_clearance, pts[mid], *lead_basis, rng)
+                crossings = [_Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
+            else:
+                # the opening faces another way than the lead path crosses it: find its middle in the
+                # wall's plane and cross along its axis (and, every other sample, along the lead path)
+                basis = perpendicular_basis(axis)
+                plane = _wall_plane_point(point_clearance, pts[mid], axis, view.body_radius)
+                centre = plane + _opening_centre(point_clearance, plane, *basis, rng)
+                line = centre + np.outer(arc[lo:hi] - arc[mid], axis)
+                crossings = [_Crossing(line, *basis), _Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
         found = None
-        for _ in range(tries):
+        for t in range(tries):
+            crossing = crossings[t % len(crossings)]
             q = _random_quaternion(rng)
             r, phi = offset_radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
-            off = centre + r * (math.cos(phi) * n1 + math.sin(phi) * n2)
-            if not view.pose_valid(np.concatenate([pts[mid] + off, q])):
+            off = r * (math.cos(phi) * crossing.basis[0] + math.sin(phi) * crossing.basis[1])
+            run = crossing.line[a - lo : b - lo] + off
+            if not view.pose_valid(np.concatenate([run[(b - a) // 2], q])):
                 continue
-            if not view.path_valid(np.hstack([pts[a:b] + off, np.tile(q, (b - a, 1))])):
+            if not view.path_valid(np.hstack([run, np.tile(q, (b - a, 1))])):
                 continue
             flipped = quat_mul(q, FLIP_B1)
-            if tilt_angle(q) > math.pi / 2 and view.path_valid(
-                np.hstack([pts[a:b] + off, np.tile(flipped, (b - a, 1))])
-            ):
+            if tilt_angle(q) > math.pi / 2 and view.path_valid(np.hstack([run, np.tile(flipped, (b - a, 1))])):
                 q = flipped  # the same body turned upside down: prefer thrust pointing up
-            blended = _blend(poses[lo:hi], pts[lo:hi], arc[lo:hi], arc[a], arc[b - 1], q, off, lead_in)
+            blended = _blend(poses[lo:hi], crossing.line + off, arc[lo:hi], arc[a], arc[b - 1], q, lead_in)
             # the blend in and out must be free too (and meet the poses either side), else sample again
             window = np.vstack([poses[max(lo - 1, 0) : lo], blended, poses[hi : hi + 1]])
             if view.path_valid(window):
@@ -259,6 +291,19 @@ def lift(
     if not view.path_valid(poses):
         raise LiftFailed("lift: the blended attitudes collide between the blocked runs")
     return poses
+
+
+@dataclasses.dataclass(frozen=True)
+class _Crossing:
+    """A way through a blocked run: the positions (m, 3) from lead-in to lead-out and the offset plane's basis."""
+
+    line: np.ndarray
+    n1: np.ndarray
+    n2: np.ndarray
+
+    @property
+    def basis(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.n1, self.n2
 
 
 CENTRING_RADIUS = 0.4
@@ -279,22 +324,73 @@ def _opening_centre(
     return best
 
 
+AXIS_SAME_DEG = 3.0
+"""An opening's axis within this angle [deg] of the lead path's direction is crossed along the lead path only."""
+AXIS_SAMPLES = 400
+"""Points on the sphere around an opening whose obstacle contact gives its axis."""
+AXIS_FLAT = 0.2
+"""Largest ratio of the smallest to the middle spread of those points for them to count as a wall."""
+AXIS_MAX_DEG = 60.0
+"""An axis farther than this [deg] from the lead path's direction is not trusted."""
+
+
+def _wall_plane_point(point_clearance: PointClearance, p: np.ndarray, axis: np.ndarray, reach: float) -> np.ndarray:
+    """The point of the line ``p + s axis`` (``|s| <= reach`` [m]) nearest the obstacles: where it meets the wall."""
+    s = np.linspace(-reach, reach, 41)
+    return p + s[int(np.argmin([point_clearance(*(p + si * axis)) for si in s]))] * axis
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """``n`` unit vectors (n, 3) spread evenly over the sphere (a Fibonacci lattice: no random draws)."""
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = math.pi * (1 + math.sqrt(5)) * k
+    r = np.sqrt(1 - z**2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+_SPHERE = _fibonacci_sphere(AXIS_SAMPLES)
+
+
+def _crossing_axis(
+    point_clearance: PointClearance, centre: np.ndarray, direction: np.ndarray, radius: float
+) -> np.ndarray:
+    """The direction (3,) in which to cross the opening at ``centre``: the normal of the wall around it.
+
+    Points on a sphere of ``radius`` [m] about the centre that are within ``radius / 8`` of an
+    obstacle are collected; when they lie in a plane (a wall with the opening in it: their smallest
+    spread is under :data:`AXIS_FLAT` times the middle one), the plane's normal, turned along
+    ``direction``, is the axis. Otherwise, or when it is more than :data:`AXIS_MAX_DEG` from
+    ``direction`` (a pillar beside the opening, a corner), ``direction`` itself.
+    """
+    near = np.array([v for v in _SPHERE if point_clearance(*(centre + radius * v)) < radius / 8])
+    if len(near) < 12:
+        return direction
+    spread, axes = np.linalg.eigh(np.cov(near.T))
+    normal = axes[:, 0]
+    if spread[0] > AXIS_FLAT * spread[1]:
+        return direction
+    normal = normal if normal @ direction >= 0 else -normal
+    return normal if normal @ direction >= math.cos(math.radians(AXIS_MAX_DEG)) else direction
+
+
 def _blend(
     poses: np.ndarray,
-    pts: np.ndarray,
+    line: np.ndarray,
     arc: np.ndarray,
     run_start: float,
     run_end: float,
     q: np.ndarray,
-    off: np.ndarray,
     lead_in: float,
 ) -> np.ndarray:
-    """Poses with ``q`` and ``off`` inside the run, blended (raised cosine) to the given ones ``lead_in`` away."""
+    """Poses on ``line`` with ``q`` inside the run, blended (raised cosine) to the given ones ``lead_in`` away."""
     out = poses.copy()
     for i in range(len(out)):
         d = max(run_start - arc[i], arc[i] - run_end, 0.0)
         w = 0.5 * (1 + math.cos(math.pi * min(d, lead_in) / lead_in))  # 1 inside the run, 0 at lead_in away
-        out[i] = np.concatenate([pts[i] + w * off, slerp(poses[i, 3:], _nearer(q, poses[i, 3:]), w)])
+        out[i] = np.concatenate(
+            [poses[i, :3] + w * (line[i] - poses[i, :3]), slerp(poses[i, 3:], _nearer(q, poses[i, 3:]), w)]
+        )
     return out
 
 
