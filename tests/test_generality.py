@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from ompl import base as ob
 from ompl import control as oc
@@ -153,3 +155,76 @@ def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:
     assert open_point(5.0, 0.0, 2.5)  # the window centre: the robot fits rolled by about 45-60 degrees
     assert not open_point(5.0, 1.5, 2.5)  # inside the wall
     assert open_point(2.0, 0.0, 2.5)  # free space
+
+
+def oblique_scene() -> Scene:
+    """One wall whose normal is 40 degrees from the start-goal line, a 0.70 x 0.25 m window at 45 degrees."""
+    c, s = math.cos(math.radians(40.0)), math.sin(math.radians(40.0))
+    return Scene.from_dict(
+        {
+            "name": "oblique",
+            "bounds": {"low": [-1.0, -3.0, 0.0], "high": [9.0, 3.0, 5.0]},
+            "robot": {"box": [0.5, 0.5, 0.12]},
+            "start": {"position": [0.0, 0.0, 2.5]},
+            "goal": {"position": [8.0, 0.0, 2.5]},
+            "obstacles": [
+                {
+                    "type": "wall",
+                    "position": [4.0, 0.0, 2.5],
+                    "normal": [c, s, 0.0],
+                    "size": [10.0, 5.0],
+                    "thickness": 0.1,
+                    "window": {"width": 0.70, "height": 0.25, "angle_deg": 45.0},
+                }
+            ],
+        }
+    )
+
+
+def test_the_lift_crosses_an_oblique_wall_along_its_normal() -> None:
+    """A lead path 40 degrees off the wall's normal: no attitude fits along it, one fits along the normal."""
+    from kat_ompl.planning.view import ProblemView
+    from kat_ompl.stages.holonomic import LiftFailed, lift
+
+    ss = control_setup(oblique_scene())
+    si = ss.getSpaceInformation()
+    checker = si.getStateValidityChecker()
+    view = ProblemView(si, 0.02, checker.body_radius)
+    lead = np.array([[0.0, 0.0, 2.5], [8.0, 0.0, 2.5]])
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    kwargs = {"spacing": 0.02, "lead_in": 0.8, "offset_radius": 0.12, "tries": 3000}
+    with pytest.raises(LiftFailed, match="blocked run 1 of 1"):
+        lift(view, lead, level, level, np.random.default_rng(1), **kwargs)  # no clearance query: along the lead
+    path = lift(view, lead, level, level, np.random.default_rng(1), point_clearance=checker.point_clearance, **kwargs)
+    assert path is not None and view.path_valid(path)
+    k = int(np.argmin([checker.point_clearance(*p) for p in path[:, :3]]))  # in the window
+    step = path[k + 5, :3] - path[k - 5, :3]
+    normal = np.array([math.cos(math.radians(40.0)), math.sin(math.radians(40.0)), 0.0])
+    assert step @ normal / np.linalg.norm(step) > math.cos(math.radians(5.0))
+
+
+def test_the_crossing_axis_is_the_wall_normal_or_the_lead_direction() -> None:
+    from kat_ompl.stages.holonomic import _crossing_axis
+
+    ss = control_setup(oblique_scene())
+    clearance = ss.getSpaceInformation().getStateValidityChecker().point_clearance
+    along = np.array([1.0, 0.0, 0.0])
+    axis = _crossing_axis(clearance, np.array([4.0, 0.0, 2.5]), along, 0.72)
+    assert axis @ [math.cos(math.radians(40.0)), math.sin(math.radians(40.0)), 0.0] > 0.999
+    assert _crossing_axis(clearance, np.array([1.0, 0.0, 2.5]), along, 0.72) is along  # free space: no wall
+
+
+def test_robot_size_lengths_scale_with_the_body_radius() -> None:
+    from kat_ompl.planners.kat import REFERENCE_BODY_RADIUS, SCALED_LENGTHS, KATOptions
+
+    default = KAT(control_setup(load_scene(SCENES / "two_walls_50.toml")).getSpaceInformation())
+    assert default.length_scale() == 1.0
+    small = KAT(control_setup(load_scene(ROOT / "benchmarks" / "scenes" / "small_quad.toml")).getSpaceInformation())
+    assert small.length_scale() == pytest.approx(math.sqrt(0.1**2 + 0.1**2 + 0.025**2) / REFERENCE_BODY_RADIUS)
+    assert KAT(hand_built(SMALL).getSpaceInformation()).length_scale() == 1.0  # a plain checker: size unknown
+    assert KAT(hand_built(SMALL).getSpaceInformation(), length_scale=0.5).length_scale() == 0.5
+    o = KATOptions()
+    half = o.scaled(0.5)
+    for name, value in o.as_dict().items():
+        assert half.get(name) == (0.5 * value if name in SCALED_LENGTHS else value), name
+    assert o.scaled(1.0) is o

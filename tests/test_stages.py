@@ -17,7 +17,7 @@ from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
 from kat_ompl.stages.dual_direction import plan_forward_backward
 from kat_ompl.stages.escape_velocity import escape_direction
-from kat_ompl.stages.holonomic import lift
+from kat_ompl.stages.holonomic import core_probe, lift
 from kat_ompl.stages.max_margin import max_margin_pose
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
 from kat_ompl.world.scene import load_scene
@@ -208,3 +208,42 @@ def test_a_connection_whose_boundary_exceeds_the_limits_is_refused_not_stretched
     assert fine is not None and 0.5 < fine.duration < 5.0
     hard = (np.array([3.0, 0.0, 0.0, 0.0]), zero, np.array([25.0, 0.0, 0.0, 0.0]))  # 25 m/s^2 sideways at the end
     assert timed_quintic(start, hard, QuadrotorModel(), limits, 0.02) is None
+
+
+def test_max_margin_refinement_climbs_to_the_window_middle(problem) -> None:
+    """The local search only improves on the uniform samples and finds the 65 mm of the 0.70 x 0.25 window."""
+    _, _, view = problem
+    path = known_path(dy=0.03, droll=math.radians(3))
+    passage = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)[0]
+    kwargs = {"samples": 400, "radius": 0.12, "rotation": 0.25, "tilt_weight": 0.05}
+    plain = max_margin_pose(view, passage, np.random.default_rng(5), **kwargs)
+    refined = max_margin_pose(view, passage, np.random.default_rng(5), refine=200, **kwargs)
+    assert plain is not None and refined is not None
+    assert refined.clearance >= plain.clearance
+    assert refined.clearance == pytest.approx(view.clearance(refined.pose))
+    assert 0.060 < refined.clearance <= 0.065 + 1e-6  # (0.25 - 0.12) / 2: the window's room per side
+    assert abs(math.degrees(tilt_angle(refined.pose[3:])) - 50.0) < 2.0
+
+
+def test_the_core_probe_answers_as_the_query_does(problem) -> None:
+    """Points answered from the last free ball get the answer the clearance query gives."""
+    scene, ss, _ = problem
+    query = ss.getSpaceInformation().getStateValidityChecker().point_clearance
+    calls = []
+
+    def counted(x: float, y: float, z: float) -> float:
+        calls.append((x, y, z))
+        return query(x, y, z)
+
+    probe = core_probe(counted, 0.05)
+    rng = np.random.default_rng(2)
+    answers, direct = [], []
+    for _ in range(40):  # motions as the lead planner checks them: points 0.025 m apart on a segment
+        a, b = rng.uniform(scene.bounds_low, scene.bounds_high, size=(2, 3))
+        for t in np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / 0.025))):
+            p = a + t * (b - a)
+            answers.append(probe(*p))
+            direct.append(query(*p) > 0.05)
+    assert answers == direct
+    assert any(direct) and not all(direct)
+    assert len(calls) < len(answers) / 5  # most points of free space need no query

@@ -85,8 +85,8 @@ class KATOptions(Options):
             "holonomic_time", "simplify_time", "path_spacing",
         ),
         "stages 2 to 4, passages": (
-            "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "delta", "margin_rotation",
-            "tilt_weight", "escape_directions", "mu_nar", "sigma_nar",
+            "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "margin_refine", "delta",
+            "margin_rotation", "tilt_weight", "escape_directions", "mu_nar", "sigma_nar",
         ),
         "stage 5, local paths": (
             "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
@@ -126,6 +126,9 @@ class KATOptions(Options):
         0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True
     )
     margin_samples: int = option(400, "configurations sampled per passage for the maximum margin", 1, 100000)
+    margin_refine: int = option(
+        200, "samples of the local search refining the maximum margin (with a clearance query; 0: none)", 0, 100000
+    )
     delta: float = option(
         0.12, "radius of the maximum-margin sampling disc, the paper's delta [m]", 0.0, None, low_open=True
     )
@@ -660,6 +663,7 @@ class _Attempt:
                 radius=o.delta,
                 rotation=o.margin_rotation,
                 tilt_weight=o.tilt_weight,
+                refine=o.margin_refine,
                 heading=yaw_of(self.start[3:7]),
             )
             self._timed("margin", t0)

@@ -8,7 +8,8 @@ squared distances to colliding samples; what is meant is the pose farthest
 from the obstacles. Where the validity checker gives a clearance (the
 package's FCL checker does) that real distance is maximized; otherwise the
 clearance is estimated from collision tests only, as the distance to the
-nearest colliding sample. The attitude is also sampled around the centre's
+nearest colliding sample; with a real clearance the best sample is then
+refined by a local search in shrinking neighbourhoods. The attitude is also sampled around the centre's
 attitude turned upside down (180° about ``b1``): for a robot whose collision
 body has that symmetry both are equally valid, and a small penalty
 ``tilt_weight`` per radian of tilt picks the one a quadrotor can reach.
@@ -48,6 +49,7 @@ def max_margin_pose(
     radius: float,
     rotation: float,
     tilt_weight: float,
+    refine: int = 0,
     heading: float | None = None,
 ) -> MarginResult | None:
     """Sample around a passage's centre and return the valid pose with the largest margin (None if none is valid).
@@ -55,7 +57,8 @@ def max_margin_pose(
     With ``heading`` [rad], the chosen pose is turned about its own ``b3`` by a quarter or half
     turn when the robot occupies the same space that way (its validity and clearance unchanged:
     a box is symmetric under a half turn, a square one under a quarter turn) and its heading then
-    lies nearer ``heading``; the flight then has less yaw to turn.
+    lies nearer ``heading``; the flight then has less yaw to turn. Where the validity checker gives
+    a clearance, ``refine`` more samples climb it from the best one (:func:`_refine`).
     """
     n1, n2 = perpendicular_basis(passage.tangent)
     centre = passage.centre
@@ -84,8 +87,56 @@ def max_margin_pose(
         margin = np.full(len(free), radius)
     score = margin - tilt_weight * np.array([tilt_angle(p[3:]) for p in free])
     best = int(np.argmax(score))
-    pose = free[best] if heading is None else _nearest_symmetric_heading(view, free[best], float(margin[best]), heading)
-    return MarginResult(pose=pose, clearance=float(margin[best]), valid_samples=int(ok.sum()), samples=samples)
+    pose, clearance = free[best], float(margin[best])
+    if view.has_clearance and refine > 0:
+        pose, clearance = _refine(
+            view, pose, clearance, float(score[best]), rng, n1, n2, refine, radius, rotation, tilt_weight
+        )
+    if heading is not None:
+        pose = _nearest_symmetric_heading(view, pose, clearance, heading)
+    return MarginResult(pose=pose, clearance=clearance, valid_samples=int(ok.sum()), samples=samples + refine)
+
+
+REFINE_ROUNDS = 5
+"""Rounds of the local refinement; each halves the neighbourhood's radius and rotation."""
+
+
+def _refine(
+    view: ProblemView,
+    pose: np.ndarray,
+    clearance: float,
+    score: float,
+    rng: np.random.Generator,
+    n1: np.ndarray,
+    n2: np.ndarray,
+    samples: int,
+    radius: float,
+    rotation: float,
+    tilt_weight: float,
+) -> tuple[np.ndarray, float]:
+    """Climb the clearance from ``pose``: ``samples`` poses in :data:`REFINE_ROUNDS` shrinking neighbourhoods.
+
+    Round ``k`` samples around the best pose so far within ``radius / 2**(k+1)`` in the passage's
+    plane and ``rotation / 2**(k+1)`` of turn; a sample replaces the best when it scores higher.
+    The uniform samples land a few millimetres and degrees from the best pose at best; a window
+    with 40 mm of room per side needs the margin found to the millimetre.
+    """
+    per_round = max(1, samples // REFINE_ROUNDS)
+    for k in range(REFINE_ROUNDS):
+        scale = 0.5 ** (k + 1)
+        for _ in range(per_round):
+            r, phi = scale * radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+            axis = rng.normal(size=3)
+            turn = scale * rotation * rng.uniform() ** (1 / 3) * axis / np.linalg.norm(axis)
+            q = quat_mul(rotvec_quat(turn), pose[3:])
+            cand = np.concatenate([pose[:3] + r * (math.cos(phi) * n1 + math.sin(phi) * n2), q / np.linalg.norm(q)])
+            if not view.pose_valid(cand):
+                continue
+            c = view.clearance(cand)
+            sc = c - tilt_weight * tilt_angle(cand[3:])
+            if sc > score:
+                pose, clearance, score = cand, c, sc
+    return pose, clearance
 
 
 def _nearest_symmetric_heading(view: ProblemView, pose: np.ndarray, clearance: float, heading: float) -> np.ndarray:
