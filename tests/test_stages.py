@@ -18,7 +18,7 @@ from kat_ompl.problem import control_setup
 from kat_ompl.stages.dual_direction import plan_forward_backward
 from kat_ompl.stages.escape_velocity import escape_direction
 from kat_ompl.stages.holonomic import core_probe, lift
-from kat_ompl.stages.max_margin import max_margin_pose
+from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
 from kat_ompl.world.scene import load_scene
 
@@ -247,3 +247,16 @@ def test_the_core_probe_answers_as_the_query_does(problem) -> None:
     assert answers == direct
     assert any(direct) and not all(direct)
     assert len(calls) < len(answers) / 5  # most points of free space need no query
+
+
+def test_probe_margin_measures_the_room_by_validity_tests_alone(problem) -> None:
+    """Centred in the 0.70 x 0.25 window at its angle the robot has (0.25 - 0.12) / 2 = 65 mm of room."""
+    _, _, view = problem
+    n1, n2 = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    centred = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
+    room = probe_margin(view, centred, n1, n2, 0.12)
+    assert 0.065 - 0.002 < room <= 0.065 + 1e-9
+    thin = np.array([0.0, -math.sin(ANGLE), math.cos(ANGLE)])  # the body's b3: across the window's short side
+    shifted = np.concatenate([centred[:3] + 0.03 * thin, centred[3:]])
+    assert probe_margin(view, shifted, n1, n2, 0.12) == pytest.approx(room - 0.03, abs=0.002)
+    assert probe_margin(view, np.concatenate([[5.0, 1.5, 2.5], roll(ANGLE)]), n1, n2, 0.12) == 0.0  # in the wall

@@ -8,26 +8,29 @@ squared distances to colliding samples; what is meant is the pose farthest
 from the obstacles. Where the validity checker gives a clearance (the
 package's FCL checker does) that real distance is maximized; otherwise the
 clearance is estimated from collision tests only, as the distance to the
-nearest colliding sample; with a real clearance the best sample is then
-refined by a local search in shrinking neighbourhoods. The attitude is also sampled around the centre's
-attitude turned upside down (180° about ``b1``): for a robot whose collision
-body has that symmetry both are equally valid, and a small penalty
-``tilt_weight`` per radian of tilt picks the one a quadrotor can reach.
+nearest colliding sample. The best sample is then refined by a local search
+in shrinking neighbourhoods, on the clearance or, with a yes/no checker, on
+the room that validity tests find around the pose (:func:`probe_margin`).
+The attitude is also sampled around the centre's attitude turned upside
+down (180° about ``b1``): for a robot whose collision body has that symmetry
+both are equally valid, and a small penalty ``tilt_weight`` per radian of
+tilt picks the one a quadrotor can reach.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from ..dynamics.rotations import FLIP_B1, quat_mul, rotvec_quat, tilt_angle, yaw_of
+from ..dynamics.rotations import FLIP_B1, quat_mul, quat_to_matrix, rotvec_quat, tilt_angle, yaw_of
 from ..planning.paths import perpendicular_basis
 from ..planning.view import ProblemView
 from .narrow_points import NarrowPassage
 
-__all__ = ["MarginResult", "max_margin_pose"]
+__all__ = ["MarginResult", "max_margin_pose", "probe_margin"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,8 +60,9 @@ def max_margin_pose(
     With ``heading`` [rad], the chosen pose is turned about its own ``b3`` by a quarter or half
     turn when the robot occupies the same space that way (its validity and clearance unchanged:
     a box is symmetric under a half turn, a square one under a quarter turn) and its heading then
-    lies nearer ``heading``; the flight then has less yaw to turn. Where the validity checker gives
-    a clearance, ``refine`` more samples climb it from the best one (:func:`_refine`).
+    lies nearer ``heading``; the flight then has less yaw to turn. ``refine`` more samples then
+    climb the clearance from the best one (:func:`_refine`), or with a yes/no checker the room
+    :func:`probe_margin` measures.
     """
     n1, n2 = perpendicular_basis(passage.tangent)
     centre = passage.centre
@@ -88,13 +92,65 @@ def max_margin_pose(
     score = margin - tilt_weight * np.array([tilt_angle(p[3:]) for p in free])
     best = int(np.argmax(score))
     pose, clearance = free[best], float(margin[best])
-    if view.has_clearance and refine > 0:
-        pose, clearance = _refine(
-            view, pose, clearance, float(score[best]), rng, n1, n2, refine, radius, rotation, tilt_weight
-        )
+    if refine > 0:
+        measure: Callable[[np.ndarray], float]
+        if view.has_clearance:
+            measure = view.clearance
+        else:
+            # a yes/no checker: the estimate above only ranks; probe the best few for their real room
+            def measure(p: np.ndarray) -> float:
+                return probe_margin(view, p, n1, n2, radius)
+
+            top = np.argsort(-score)[:PROBED]
+            probed = [measure(free[i]) - tilt_weight * tilt_angle(free[i][3:]) for i in top]
+            best = int(top[int(np.argmax(probed))])
+            pose, clearance = free[best], measure(free[best])
+        pose, clearance = _refine(view, measure, pose, clearance, rng, n1, n2, refine, radius, rotation, tilt_weight)
     if heading is not None:
         pose = _nearest_symmetric_heading(view, pose, clearance, heading)
     return MarginResult(pose=pose, clearance=clearance, valid_samples=int(ok.sum()), samples=samples + refine)
+
+
+PROBED = 8
+"""Samples whose room :func:`probe_margin` measures, with a yes/no checker, before the refinement."""
+PROBE_DIRECTIONS = 8
+"""Directions in the passage's plane along which :func:`probe_margin` moves the pose."""
+PROBE_STEPS = 7
+"""Bisection steps of :func:`probe_margin` (``radius / 2**7``: about 1 mm for the default disc)."""
+
+
+def probe_margin(view: ProblemView, pose: np.ndarray, n1: np.ndarray, n2: np.ndarray, reach: float) -> float:
+    """The room [m] around ``pose`` by validity tests alone: the largest ``d <= reach`` that every test passes.
+
+    The tests: the pose moved by ``d`` along :data:`PROBE_DIRECTIONS` directions of the plane
+    ``(n1, n2)``, and turned by ``d / body_radius`` either way about each body axis (which moves
+    no point of the body more than ``d``); found by bisection. 0 when ``pose`` is invalid. An
+    estimate, not a distance: what lies between the directions is not tested.
+    """
+    if not view.pose_valid(pose):
+        return 0.0
+    angles = np.arange(PROBE_DIRECTIONS) * 2 * math.pi / PROBE_DIRECTIONS
+    moves = [math.cos(a) * n1 + math.sin(a) * n2 for a in angles]
+    axes = quat_to_matrix(pose[3:]).T  # rows: the body axes in the world frame
+
+    def room(d: float) -> bool:
+        for m in moves:
+            if not view.pose_valid(np.concatenate([pose[:3] + d * m, pose[3:]])):
+                return False
+        turn = d / view.body_radius
+        for axis in axes:
+            for sign in (1.0, -1.0):
+                if not view.pose_valid(np.concatenate([pose[:3], quat_mul(rotvec_quat(sign * turn * axis), pose[3:])])):
+                    return False
+        return True
+
+    lo, hi = 0.0, reach
+    if room(hi):
+        return hi
+    for _ in range(PROBE_STEPS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if room(mid) else (lo, mid)
+    return lo
 
 
 REFINE_ROUNDS = 5
@@ -103,9 +159,9 @@ REFINE_ROUNDS = 5
 
 def _refine(
     view: ProblemView,
+    measure: Callable[[np.ndarray], float],
     pose: np.ndarray,
     clearance: float,
-    score: float,
     rng: np.random.Generator,
     n1: np.ndarray,
     n2: np.ndarray,
@@ -114,13 +170,15 @@ def _refine(
     rotation: float,
     tilt_weight: float,
 ) -> tuple[np.ndarray, float]:
-    """Climb the clearance from ``pose``: ``samples`` poses in :data:`REFINE_ROUNDS` shrinking neighbourhoods.
+    """Climb ``measure`` (the clearance, or :func:`probe_margin`) from ``pose`` in shrinking neighbourhoods.
 
-    Round ``k`` samples around the best pose so far within ``radius / 2**(k+1)`` in the passage's
-    plane and ``rotation / 2**(k+1)`` of turn; a sample replaces the best when it scores higher.
+    ``samples`` poses in :data:`REFINE_ROUNDS` rounds; round ``k`` samples around the best pose so
+    far within ``radius / 2**(k+1)`` in the passage's plane and ``rotation / 2**(k+1)`` of turn; a
+    sample replaces the best when it scores higher (margin less ``tilt_weight`` per radian of tilt).
     The uniform samples land a few millimetres and degrees from the best pose at best; a window
     with 40 mm of room per side needs the margin found to the millimetre.
     """
+    score = clearance - tilt_weight * tilt_angle(pose[3:])
     per_round = max(1, samples // REFINE_ROUNDS)
     for k in range(REFINE_ROUNDS):
         scale = 0.5 ** (k + 1)
@@ -132,7 +190,7 @@ def _refine(
             cand = np.concatenate([pose[:3] + r * (math.cos(phi) * n1 + math.sin(phi) * n2), q / np.linalg.norm(q)])
             if not view.pose_valid(cand):
                 continue
-            c = view.clearance(cand)
+            c = measure(cand)
             sc = c - tilt_weight * tilt_angle(cand[3:])
             if sc > score:
                 pose, clearance, score = cand, c, sc
