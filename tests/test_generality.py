@@ -228,3 +228,15 @@ def test_robot_size_lengths_scale_with_the_body_radius() -> None:
     for name, value in o.as_dict().items():
         assert half.get(name) == (0.5 * value if name in SCALED_LENGTHS else value), name
     assert o.scaled(1.0) is o
+
+
+def test_kat_says_which_mode_it_plans_in() -> None:
+    scene_si = control_setup(load_scene(ROOT / "benchmarks" / "scenes" / "small_quad.toml")).getSpaceInformation()
+    mode = KAT(scene_si).mode()
+    assert "core sphere fits, from point_clearance (of the validity checker)" in mode
+    assert "margin 0.02 m certified" in mode and "length scale 0.4, body radius 0.144 m" in mode
+    plain = KAT(hand_built(SMALL).getSpaceInformation()).mode()
+    assert "by isValid alone" in plain and "clearance not certified" in plain
+    assert "body radius unknown: set body_radius" in plain
+    given = KAT(hand_built(SMALL).getSpaceInformation(), point_clearance=lambda x, y, z: 1.0).mode()
+    assert "from point_clearance (given to KAT)" in given

@@ -352,6 +352,37 @@ class KAT(ob.Planner):
         self.local_paths = []
         self.holonomic_path = None
 
+    def setup(self) -> None:
+        """OMPL's setup; then log, once, which mode KAT plans in and why (:meth:`mode`)."""
+        ob.Planner.setup(self)
+        ou.OMPL_INFORM(f"KAT: {self.mode()}")
+
+    def mode(self) -> str:
+        """How KAT plans on this problem, and why: stage 1, the clearance certification and the length scale."""
+        checker = self._csi.getStateValidityChecker()
+        o = self.options
+        if o.holonomic_space == "se3":
+            lead = "stage 1 in SE(3) (holonomic_space = se3)"
+        elif self.point_clearance() is not None:
+            source = "given to KAT" if self._point_clearance is not None else "of the validity checker"
+            core = o.core_radius * self.length_scale()
+            lead = f"stage 1: lead path where a {core:.3g} m core sphere fits, from point_clearance ({source})"
+        else:
+            lead = (
+                "stage 1: lead path where the robot fits in one of a few attitudes, by isValid alone (no "
+                "point_clearance: KAT(si, point_clearance=f) is faster)"
+            )
+        if type(checker) is not ob.StateValidityChecker and hasattr(checker, "clearance"):
+            check = f"clearance from the checker's clearance(): margin {o.safety_margin:g} m certified"
+        else:
+            check = (
+                f"no clearance() on the checker: motions checked every {1000 * PLANNING_FALLBACK_RESOLUTION:g} mm, "
+                "clearance not certified"
+            )
+        known = o.body_radius > 0 or hasattr(checker, "body_radius")
+        size = f"body radius {self.body_radius():.3g} m" if known else "body radius unknown: set body_radius"
+        return f"{lead}; {check}; length scale {self.length_scale():.3g}, {size}"
+
     def model(self) -> QuadrotorModel:
         """The quadrotor model used (explicit, else the attached propagator's)."""
         if self._model is not None:
