@@ -108,47 +108,59 @@ class KATOptions(Options):
         choices=("auto", "se3", "lifted"),
     )
     core_radius: float = option(
-        0.05, "radius of the robot's core sphere for the lead path [m]", 0.0, None, low_open=True
+        0.05, "radius of the robot's core sphere for the lead path [m, x length_scale]", 0.0, None, low_open=True
     )
     lead_in: float = option(
-        0.8, "path length over which a lifted attitude is blended in and out [m]", 0.0, None, low_open=True
+        0.8,
+        "path length over which a lifted attitude is blended in and out [m, x length_scale]",
+        0.0,
+        None,
+        low_open=True,
     )
-    lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m]", 0.0, None)
+    lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m, x length_scale]", 0.0, None)
     lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
     holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
     simplify_time: float = option(0.3, "time for OMPL's path simplifier per path [s]", 0.0, None)
     path_spacing: float = option(0.02, "spacing of the densified holonomic path [m]", 0.0, 1.0, low_open=True)
     narrow_offset: float = option(
-        0.25, "offset of the 4-connected neighbours of a path point [m]", 0.0, None, low_open=True
+        0.25, "offset of the 4-connected neighbours of a path point [m, x length_scale]", 0.0, None, low_open=True
     )
     narrow_count: int = option(4, "colliding neighbours that make a narrow point (paper: 4)", 1, 4)
     cluster_gap: float = option(
-        0.5, "path length between narrow points that starts a new passage [m]", 0.0, None, low_open=True
+        0.5, "path length between narrow points that starts a new passage [m, x length_scale]", 0.0, None, low_open=True
     )
     margin_samples: int = option(400, "configurations sampled per passage for the maximum margin", 1, 100000)
     margin_refine: int = option(
         200, "samples of the local search refining the maximum margin (with a clearance query; 0: none)", 0, 100000
     )
     delta: float = option(
-        0.12, "radius of the maximum-margin sampling disc, the paper's delta [m]", 0.0, None, low_open=True
+        0.12,
+        "radius of the maximum-margin sampling disc, the paper's delta [m, x length_scale]",
+        0.0,
+        None,
+        low_open=True,
     )
     margin_rotation: float = option(0.25, "largest attitude perturbation of a margin sample [rad]", 0.0, math.pi)
     tilt_weight: float = option(0.05, "margin penalty per radian of tilt, to prefer upright poses [m/rad]", 0.0, None)
     escape_directions: int = option(2000, "directions sampled on the sphere for the escape velocity", 1, 100000)
     mu_nar: float = option(
-        0.3, "mean translation of an escape-direction test, the paper's mu_nar [m]", 0.0, None, low_open=True
+        0.3,
+        "mean translation of an escape-direction test, the paper's mu_nar [m, x length_scale]",
+        0.0,
+        None,
+        low_open=True,
     )
-    sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m]", 0.0, None)
+    sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m, x length_scale]", 0.0, None)
     speed_min: float = option(0.5, "first escape speed tried [m/s]", 0.0, None, low_open=True)
     speed_step: float = option(0.25, "escape speed increment [m/s]", 0.0, None, low_open=True)
     speed_max: float = option(10.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
     hold: bool = option(True, "hold the narrow attitude until the hover attitude is free (false: the paper)")
-    release_margin: float = option(0.1, "look-ahead of the hold release test [m]", 0.0, None)
+    release_margin: float = option(0.1, "look-ahead of the hold release test [m, x length_scale]", 0.0, None)
     rollout_time: float = option(
         4.0, "longest forward or backward rollout until near-holonomic [s]", 0.0, None, low_open=True
     )
     exit_clearance: float = option(
-        0.15, "clearance from the obstacles where a local path may end, with S_holo* [m]", 0.0, None
+        0.15, "clearance from the obstacles where a local path may end, with S_holo* [m, x length_scale]", 0.0, None
     )
     speed_candidates: int = option(
         4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
