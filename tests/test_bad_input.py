@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from kat_ompl.cli import main
+from kat_ompl.world.scene import MAX_SCENE_BYTES
 
 from .conftest import SCENES
 
@@ -52,7 +53,7 @@ SCENE_CORPUS: dict[str, str | bytes] = {
     "empty": "",
     "binary": b"\x00\xff\xfe\x00garbage",
     "latin1": BASE.replace("one_wall_0", "caf\xe9").encode("latin-1"),
-    "too_large": BASE + "# " + "x" * 1_100_000 + "\n",
+    "too_large": BASE + "# " + "x" * MAX_SCENE_BYTES + "\n",
     "deep_arrays": replace("low = [-1.0, -3.0, 0.0]", "low = " + "[" * DEEP + "]" * DEEP),
     "deep_inline_tables": replace("[robot]\n", "[robot]\nx = " + "{a=" * DEEP + "1" + "}" * DEEP + "\n"),
     "nested_twenty": replace("low = [-1.0, -3.0, 0.0]", "low = " + "[" * 20 + "1" + "]" * 20),

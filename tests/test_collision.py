@@ -235,3 +235,76 @@ def test_point_clearance_equals_the_exhaustive_distance_on_random_worlds() -> No
                 else min(fcl.distance(point, b.fcl_object(), request, fcl.DistanceResult()) for b in boxes)
             )
             assert fast(*p) == max(exact, 0.0)
+
+
+def random_world(rng: np.random.Generator, count: int) -> list:
+    """Boxes of many sizes (some small enough to fit in the robot, some rotated, two with a shared centre), a wall."""
+    from kat_ompl.world.scene import WallObstacle
+
+    obstacles: list = []
+    for i in range(count):
+        size = rng.uniform(0.02, 0.3, 3) if i % 3 else rng.uniform(0.3, 2.0, 3)
+        q = rng.normal(size=4) if i % 2 else np.array([1.0, 0.0, 0.0, 0.0])
+        obstacles.append(BoxObstacle(size=size, position=rng.uniform(-4, 4, 3), quaternion=q / np.linalg.norm(q)))
+    obstacles.append(BoxObstacle(size=(0.4, 0.1, 0.1), position=obstacles[0].position))  # same centre as box 0
+    obstacles.append(WallObstacle((0.0, 0.0, 0.0), (6.0, 6.0), 0.1, 0.7, 0.25, 30.0))  # 0.7 x 0.25 m window at 30 deg
+    return obstacles
+
+
+def random_poses(rng: np.random.Generator, obstacles: list, count: int) -> list:
+    """Poses anywhere and poses next to an obstacle (so that many queries collide or nearly do)."""
+    poses = []
+    for i in range(count):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        if i % 2:
+            near = obstacles[int(rng.integers(len(obstacles)))].vertices
+            p = near[int(rng.integers(len(near)))] + rng.normal(scale=0.3, size=3)
+        else:
+            p = rng.uniform(-5, 5, 3)
+        poses.append((tuple(float(v) for v in p), tuple(float(v) for v in q)))
+    return poses
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
+    """Collision, clearance and point clearance through FCL's AABB tree equal the loop over every obstacle, exactly."""
+    from kat_ompl.world.collision import PointClearance
+
+    rng = np.random.default_rng(seed)
+    obstacles = random_world(rng, 120)
+    robots = [ROBOT, RobotGeometry(box_size=(0.05, 0.05, 0.05))]  # the small one is inside many boxes
+    collided = 0
+    for robot in robots:
+        broad = CollisionChecker(obstacles, robot, broad_phase=True)
+        loop = CollisionChecker(obstacles, robot, broad_phase=False)
+        for p, q in random_poses(rng, obstacles, 400):
+            assert broad.in_collision(p, q) == loop.in_collision(p, q)
+            assert broad.check(p, q) == loop.check(p, q)
+            collided += loop.in_collision(p, q)
+    assert 100 < collided < 700  # both outcomes are well represented
+    broad_points, loop_points = (
+        PointClearance(obstacles, broad_phase=True),
+        PointClearance(obstacles, broad_phase=False),
+    )
+    inside = 0
+    for p, _ in random_poses(rng, obstacles, 600):
+        assert broad_points(*p) == loop_points(*p)
+        inside += loop_points(*p) == 0.0
+    assert 10 < inside < 500
+
+
+def test_broad_phase_is_used_from_the_threshold_on_and_agrees_with_single_obstacles() -> None:
+    """Chosen by count; a broad-phase checker of one obstacle and an empty one behave like the loop."""
+    from kat_ompl.world.collision import BROAD_PHASE_MIN, PointClearance
+
+    rng = np.random.default_rng(4)
+    many = random_world(rng, BROAD_PHASE_MIN)
+    assert CollisionChecker(many, ROBOT)._broad is not None
+    assert CollisionChecker(many[: BROAD_PHASE_MIN - 1], ROBOT)._broad is None
+    one = [BoxObstacle(size=(1, 1, 1), position=(0, 0, 0))]
+    broad, loop = CollisionChecker(one, ROBOT, broad_phase=True), CollisionChecker(one, ROBOT, broad_phase=False)
+    for p, q in random_poses(rng, one, 200):
+        assert broad.check(p, q) == loop.check(p, q)
+    assert CollisionChecker([], ROBOT, broad_phase=True).clearance((0, 0, 0), LEVEL) == math.inf
+    assert PointClearance([], broad_phase=True)(0.0, 0.0, 0.0) == math.inf

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from kat_ompl.errors import SceneError
 from kat_ompl.world.scene import (
+    BoxObstacle,
     MeshObstacle,
     Pose,
     RobotGeometry,
@@ -618,3 +619,18 @@ def test_unknown_field_suggests_the_known_one(tmp_path):
 def test_missing_scene_file(tmp_path):
     with pytest.raises(SceneError, match="nothing.toml: cannot read scene file"):
         load_scene(tmp_path / "nothing.toml")
+
+
+def test_box_vertices_are_trimesh_box_vertices_bit_for_bit() -> None:
+    """Boxes keep 8 vertices instead of a mesh; they are exactly those trimesh.creation.box gave (the old mesh)."""
+    from kat_ompl.world.geometry import _transform
+
+    rng = np.random.default_rng(3)
+    for i in range(600):
+        q = (1.0, 0.0, 0.0, 0.0) if i % 3 == 0 else rng.normal(size=4)
+        p = rng.uniform(-50, 50, 3) if i % 4 else rng.uniform(-1e-8, 1e-8, 3) * (i % 8 == 0)
+        box = BoxObstacle(size=rng.uniform(0.01, 3, 3), position=p, quaternion=q)
+        old = trimesh.creation.box(extents=box.size, transform=_transform(box.quaternion, box.position))
+        assert np.array_equal(old.vertices.view(np.int64), box.vertices.view(np.int64))
+        assert np.array_equal(old.faces, box.mesh().faces) and np.array_equal(old.bounds, box.bounds)
+        assert np.array_equal(old.vertices, box.mesh().vertices)

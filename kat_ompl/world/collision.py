@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import fcl
@@ -65,7 +65,12 @@ if TYPE_CHECKING:
     from .geometry import RobotGeometry
     from .obstacles import Obstacle
 
-__all__ = ["CollisionChecker", "CollisionResult", "PointClearance"]
+__all__ = ["BROAD_PHASE_MIN", "CollisionChecker", "CollisionResult", "PointClearance"]
+
+BROAD_PHASE_MIN = 16
+"""Fewest obstacles for which the queries go through the broad phase (:class:`_BroadPhase`) instead of a loop."""
+_GROW = 1e-6
+"""Margin [m] by which the broad phase's boxes exceed the bounding boxes, so that rounding never drops a candidate."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,27 +106,165 @@ def _rotate(q: Vector, x: float, y: float, z: float, inverse: bool = False) -> t
     )
 
 
+class _BroadPhase:
+    """FCL's dynamic AABB tree (``DynamicAABBTreeCollisionManager``) over axis-aligned boxes.
+
+    It only proposes candidates; the caller's ``visit`` function makes the exact test, so the
+    answers are those of a loop over every box. Each box is registered as an ``fcl.Box`` proxy
+    grown by :data:`_GROW` and found again in the callbacks by its centre (python-fcl hands the
+    callbacks new wrapper objects, not the registered ones); boxes with the same centre share one
+    proxy that holds them all.
+
+    Parameters
+    ----------
+    boxes : sequence of (6,) float
+        ``(lx, ly, lz, hx, hy, hz)`` of every box [m]; ``visit`` receives indices into it.
+    """
+
+    def __init__(self, boxes: Sequence[Sequence[float]]) -> None:
+        array = np.array(boxes, dtype=float).reshape(-1, 6)
+        centre_array = (array[:, :3] + array[:, 3:]) / 2
+        half_array = np.maximum(centre_array - array[:, :3], array[:, 3:] - centre_array)
+        groups: dict[tuple[float, ...], list[int]] = {}
+        for i, centre in enumerate(map(tuple, centre_array.tolist())):
+            groups.setdefault(centre, []).append(i)
+        sizes = (2.0 * (half_array + _GROW)).tolist()
+        self._groups: dict[bytes, tuple[int, ...]] = {}
+        proxies = []
+        for centre, members in groups.items():
+            size = (
+                sizes[members[0]] if len(members) == 1 else (2.0 * (half_array[members].max(axis=0) + _GROW)).tolist()
+            )
+            proxy = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(np.array(centre)))
+            self._groups[proxy.getTranslation().tobytes()] = tuple(members)
+            proxies.append(proxy)
+        self._proxies = proxies  # the manager keeps raw pointers: hold the Python objects
+        self._manager = fcl.DynamicAABBTreeCollisionManager()
+        self._manager.registerObjects(proxies)
+        self._manager.setup()
+        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
+        self._t = np.zeros(3)
+        self._contains: Callable[[int], bool] = _never
+        self._closer: Callable[[int, float], float] = _keep
+        self._found = False
+        self._best = math.inf
+
+    def _move(self, x: float, y: float, z: float) -> None:
+        t = self._t
+        t[0], t[1], t[2] = x, y, z
+        self._point.setTranslation(t)
+
+    def any_containing(self, x: float, y: float, z: float, contains: Callable[[int], bool]) -> bool:
+        """Whether ``contains(i)`` is true for some box ``i`` holding the point ``(x, y, z)`` [m].
+
+        ``contains`` is called only for boxes that hold the point (to within :data:`_GROW`),
+        until it first returns True.
+        """
+        self._move(x, y, z)
+        self._contains = contains
+        self._found = False
+        self._manager.collide(self._point, None, self._on_overlap)
+        return self._found
+
+    def nearest(self, x: float, y: float, z: float, closer: Callable[[int, float], float]) -> float:
+        """The smallest value ``closer`` reaches, visiting the boxes nearest ``(x, y, z)`` first.
+
+        ``closer(i, best)`` returns ``min(best, d_i)`` for a value ``d_i`` no smaller than the
+        distance from the point to box ``i``; boxes farther than the best value so far are not
+        visited, and the search stops at 0. Returns ``inf`` when no box is visited.
+        """
+        self._move(x, y, z)
+        self._closer = closer
+        self._best = math.inf
+        self._manager.distance(self._point, None, self._on_near)
+        return self._best
+
+    def _on_overlap(self, o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: object) -> bool:
+        contains = self._contains
+        for i in self._groups[o1.getTranslation().tobytes()]:
+            if contains(i):
+                self._found = True
+                return True
+        return False
+
+    def _on_near(self, o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: object) -> tuple[bool, float]:
+        best = self._best
+        closer = self._closer
+        for i in self._groups[o1.getTranslation().tobytes()]:
+            best = closer(i, best)
+        self._best = best
+        return best <= 0.0, best
+
+
+def _never(i: int) -> bool:
+    return False
+
+
+def _keep(i: int, best: float) -> float:
+    return best
+
+
+def _box_distance(x: float, y: float, z: float, box: tuple[float, ...]) -> float:
+    """Distance [m] from ``(x, y, z)`` to the box ``(lx, ly, lz, hx, hy, hz)`` (0 inside)."""
+    lx, ly, lz, hx, hy, hz = box
+    dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+    dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+    dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+class _Objects:
+    """The obstacles' FCL objects, each built on first use (a large scene builds only those near a query)."""
+
+    def __init__(self, obstacles: Sequence[Obstacle], eager: bool) -> None:
+        self._obstacles = obstacles
+        self._objects: list[fcl.CollisionObject | None] = [ob.fcl_object() if eager else None for ob in obstacles]
+
+    def __getitem__(self, i: int) -> fcl.CollisionObject:
+        obj = self._objects[i]
+        if obj is None:
+            obj = self._objects[i] = self._obstacles[i].fcl_object()
+        return obj
+
+
+def _bounds(obstacles: Sequence[Obstacle]) -> list[tuple[float, float, float, float, float, float]]:
+    """``(lx, ly, lz, hx, hy, hz)`` of every obstacle's bounding box [m] (``bounds``, computed in one pass)."""
+    if not obstacles:
+        return []
+    vertices = [ob.vertices for ob in obstacles]
+    starts = np.cumsum([0] + [len(v) for v in vertices[:-1]])
+    stacked = np.concatenate(vertices)
+    low = np.minimum.reduceat(stacked, starts, axis=0)
+    high = np.maximum.reduceat(stacked, starts, axis=0)
+    return [tuple(row) for row in np.hstack([low, high]).tolist()]
+
+
 class CollisionChecker:
     """Collision and clearance queries of one robot against fixed obstacles.
+
+    From :data:`BROAD_PHASE_MIN` obstacles on, candidates come from FCL's dynamic AABB tree
+    (:class:`_BroadPhase`) instead of a loop over every obstacle; the answers are the same.
 
     Parameters
     ----------
     obstacles : iterable of Obstacle
         :class:`~kat_ompl.world.scene.BoxObstacle`, :class:`~kat_ompl.world.scene.MeshObstacle`
-        or :class:`~kat_ompl.world.scene.WallObstacle` objects (anything with
-        ``mesh()``, ``fcl_object()`` and ``contains(x, y, z)``).
+        or :class:`~kat_ompl.world.scene.WallObstacle` objects (anything with ``bounds``,
+        ``vertices``, ``fcl_object()`` and ``contains(x, y, z)``).
     robot : RobotGeometry
         The robot's collision geometry.
+    broad_phase : bool or None
+        Use the broad phase (True), the loop (False), or decide by the obstacle count (None).
     """
 
-    def __init__(self, obstacles: Iterable[Obstacle], robot: RobotGeometry) -> None:
+    def __init__(self, obstacles: Iterable[Obstacle], robot: RobotGeometry, broad_phase: bool | None = None) -> None:
         self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
         self.robot = robot
         self._object = fcl.CollisionObject(robot.fcl_geometry())
         self._translation = np.zeros(3)
         self._request = fcl.CollisionRequest()
         self._distance_request = fcl.DistanceRequest()
-        # a result that never looks better than a new one, so python-fcl skips copying nearest points
+        # a result that never looks better than a new one, so python-fcl skips copying nearest points into it
         self._distance_result = fcl.DistanceResult()
         self._distance_result.min_distance = -math.inf
         radius = robot.bounding_radius
@@ -132,31 +275,22 @@ class CollisionChecker:
         else:
             x, y, z = (float(v) for v in robot.mesh().vertices[0])
             self._body_point = (x, y, z)
-        self._entries = []
-        for ob in self.obstacles:
-            mesh = ob.mesh()
-            (lx, ly, lz), (hx, hy, hz) = (tuple(float(v) for v in row) for row in mesh.bounds)
-            fits_in_robot = robot.is_solid and float(mesh.extents.max()) <= 2.0 * radius
-            vertex = tuple(float(v) for v in mesh.vertices[0]) if fits_in_robot else None
-            self._entries.append(
-                (
-                    ob.fcl_object(),
-                    lx - radius,
-                    ly - radius,
-                    lz - radius,
-                    hx + radius,
-                    hy + radius,
-                    hz + radius,
-                    lx,
-                    ly,
-                    lz,
-                    hx,
-                    hy,
-                    hz,
-                    ob.contains,
-                    vertex,
-                )
-            )
+        self._boxes = _bounds(self.obstacles)
+        # each bounding box grown by the robot's radius: the robot centre must be inside for a collision
+        self._grown = [
+            (lx - radius, ly - radius, lz - radius, hx + radius, hy + radius, hz + radius)
+            for lx, ly, lz, hx, hy, hz in self._boxes
+        ]
+        self._tests: list[tuple[Callable[[float, float, float], bool], tuple[float, ...] | None]] = []
+        for ob, (lx, ly, lz, hx, hy, hz) in zip(self.obstacles, self._boxes, strict=True):
+            fits_in_robot = robot.is_solid and max(hx - lx, hy - ly, hz - lz) <= 2.0 * radius
+            vertex = tuple(float(v) for v in ob.vertices[0]) if fits_in_robot else None
+            self._tests.append((ob.contains, vertex))
+        use_broad = len(self.obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
+        self._broad = _BroadPhase(self._grown) if use_broad and self.obstacles else None
+        self._objects = _Objects(self.obstacles, eager=self._broad is None)
+        self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
+        self._placed = False
 
     def _place(self, x: float, y: float, z: float, quaternion: Vector) -> None:
         t = self._translation
@@ -177,28 +311,45 @@ class CollisionChecker:
             Unit quaternion ``[w, x, y, z]``, body to world.
         """
         x, y, z = position
-        placed = False
-        for obj, lx, ly, lz, hx, hy, hz, _, _, _, _, _, _, contains, vertex in self._entries:
+        self._pose = (x, y, z, quaternion)
+        self._placed = False
+        if self._broad is not None:
+            return self._broad.any_containing(x, y, z, self._hits)
+        for i, (lx, ly, lz, hx, hy, hz) in enumerate(self._grown):
             if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
                 continue
-            if not placed:
-                self._place(x, y, z, quaternion)
-                placed = True
-            if fcl.collide(self._object, obj, self._request):
-                return True
-            point = self._body_point
-            if point is None:
-                if contains(x, y, z):
-                    return True
-            else:
-                px, py, pz = _rotate(quaternion, *point)
-                if contains(x + px, y + py, z + pz):
-                    return True
-            if vertex is not None and self.robot.contains(
-                *_rotate(quaternion, vertex[0] - x, vertex[1] - y, vertex[2] - z, inverse=True)
-            ):
+            if self._touches(i):
                 return True
         return False
+
+    def _hits(self, i: int) -> bool:
+        """The loop's test of obstacle ``i`` at the current pose: grown bounding box, then :meth:`_touches`."""
+        x, y, z, _ = self._pose
+        lx, ly, lz, hx, hy, hz = self._grown[i]
+        if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
+            return False
+        return self._touches(i)
+
+    def _touches(self, i: int) -> bool:
+        """Exact test of obstacle ``i`` at the current pose: FCL surfaces, then the two point tests."""
+        x, y, z, quaternion = self._pose
+        if not self._placed:
+            self._place(x, y, z, quaternion)
+            self._placed = True
+        if fcl.collide(self._object, self._objects[i], self._request):
+            return True
+        contains, vertex = self._tests[i]
+        point = self._body_point
+        if point is None:
+            if contains(x, y, z):
+                return True
+        else:
+            px, py, pz = _rotate(quaternion, *point)
+            if contains(x + px, y + py, z + pz):
+                return True
+        return vertex is not None and self.robot.contains(
+            *_rotate(quaternion, vertex[0] - x, vertex[1] - y, vertex[2] - z, inverse=True)
+        )
 
     def clearance(self, position: Vector, quaternion: Vector) -> float:
         """Minimum distance [m] between the robot and the obstacles.
@@ -218,18 +369,21 @@ class CollisionChecker:
     def _distance(self, position: Vector, quaternion: Vector) -> float:
         x, y, z = position
         self._place(x, y, z, quaternion)
+        self._pose = (x, y, z, quaternion)
+        if self._broad is not None:
+            return max(self._broad.nearest(x, y, z, self._closer), 0.0)
         best = math.inf
-        r = self._radius
-        for obj, _, _, _, _, _, _, lx, ly, lz, hx, hy, hz, _, _ in self._entries:
-            dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
-            dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
-            dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
-            if math.sqrt(dx * dx + dy * dy + dz * dz) - r >= best:
-                continue  # even the bounding sphere is farther than the best so far
-            d = fcl.distance(self._object, obj, self._distance_request, self._distance_result)
-            if d < best:
-                best = d
+        for i in range(len(self._boxes)):
+            best = self._closer(i, best)
         return max(best, 0.0)
+
+    def _closer(self, i: int, best: float) -> float:
+        """``min(best, distance to obstacle i)``; no FCL call when even the bounding sphere is farther."""
+        x, y, z, _ = self._pose
+        if _box_distance(x, y, z, self._boxes[i]) - self._radius >= best:
+            return best
+        d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
+        return d if d < best else best
 
 
 class PointClearance:
@@ -238,33 +392,46 @@ class PointClearance:
     Parameters
     ----------
     obstacles : iterable of obstacles
-        Scene obstacles (``fcl_object()`` and ``contains(x, y, z)``).
+        Scene obstacles (``bounds``, ``fcl_object()`` and ``contains(x, y, z)``).
+    broad_phase : bool or None
+        As for :class:`CollisionChecker`.
     """
 
-    def __init__(self, obstacles: Iterable[Obstacle]) -> None:
-        self._entries = []
-        for ob_ in obstacles:
-            (lx, ly, lz), (hx, hy, hz) = (tuple(float(v) for v in row) for row in ob_.mesh().bounds)
-            self._entries.append((ob_.fcl_object(), ob_.contains, lx, ly, lz, hx, hy, hz))
+    def __init__(self, obstacles: Iterable[Obstacle], broad_phase: bool | None = None) -> None:
+        obstacles = tuple(obstacles)
+        self._boxes = _bounds(obstacles)
+        self._contains = [ob.contains for ob in obstacles]
+        use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
+        self._broad = _BroadPhase(self._boxes) if use_broad and obstacles else None
+        self._objects = _Objects(obstacles, eager=self._broad is None)
         self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
         self._request = fcl.DistanceRequest()
         # one result for every query, set so that python-fcl never copies nearest points into it
         self._result = fcl.DistanceResult()
         self._result.min_distance = -math.inf
         self._t = np.zeros(3)
+        self._xyz = (0.0, 0.0, 0.0)
 
     def __call__(self, x: float, y: float, z: float) -> float:
         t = self._t
         t[0], t[1], t[2] = x, y, z
         self._point.setTranslation(t)
+        self._xyz = (x, y, z)
+        if self._broad is not None:
+            return max(self._broad.nearest(x, y, z, self._closer), 0.0)
         best = math.inf
-        for obj, contains, lx, ly, lz, hx, hy, hz in self._entries:
-            dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
-            dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
-            dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
-            if math.sqrt(dx * dx + dy * dy + dz * dz) >= best:
-                continue  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
-            if contains(x, y, z):
-                return 0.0
-            best = min(best, fcl.distance(self._point, obj, self._request, self._result))
+        for i in range(len(self._boxes)):
+            best = self._closer(i, best)
+            if best <= 0.0:
+                break
         return max(best, 0.0)
+
+    def _closer(self, i: int, best: float) -> float:
+        """``min(best, distance to obstacle i)``: 0 inside it; no FCL call when its bounding box is farther."""
+        x, y, z = self._xyz
+        if _box_distance(x, y, z, self._boxes[i]) >= best:
+            return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
+        if self._contains[i](x, y, z):
+            return 0.0
+        d: float = fcl.distance(self._point, self._objects[i], self._request, self._result)
+        return d if d < best else best

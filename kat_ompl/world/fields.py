@@ -53,6 +53,9 @@ def _one_line(text: object) -> str:
 
 def _number(field: str, value: Any, *, positive: bool = False) -> float:
     """A finite float (``> 0`` when ``positive``); booleans and strings are rejected."""
+    kind = type(value)
+    if (kind is float or kind is int) and math.isfinite(value) and (not positive or value > 0):
+        return float(value)  # the common case, without the slower checks below
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _FieldError(field, f"expected a number, got {_show(value)}")
     x = float(value)

@@ -57,10 +57,10 @@ def _winding_number(triangles: np.ndarray, point: Iterable[float]) -> float:
     return float(np.arctan2(det, den).sum() / (2.0 * math.pi))
 
 
-def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+def _bvh(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
     model = fcl.BVHModel()
-    model.beginModel(len(mesh.vertices), len(mesh.faces))
-    model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64))
+    model.beginModel(len(vertices), len(faces))
+    model.addSubModel(np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64))
     model.endModel()
     return model
 
@@ -169,7 +169,7 @@ class RobotGeometry:
         solver for distances), while BVH-to-BVH distances use exact
         triangle-triangle computations.
         """
-        return _bvh(self._mesh)
+        return _bvh(self._mesh.vertices, self._mesh.faces)
 
     def contains(self, x: float, y: float, z: float) -> bool:
         """Whether the body-frame point ``(x, y, z)`` is inside the robot (False for an open mesh)."""

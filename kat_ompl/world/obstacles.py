@@ -32,25 +32,53 @@ from .geometry import (
 
 __all__ = ["BoxObstacle", "MeshObstacle", "WallObstacle", "Window"]
 
+_BOX_TEMPLATE = trimesh.creation.box()
+_BOX_CORNERS = np.array(_BOX_TEMPLATE.vertices)
+"""(8, 3) float: the corners of trimesh's unit box centred on the origin, in its order."""
+_BOX_FACES = np.array(_BOX_TEMPLATE.faces, dtype=np.int64)
+_BOX_FACES.flags.writeable = False
+
 
 class _Solid:
-    """Shared part of the obstacle types: a cached world-frame mesh."""
+    """Shared part of the obstacle types: a world-frame mesh, its vertices and faces, and its FCL object.
+
+    Boxes keep only their 8 vertices and build the trimesh mesh on first use, so that a scene of
+    many boxes loads without building a mesh object per box.
+    """
 
     kind: ClassVar[str]
-    _mesh: trimesh.Trimesh
+    _vertices: np.ndarray
+    _faces: np.ndarray
+
+    def _trimesh(self) -> trimesh.Trimesh:
+        mesh: trimesh.Trimesh = self.__dict__["_mesh_cache"]
+        return mesh
 
     def mesh(self) -> trimesh.Trimesh:
         """The obstacle as a closed triangle mesh in the world frame (a copy)."""
-        return self._mesh.copy()
+        return self._trimesh().copy()
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(n, 3) float, read-only: the vertices of :meth:`mesh`, world frame [m]."""
+        return self._vertices
 
     @property
     def bounds(self) -> np.ndarray:
         """(2, 3) float: axis-aligned bounding box ``[low, high]`` in the world [m]."""
-        return np.array(self._mesh.bounds)
+        return np.array([self._vertices.min(axis=0), self._vertices.max(axis=0)])
 
     def fcl_object(self) -> fcl.CollisionObject:
         """FCL collision object: a BVH of :meth:`mesh` at the identity transform (see :meth:`contains`)."""
-        return fcl.CollisionObject(_bvh(self._mesh))
+        return fcl.CollisionObject(_bvh(self._vertices, self._faces))
+
+    def _keep_mesh(self, mesh: trimesh.Trimesh) -> None:
+        """Cache ``mesh`` and take the vertices and faces from it (meshes and walls)."""
+        _set(self, "_mesh_cache", mesh)
+        vertices = np.array(mesh.vertices, dtype=float)
+        vertices.flags.writeable = False
+        _set(self, "_vertices", vertices)
+        _set(self, "_faces", np.asarray(mesh.faces, dtype=np.int64))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -71,17 +99,37 @@ class BoxObstacle(_Solid):
     size: np.ndarray
     position: np.ndarray
     quaternion: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_IDENTITY))
-    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _vertices: np.ndarray = dataclasses.field(init=False, repr=False)
+    _faces: np.ndarray = dataclasses.field(init=False, repr=False)
     _frame: tuple[float, ...] = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _set(self, "size", _vector("size", self.size, 3, positive=True))
         _set(self, "position", _vector("position", self.position, 3))
         _set(self, "quaternion", _unit_quaternion("quaternion", self.quaternion))
-        transform = _transform(self.quaternion, self.position)
-        _set(self, "_mesh", trimesh.creation.box(extents=self.size, transform=transform))
-        frame = (*self.position, *transform[:3, :3].T.ravel(), *(self.size / 2))
-        _set(self, "_frame", tuple(float(v) for v in frame))
+        # the vertices trimesh.creation.box(extents=size, transform=transform) has, bit for bit (tested)
+        corners = _BOX_CORNERS * self.size
+        px, py, pz = self.position.tolist()
+        hx, hy, hz = (self.size / 2).tolist()
+        if self.quaternion.tolist() == [1.0, 0.0, 0.0, 0.0]:  # axis-aligned, the common case: no matrix product
+            # trimesh leaves out a translation within 1e-8 of zero (transform_points' identity test)
+            vertices = corners if max(abs(px), abs(py), abs(pz)) < 1e-8 else corners + self.position
+            frame = (px, py, pz, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, hx, hy, hz)
+        else:
+            transform = _transform(self.quaternion, self.position)
+            vertices = trimesh.transformations.transform_points(corners, transform)
+            frame = (px, py, pz, *transform[:3, :3].T.ravel().tolist(), hx, hy, hz)
+        vertices.flags.writeable = False
+        _set(self, "_vertices", vertices)
+        _set(self, "_faces", _BOX_FACES)
+        _set(self, "_frame", frame)
+
+    def _trimesh(self) -> trimesh.Trimesh:
+        mesh: trimesh.Trimesh | None = self.__dict__.get("_mesh_cache")
+        if mesh is None:  # built on first use
+            mesh = trimesh.creation.box(extents=self.size, transform=_transform(self.quaternion, self.position))
+            _set(self, "_mesh_cache", mesh)
+        return mesh
 
     def contains(self, x: float, y: float, z: float) -> bool:
         """Whether the world point ``(x, y, z)`` is inside the box (boundary included)."""
@@ -126,7 +174,8 @@ class MeshObstacle(_Solid):
     quaternion: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_IDENTITY))
     scale: float = 1.0
     file: Path | None = None
-    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _vertices: np.ndarray = dataclasses.field(init=False, repr=False)
+    _faces: np.ndarray = dataclasses.field(init=False, repr=False)
     _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -138,7 +187,7 @@ class MeshObstacle(_Solid):
         mesh = self.source_mesh.copy()
         mesh.apply_scale(self.scale)
         mesh.apply_transform(_transform(self.quaternion, self.position))
-        _set(self, "_mesh", mesh)
+        self._keep_mesh(mesh)
         _set(self, "_triangles", np.array(mesh.triangles) if mesh.is_watertight else None)
 
     @property
@@ -154,9 +203,7 @@ class MeshObstacle(_Solid):
         """One-line summary."""
         name = self.file.name if self.file else "mesh"
         solid = "closed" if self.is_solid else "open"
-        return (
-            f"mesh {name} ({len(self._mesh.faces)} triangles, {solid}) at {_fmt(self.position)}, scale {self.scale:g}"
-        )
+        return f"mesh {name} ({len(self._faces)} triangles, {solid}) at {_fmt(self.position)}, scale {self.scale:g}"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -226,7 +273,8 @@ class WallObstacle(_Solid):
     normal: np.ndarray = dataclasses.field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     window_offset: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     _axes: tuple[np.ndarray, np.ndarray] = dataclasses.field(init=False, repr=False)
-    _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
+    _vertices: np.ndarray = dataclasses.field(init=False, repr=False)
+    _faces: np.ndarray = dataclasses.field(init=False, repr=False)
     _frame: tuple[float, ...] = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -253,7 +301,7 @@ class WallObstacle(_Solid):
         _set(self, "normal", n)
         _set(self, "_axes", (u, v))
         self._check_window_fits()
-        _set(self, "_mesh", self._build_mesh())
+        self._keep_mesh(self._build_mesh())
         a = math.radians(self.window_angle_deg)
         frame = (
             *self.position,

@@ -69,8 +69,8 @@ __all__ = [
 ]
 EXPORT_TYPES = ("stl", "obj", "ply", "off")
 """Mesh formats :meth:`Scene.export` writes, by extension."""
-MAX_SCENE_BYTES = 1_000_000
-"""Largest scene file :func:`load_scene` reads [bytes]; meshes are separate files."""
+MAX_SCENE_BYTES = 16_000_000
+"""Largest scene file :func:`load_scene` reads [bytes], about 2 x 10^5 boxes; meshes are separate files."""
 MAX_NESTING = 8
 """Deepest nesting of tables and arrays in a scene (the format itself needs 4)."""
 
@@ -274,17 +274,35 @@ def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
 
 
 def _too_deep(data: Mapping[str, Any]) -> str | None:
-    """The first field nested deeper than :data:`MAX_NESTING`, or ``None`` (iterative: no recursion limit)."""
-    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+    """The first field nested deeper than :data:`MAX_NESTING`, or ``None`` (iterative: no recursion limit).
+
+    Only tables and arrays go on the stack (a value's depth is checked from its container), each with
+    the chain of keys that leads to it, so the cost grows with the number of containers and a field
+    name is written out only for the answer.
+    """
+    Chain = tuple[Any, ...]  # (parent chain, key) or ()
+    stack: list[tuple[Any, Chain, int]] = [(data, (), 0)]
     while stack:
-        value, field, depth = stack.pop()
+        value, chain, depth = stack.pop()
         if depth > MAX_NESTING:
-            return field or "scene"
-        if isinstance(value, Mapping):
-            stack.extend((v, f"{field}.{k}" if field else str(k), depth + 1) for k, v in value.items())
-        elif isinstance(value, list):
-            stack.extend((v, f"{field}[{i}]", depth + 1) for i, v in enumerate(value))
+            return _field_name(chain)
+        items = value.items() if isinstance(value, Mapping) else enumerate(value)
+        for key, child in items:
+            if depth + 1 > MAX_NESTING or isinstance(child, (Mapping, list)):
+                stack.append((child, (chain, key), depth + 1))
     return None
+
+
+def _field_name(chain: tuple[Any, ...]) -> str:
+    """``obstacles[2].window`` from the chain ``((((), "obstacles"), 2), "window")``; ``scene`` for ``()``."""
+    keys = []
+    while chain:
+        chain, key = chain
+        keys.append(key)
+    name = ""
+    for key in reversed(keys):
+        name += f"[{key}]" if isinstance(key, int) else (f".{key}" if name else str(key))
+    return name or "scene"
 
 
 # ---------------------------------------------------------------------------
