@@ -23,6 +23,7 @@ a path that fails it is never returned.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import time
 from typing import Any, ClassVar
@@ -348,7 +349,20 @@ class KAT(ob.Planner):
 
     # ------------------------------------------------------------------ solve
     def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
-        """Run Algorithm 1 until a verified path is found or ``ptc`` fires."""
+        """Run Algorithm 1 until a verified path is found or ``ptc`` fires.
+
+        The objects that exist when it starts (the scene, its obstacles and collision structures)
+        are frozen out of Python's cyclic garbage collector until it returns (``gc.freeze``, then
+        ``gc.unfreeze``): with 10^5 obstacles one full collection takes about 0.25 s, longer than
+        the 0.2 s by which a deadline may be overrun.
+        """
+        gc.freeze()
+        try:
+            return self._solve(ptc)
+        finally:
+            gc.unfreeze()
+
+    def _solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
         t_start = time.perf_counter()
         self.checkValidity()
         self.report = KATReport()
@@ -504,7 +518,8 @@ class _Attempt:
             )
         self.step = planner.integration_step()
         self.lifted = o.holonomic_space in ("auto", "lifted")
-        self.point_clearance = point_clearance = planner.point_clearance()
+        raw_clearance = planner.point_clearance()
+        self.point_clearance = point_clearance = None if raw_clearance is None else view.polled(raw_clearance)
         self.open_point = (
             core_probe(point_clearance, o.core_radius)
             if point_clearance is not None
@@ -556,7 +571,9 @@ class _Attempt:
                 goal=self.goal_pose[:3],
                 tolerance=tol,
             )
-            lead, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
+            lead, planner = solve_path(
+                ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
+            )
             if lead is None:
                 self._timed("holonomic", t0)
                 raise _Failed("stage 1: no lead path found")
@@ -578,7 +595,9 @@ class _Attempt:
                 raise _Failed(str(exc)) from None
         else:
             ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
-            path, planner = solve_path(ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time)
+            path, planner = solve_path(
+                ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
+            )
             dense = None if path is None else densify(path, o.path_spacing)
         r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
         self._timed("holonomic", t0)

@@ -120,8 +120,8 @@ def check_path(
     tolerance : float
         Largest allowed propagation mismatch.
     should_stop : callable, optional
-        Polled every 64 states; when it returns true the check ends, not ok,
-        with the reason "interrupted" (a planner's termination condition).
+        Polled every 8 motions (one can take a few ms among 10^5 obstacles); when it returns true
+        the check ends, not ok, with the reason "interrupted" (a planner's termination condition).
     """
     if not (math.isfinite(margin) and margin >= 0):
         raise ValueError(f"check_path: margin must be finite and >= 0, got {margin!r}")
@@ -175,7 +175,7 @@ def check_path(
     lowest = math.inf
     per_motion: list[float] = []
     for k in range(n - 1):
-        if should_stop is not None and not k & 63 and should_stop():
+        if should_stop is not None and not k & 7 and should_stop():
             return bad("interrupted")
         u = path.getControl(k)
         dur = path.getControlDuration(k)

@@ -20,7 +20,10 @@ from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
 from ..typed import Vector
 
-__all__ = ["PlanningInterrupted", "ProblemView", "ZERO_RATES"]
+__all__ = ["POLL_EVERY", "PlanningInterrupted", "ProblemView", "ZERO_RATES"]
+
+POLL_EVERY = 16
+"""Queries between two polls of the termination condition (a query takes up to a few ms with 10^5 obstacles)."""
 
 
 ZERO_RATES = (0.0,) * 6
@@ -43,7 +46,7 @@ class ProblemView:
         Radius of a sphere around the centre containing the robot [m]; a
         rotation by ``a`` moves no body point more than ``a * body_radius``.
     interrupt : callable, optional
-        Polled every 64 validity checks; when it returns true,
+        Polled every :data:`POLL_EVERY` validity checks and clearance queries; when it returns true,
         :class:`PlanningInterrupted` is raised.
     """
 
@@ -67,14 +70,18 @@ class ProblemView:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
         self.has_clearance = type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
 
+    def _count(self) -> None:
+        """Count one query; every :data:`POLL_EVERY` queries raise :class:`PlanningInterrupted` if interrupted."""
+        self.checks += 1
+        if not self.checks % POLL_EVERY and self.interrupt():
+            raise PlanningInterrupted
+
     def _write(self, s: Vector) -> None:
         array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
 
     def state_valid(self, s: Vector) -> bool:
         """Bounds and validity checker on a 13-vector state, or on a 7-vector pose at rest."""
-        self.checks += 1
-        if not self.checks & 63 and self.interrupt():
-            raise PlanningInterrupted
+        self._count()
         self._write(s)
         return bool(self.si.satisfiesBounds(self._scratch) and self.si.isValid(self._scratch))
 
@@ -91,16 +98,28 @@ class ProblemView:
             return -1
         rot = self._scratch[0].rotation()
         for k in (first, *(i for i in range(len(attitudes)) if i != first)):
-            self.checks += 1
-            if not self.checks & 63 and self.interrupt():
-                raise PlanningInterrupted
+            self._count()
             rot.w, rot.x, rot.y, rot.z = (float(v) for v in attitudes[k])
             if self.si.isValid(self._scratch):
                 return k
         return -1
 
+    def polled(self, point_clearance: Callable[[float, float, float], float]) -> Callable[[float, float, float], float]:
+        """``point_clearance(x, y, z)`` counted with the validity checks, so that it polls :attr:`interrupt` too.
+
+        The stage-1 lead path is planned and simplified on this query alone; with many obstacles
+        its calls would otherwise run for long stretches without a poll.
+        """
+
+        def polled_clearance(x: float, y: float, z: float) -> float:
+            self._count()
+            return point_clearance(x, y, z)
+
+        return polled_clearance
+
     def clearance(self, pose: Vector) -> float:
         """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""
+        self._count()
         self._write(pose)
         return float(self._checker.clearance(self._scratch))
 

@@ -41,6 +41,7 @@ from ..dynamics.rotations import matrix_quaternion, yaw_of
 from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
+from .holonomic import simplify
 
 __all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "timed_quintic", "waypoints"]
 
@@ -197,7 +198,7 @@ def waypoints(
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
     if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None
-    ss.simplifySolution(simplify_time)
+    simplify(ss, simplify_time, view.interrupt)
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(4)] for i in range(path.getStateCount())])
     pts[0], pts[-1] = a, b

@@ -44,6 +44,7 @@ from ..planning.paths import densify, perpendicular_basis, tangents
 from ..planning.view import ProblemView
 
 __all__ = [
+    "simplify",
     "LiftFailed",
     "PROBE_ANGLES_DEG",
     "attitude_probe",
@@ -149,18 +150,41 @@ def solve_path(
     make_planner: Callable[[ob.SpaceInformation], ob.Planner],
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
+    interrupt: Callable[[], bool] | None = None,
 ) -> tuple[np.ndarray | None, ob.Planner]:
-    """Solve a holonomic setup with ``make_planner(si)``; the simplified path as (n, d) or None."""
+    """Solve a holonomic setup with ``make_planner(si)``; the simplified path as (n, d) or None.
+
+    ``interrupt`` (the planner's own termination condition, not a stage's time cap) also cuts
+    the simplification short; see :func:`simplify`.
+    """
     p = make_planner(ss.getSpaceInformation())
     ss.setPlanner(p)
     if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None, p
-    ss.simplifySolution(simplify_time)
+    simplify(ss, simplify_time, interrupt)
     path = ss.getSolutionPath()
     states = [path.getState(i) for i in range(path.getStateCount())]
     if isinstance(ss.getStateSpace(), ob.SE3StateSpace):
         return np.array([pose_to_array(st) for st in states]), p
     return np.array([[st[j] for j in range(3)] for st in states]), p
+
+
+def simplify(ss: og.SimpleSetup, simplify_time: float, interrupt: Callable[[], bool] | None) -> None:
+    """OMPL's path simplifier on the solution for ``simplify_time`` [s], or until ``interrupt()`` is true.
+
+    A deadline that fires during the simplification is then noticed within one simplifier step
+    (with many obstacles the simplifier alone can take its whole ``simplify_time``); while it
+    does not fire, the result is that of ``ss.simplifySolution(simplify_time)`` (which OMPL runs
+    on a timed termination condition the same way). ``simplify_time = 0`` is OMPL's
+    ``simplifyMax``, which takes no termination condition.
+    """
+    if interrupt is None or simplify_time <= 0.0:
+        ss.simplifySolution(simplify_time)
+        return
+    stop = ob.plannerOrTerminationCondition(
+        ob.PlannerTerminationCondition(lambda: bool(interrupt())), ob.timedPlannerTerminationCondition(simplify_time)
+    )
+    ss.simplifySolution(stop)
 
 
 def _blocked_runs(ok: np.ndarray) -> list[tuple[int, int]]:
