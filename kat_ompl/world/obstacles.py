@@ -177,6 +177,7 @@ class MeshObstacle(_Solid):
     _vertices: np.ndarray = dataclasses.field(init=False, repr=False)
     _faces: np.ndarray = dataclasses.field(init=False, repr=False)
     _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
+    _box: tuple[float, ...] = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _set(self, "position", _vector("position", self.position, 3))
@@ -189,6 +190,7 @@ class MeshObstacle(_Solid):
         mesh.apply_transform(_transform(self.quaternion, self.position))
         self._keep_mesh(mesh)
         _set(self, "_triangles", np.array(mesh.triangles) if mesh.is_watertight else None)
+        _set(self, "_box", tuple(self.bounds.ravel().tolist()))
 
     @property
     def is_solid(self) -> bool:
@@ -197,6 +199,9 @@ class MeshObstacle(_Solid):
 
     def contains(self, x: float, y: float, z: float) -> bool:
         """Whether the world point is inside the mesh (winding number; always False for an open mesh)."""
+        lx, ly, lz, hx, hy, hz = self._box
+        if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
+            return False  # outside the bounding box: no need for the winding number, which costs O(triangles)
         return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
 
     def describe(self) -> str:

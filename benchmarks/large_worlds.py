@@ -1,0 +1,146 @@
+"""Planning time, peak memory and deadline overshoot of `kat scene` and `kat plan` against the obstacle count.
+
+The scenes are ``scenes/two_walls_50.toml`` with 10^0 ... 10^5 extra 5 cm boxes beside the corridor
+(``2 <= |y| <= 2.95`` m, anywhere in x and z; seeded), and the same scene with a closed floor mesh of
+196,608 triangles (an 18 x 6 x 0.2 m slab subdivided 7 times) under the corridor. Each command runs in
+its own process; its wall time and peak resident memory come from ``os.wait4``.
+
+    python benchmarks/large_worlds.py --out docs/large_worlds.md [--counts 0,1,2,3,4,5] [--seeds 3]
+        [--time 5] [--deadline 1]
+
+Columns: `kat scene` (load, validate, summary); `kat plan --time T` (default 5 s: whether it solved,
+the median planning time, that is the time of ``ss.solve(T)`` as `kat plan` prints it, the median
+wall time of the whole process with the scene loading, the largest peak memory); `kat plan --time D`
+(default 1 s, which no seed meets): the largest overshoot of the planning time over ``D``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+ROOT = Path(__file__).resolve().parent.parent
+BASE = ROOT / "scenes" / "two_walls_50.toml"
+KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
+
+
+def box_scene(count: int, folder: Path) -> Path:
+    """``two_walls_50`` plus ``count`` 5 cm boxes beside the corridor, written to ``folder``."""
+    rng = np.random.default_rng(count)
+    y = rng.choice([-1.0, 1.0], count) * rng.uniform(2.0, 2.95, count)
+    points = np.column_stack([rng.uniform(-1, 17, count), y, rng.uniform(0.1, 4.9, count)])
+    boxes = [
+        f'[[obstacles]]\ntype = "box"\nsize = [0.05, 0.05, 0.05]\nposition = [{x:.4f}, {y:.4f}, {z:.4f}]\n'
+        for x, y, z in points.tolist()
+    ]
+    path = folder / f"boxes_{count}.toml"
+    path.write_text(BASE.read_text() + "\n" + "\n".join(boxes))
+    return path
+
+
+def mesh_scene(folder: Path) -> Path:
+    """``two_walls_50`` plus a closed floor slab of 196,608 triangles (``floor.stl`` beside the scene)."""
+    slab = trimesh.creation.box(extents=(18.0, 6.0, 0.2))
+    for _ in range(7):
+        slab = slab.subdivide()
+    slab.apply_translation((8.0, 0.0, 0.1))
+    slab.export(folder / "floor.stl")
+    path = folder / "floor_mesh.toml"
+    path.write_text(BASE.read_text() + '\n[[obstacles]]\ntype = "mesh"\nfile = "floor.stl"\n')
+    return path
+
+
+def run(args: list[str], cwd: Path) -> tuple[int, str, float, float]:
+    """One command: (exit status, stdout, wall time [s], peak resident memory [MB])."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile("w+") as out:
+        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.DEVNULL, cwd=cwd)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        text = out.read()
+    return proc.returncode, text, wall, usage.ru_maxrss / 1024.0
+
+
+def planning_time(stdout: str) -> float:
+    """The ``planning time: X s`` figure `kat plan` prints [s] (nan when missing)."""
+    for line in stdout.splitlines():
+        if line.startswith("planning time: "):
+            return float(line.split()[2])
+    return float("nan")
+
+
+def measure(scene: Path, label: str, seeds: int, limit: float, deadline: float, work: Path) -> str:
+    """One table row for one scene."""
+    status, _, scene_wall, scene_rss = run([*KAT, "scene", str(scene)], work)
+    if status != 0:
+        return f"| {label} | kat scene failed (exit {status}) |"
+    solved, plan_t, plan_wall, rss = 0, [], [], [scene_rss]
+    over = []
+    for seed in range(1, seeds + 1):
+        out = work / f"{scene.stem}_{seed}.csv"
+        cmd = [*KAT, "plan", str(scene), "--seed", str(seed), "--out", str(out)]
+        status, text, wall, peak = run([*cmd, "--time", str(limit)], work)
+        solved += status == 0
+        plan_t.append(planning_time(text))
+        plan_wall.append(wall)
+        rss.append(peak)
+        _, text, _, peak = run([*cmd, "--time", str(deadline)], work)
+        over.append(planning_time(text) - deadline)
+        rss.append(peak)
+    size = scene.stat().st_size / 1e6
+    return (
+        f"| {label} | {size:.2f} | {scene_wall:.1f} | {scene_rss:.0f} | {solved}/{seeds} | "
+        f"{statistics.median(plan_t):.2f} | {max(plan_t):.2f} | {statistics.median(plan_wall):.1f} | "
+        f"{max(rss):.0f} | {max(over):+.3f} |"
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--counts", default="0,1,2,3,4,5", help="powers of ten of the extra boxes")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--time", type=float, default=5.0, help="planning time limit of the main runs [s]")
+    ap.add_argument("--deadline", type=float, default=1.0, help="time limit of the overshoot runs [s]")
+    ap.add_argument("--no-mesh", action="store_true", help="leave out the floor-mesh scene")
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args()
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    lines = [
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"load average at the start {load}.",
+        f"Command: `python benchmarks/large_worlds.py --counts {a.counts} --seeds {a.seeds} --time {a.time:g} "
+        f"--deadline {a.deadline:g}{' --no-mesh' if a.no_mesh else ''} --out {a.out}`",
+        "",
+        f"| extra obstacles | scene file [MB] | kat scene [s] | kat scene peak memory [MB] "
+        f"| solved in {a.time:g} s | median planning time [s] | largest planning time [s] "
+        f"| median kat plan wall time [s] | largest peak memory [MB] "
+        f"| largest overshoot of --time {a.deadline:g} [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        scenes = [(box_scene(10 ** int(p), work), f"{10 ** int(p):,} boxes") for p in a.counts.split(",")]
+        if not a.no_mesh:
+            scenes.append((mesh_scene(work), "floor mesh, 196,608 triangles"))
+        for scene, label in scenes:
+            lines.append(measure(scene, label, a.seeds, a.time, a.deadline, work))
+            print(lines[-1], flush=True)
+    a.out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
