@@ -7,6 +7,7 @@ its own process; its wall time and peak resident memory come from ``os.wait4``.
 
     python benchmarks/large_worlds.py --out docs/large_worlds.md [--counts 0,1,2,3,4,5] [--seeds 3]
         [--time 5] [--deadline 1]
+    python benchmarks/large_worlds.py --tables queries --counts 0,1,2,3,4 --out queries.md
 
 Columns: `kat scene` (load, validate, summary); `kat plan --time T` (default 5 s: whether it solved,
 the median planning time, that is the time of ``ss.solve(T)`` as `kat plan` prints it, the median
@@ -107,6 +108,49 @@ def measure(scene: Path, label: str, seeds: int, limit: float, deadline: float, 
     )
 
 
+def query_costs(counts: list[int], repeats: int = 2000) -> list[str]:
+    """Per-query cost [us] of the loop and of the broad phase, in this process (``--tables queries``).
+
+    Random robot poses and points in the bounds of ``two_walls_50`` with ``count`` extra boxes; the
+    answers of the two are compared on every query as well (they must be equal).
+    """
+    from kat_ompl.world.collision import CollisionChecker, PointClearance
+    from kat_ompl.world.geometry import quaternion_from_rpy_deg
+    from kat_ompl.world.scene import load_scene
+
+    rows = [
+        "| extra boxes | in_collision loop [us] | in_collision tree [us] | clearance loop [us] | clearance tree [us] "
+        "| point clearance loop [us] | point clearance tree [us] |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for count in counts:
+            scene = load_scene(box_scene(count, Path(tmp)))
+            rng = np.random.default_rng(0)
+            n = repeats if count <= 1000 else repeats // 10
+            poses = [
+                (tuple(rng.uniform(scene.bounds_low, scene.bounds_high)), tuple(quaternion_from_rpy_deg(*q)))
+                for q in rng.uniform(-60, 60, (n, 3))
+            ]
+            cells = []
+            for name in ("in_collision", "clearance", "point"):
+                answers = []
+                for broad in (False, True):
+                    if name == "point":
+                        query = PointClearance(scene.obstacles, broad_phase=broad)
+                        call = [(query, p) for p, _ in poses]
+                    else:
+                        method = getattr(CollisionChecker(scene.obstacles, scene.robot, broad_phase=broad), name)
+                        call = [(method, (p, q)) for p, q in poses]
+                    t0 = time.perf_counter()
+                    answers.append([f(*args) for f, args in call])
+                    cells.append(f"{1e6 * (time.perf_counter() - t0) / n:.1f}")
+                assert answers[0] == answers[1], f"{name}: the broad phase differs from the loop at {count} boxes"
+            rows.append(f"| {count:,} | " + " | ".join(cells) + " |")
+            print(rows[-1], flush=True)
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", default="0,1,2,3,4,5", help="powers of ten of the extra boxes")
@@ -114,9 +158,17 @@ def main() -> int:
     ap.add_argument("--time", type=float, default=5.0, help="planning time limit of the main runs [s]")
     ap.add_argument("--deadline", type=float, default=1.0, help="time limit of the overshoot runs [s]")
     ap.add_argument("--no-mesh", action="store_true", help="leave out the floor-mesh scene")
+    ap.add_argument("--tables", default="commands", help="commands (the table above) or queries (per-query costs)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    if a.tables == "queries":
+        counts = [0] + [10 ** int(p) for p in a.counts.split(",")]
+        rows = query_costs(counts)
+        head = f"Machine: {platform.machine()}, {os.cpu_count()} cores; load average at the start {load}."
+        command = f"Command: `python benchmarks/large_worlds.py --tables queries --counts {a.counts} --out {a.out}`"
+        a.out.write_text("\n".join([head, command, "", *rows]) + "\n")
+        return 0
     lines = [
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         f"load average at the start {load}.",
