@@ -204,15 +204,6 @@ def _keep(i: int, best: float) -> float:
     return best
 
 
-def _box_distance(x: float, y: float, z: float, box: tuple[float, ...]) -> float:
-    """Distance [m] from ``(x, y, z)`` to the box ``(lx, ly, lz, hx, hy, hz)`` (0 inside)."""
-    lx, ly, lz, hx, hy, hz = box
-    dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
-    dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
-    dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
-
-
 class _Objects:
     """The obstacles' FCL objects, each built on first use (a large scene builds only those near a query)."""
 
@@ -276,11 +267,13 @@ class CollisionChecker:
             x, y, z = (float(v) for v in robot.mesh().vertices[0])
             self._body_point = (x, y, z)
         self._boxes = _bounds(self.obstacles)
+        self._indices = range(len(self._boxes))
         # each bounding box grown by the robot's radius: the robot centre must be inside for a collision
         self._grown = [
             (lx - radius, ly - radius, lz - radius, hx + radius, hy + radius, hz + radius)
             for lx, ly, lz, hx, hy, hz in self._boxes
         ]
+        self._grown_indexed = [(*box, i) for i, box in enumerate(self._grown)]  # the loop's, without enumerate
         self._tests: list[tuple[Callable[[float, float, float], bool], tuple[float, ...] | None]] = []
         for ob, (lx, ly, lz, hx, hy, hz) in zip(self.obstacles, self._boxes, strict=True):
             fits_in_robot = robot.is_solid and max(hx - lx, hy - ly, hz - lz) <= 2.0 * radius
@@ -311,13 +304,18 @@ class CollisionChecker:
             Unit quaternion ``[w, x, y, z]``, body to world.
         """
         x, y, z = position
-        self._pose = (x, y, z, quaternion)
-        self._placed = False
         if self._broad is not None:
+            self._pose = (x, y, z, quaternion)
+            self._placed = False
             return self._broad.any_containing(x, y, z, self._hits)
-        for i, (lx, ly, lz, hx, hy, hz) in enumerate(self._grown):
+        near = False
+        for lx, ly, lz, hx, hy, hz, i in self._grown_indexed:
             if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
                 continue
+            if not near:  # the pose is stored only when some obstacle is near (free space stays cheap)
+                self._pose = (x, y, z, quaternion)
+                self._placed = False
+                near = True
             if self._touches(i):
                 return True
         return False
@@ -373,14 +371,19 @@ class CollisionChecker:
         if self._broad is not None:
             return max(self._broad.nearest(x, y, z, self._closer), 0.0)
         best = math.inf
-        for i in range(len(self._boxes)):
-            best = self._closer(i, best)
+        closer = self._closer
+        for i in self._indices:
+            best = closer(i, best)
         return max(best, 0.0)
 
     def _closer(self, i: int, best: float) -> float:
         """``min(best, distance to obstacle i)``; no FCL call when even the bounding sphere is farther."""
         x, y, z, _ = self._pose
-        if _box_distance(x, y, z, self._boxes[i]) - self._radius >= best:
+        lx, ly, lz, hx, hy, hz = self._boxes[i]
+        dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+        dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+        dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+        if math.sqrt(dx * dx + dy * dy + dz * dz) - self._radius >= best:
             return best
         d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
         return d if d < best else best
@@ -400,6 +403,7 @@ class PointClearance:
     def __init__(self, obstacles: Iterable[Obstacle], broad_phase: bool | None = None) -> None:
         obstacles = tuple(obstacles)
         self._boxes = _bounds(obstacles)
+        self._indices = range(len(self._boxes))
         self._contains = [ob.contains for ob in obstacles]
         use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
         self._broad = _BroadPhase(self._boxes) if use_broad and obstacles else None
@@ -420,8 +424,9 @@ class PointClearance:
         if self._broad is not None:
             return max(self._broad.nearest(x, y, z, self._closer), 0.0)
         best = math.inf
-        for i in range(len(self._boxes)):
-            best = self._closer(i, best)
+        closer = self._closer
+        for i in self._indices:
+            best = closer(i, best)
             if best <= 0.0:
                 break
         return max(best, 0.0)
@@ -429,7 +434,11 @@ class PointClearance:
     def _closer(self, i: int, best: float) -> float:
         """``min(best, distance to obstacle i)``: 0 inside it; no FCL call when its bounding box is farther."""
         x, y, z = self._xyz
-        if _box_distance(x, y, z, self._boxes[i]) >= best:
+        lx, ly, lz, hx, hy, hz = self._boxes[i]
+        dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+        dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+        dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+        if math.sqrt(dx * dx + dy * dy + dz * dz) >= best:
             return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
         if self._contains[i](x, y, z):
             return 0.0
