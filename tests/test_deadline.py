@@ -97,7 +97,7 @@ def planner_on(scene: Scene) -> tuple[KAT, tuple[Counted, Counted]]:
     ss = control_setup(scene)
     si = ss.getSpaceInformation()
     checker, points = Counted(CollisionChecker(scene.obstacles, scene.robot)), Counted(PointClearance(scene.obstacles))
-    si.setStateValidityChecker(SceneValidityChecker(si, checker, True, points))  # type: ignore[arg-type]
+    si.setStateValidityChecker(SceneValidityChecker(si, checker, True, points))  # the counting stand-ins
     planner = KAT(si, seed=3)
     ss.setPlanner(planner)
     ss.setup()
