@@ -16,7 +16,7 @@ import pytest
 
 from kat_ompl.cli import main
 from kat_ompl.io.trajectory import read_csv
-from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight
+from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight, load_trials
 
 from .conftest import SCENES
 
@@ -175,3 +175,76 @@ def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Pa
     left = slice(0, shot_a.shape[1] // 2)  # the 3D scene: the robot, not only the time cursors, moved
     changed = np.abs(shot_a[:, left] - shot_b[:, left]).sum(axis=2) > 60
     assert changed.sum() > 200, "the 3D view did not change between the two times"
+
+
+def _fly_folder(folder: Path, scene: str, trials: list[tuple[int, bool, str]], paths: dict[str, np.ndarray]) -> Path:
+    """A hand-made ``kat fly --out`` folder (only the fields ``kat view`` reads)."""
+    folder.mkdir()
+    records = [{"trial": t, "passed": ok, "failed_at": where} for t, ok, where in trials]
+    doc = {"scene": scene, "disturbance_name": "indoor", "trials": records}
+    (folder / "fly.json").write_text(json.dumps(doc))
+    np.savez(folder / "paths.npz", **paths)
+    return folder
+
+
+def test_executed_trials_are_drawn_over_the_plan(flight: Path, tmp_path: Path) -> None:
+    f = load_flight(flight / "traj.json")
+    plan = f.trajectory.states[:, :3]
+    touched = plan[:40] + [0.0, 0.0, 0.05]
+    trials = [(0, True, ""), (1, False, "window 1"), (2, True, "")]
+    paths = {"trial0": plan, "trial1": touched, "trial2": plan + 0.01}
+    fly = _fly_folder(tmp_path / "fly", f.scene.name, trials, paths)
+    page = tmp_path / "with_trials.html"
+    code, out, err = kat("view", str(flight / "traj.json"), "--html", str(page), "--trials", str(fly))
+    assert code == 0, err
+    text = page.read_text(encoding="utf-8")
+    assert "executed (indoor): 2 of 3 trials passed" in text
+    fig = build_figure(f, load_trials(fly, f))
+    by_name = {t.name: t for t in fig.data}
+    green, red, ends = by_name["executed: passed"], by_name["executed: touched"], by_name["executed: contact"]
+    assert np.isnan(np.asarray(green.x, dtype=float)).sum() == 2  # two passed paths, each NaN-terminated
+    np.testing.assert_allclose(np.asarray(red.z, dtype=float)[:40], np.round(touched[:, 2], 4))
+    assert "trial 1: failed at window 1" in red.text
+    np.testing.assert_allclose([ends.x[0], ends.y[0], ends.z[0]], np.round(touched[-1], 4))
+    # the robot and its frames are still the trace the frames animate
+    robot = [i for i, t in enumerate(fig.data) if t.name == "robot"]
+    assert fig.frames[0].traces[0] == robot[0]
+    assert robot[0] > [i for i, t in enumerate(fig.data) if t.name == "executed: contact"][0]
+
+
+def test_real_kat_fly_output_is_drawn(flight: Path, tmp_path: Path) -> None:
+    pytest.importorskip("rotorpy", reason="kat fly needs rotorpy (pip install 'kat_ompl[sim]')")
+    fly = tmp_path / "fly"
+    code, _, err = kat("fly", str(flight / "traj.json"), "--trials", "1", "--disturbance", "nominal", "--out", str(fly))
+    assert code == 0, err
+    f = load_flight(flight / "traj.json")
+    executed = load_trials(fly, f)
+    assert list(executed.trials) == [0] and bool(executed.passed[0])
+    green = {t.name: t for t in build_figure(f, executed).data}["executed: passed"]
+    xyz = np.column_stack([green.x, green.y, green.z]).astype(float)[:-1]
+    with np.load(fly / "paths.npz") as npz:
+        np.testing.assert_allclose(xyz, np.round(npz["trial0"], 4))
+    assert np.abs(xyz[-1] - f.trajectory.states[-1, :3]).max() < 0.01  # nominal: it ends where the plan ends
+
+
+def test_bad_trials_folder_is_one_line_and_exit_2(flight: Path, tmp_path: Path) -> None:
+    name = load_flight(flight / "traj.json").scene.name
+    path = {"trial0": np.zeros((3, 3))}
+    cases = {
+        tmp_path / "missing": "fly.json: cannot read",
+        _fly_folder(tmp_path / "other", "two_walls_85", [(0, True, "")], path): "the trials were flown in",
+        _fly_folder(tmp_path / "empty", name, [], path): "trials: expected a non-empty list",
+        _fly_folder(tmp_path / "badrec", name, [(0, "yes", "")], path): "trials[0]: expected trial",  # type: ignore[list-item]
+        _fly_folder(tmp_path / "nopath", name, [(1, True, "")], path): "trial1: expected a finite (n, 3) array",
+        _fly_folder(tmp_path / "flat", name, [(0, True, "")], {"trial0": np.zeros(3)}): "trial0: expected",
+    }
+    (tmp_path / "badnpz").mkdir()
+    (tmp_path / "badnpz" / "fly.json").write_text((tmp_path / "flat" / "fly.json").read_text())
+    (tmp_path / "badnpz" / "paths.npz").write_text("not a zip")
+    cases[tmp_path / "badnpz"] = "not a paths.npz written by kat fly"
+    for folder, message in cases.items():
+        page = tmp_path / f"{folder.name}.html"
+        code, out, err = kat("view", str(flight / "traj.json"), "--html", str(page), "--trials", str(folder))
+        assert code == 2, folder
+        assert err.startswith("kat: error: ") and err.count("\n") == 1 and message in err, err
+        assert out == "" and not page.exists()

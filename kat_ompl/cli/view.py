@@ -13,7 +13,8 @@ __all__ = ["DESCRIPTION", "add_view_parser", "run_view"]
 DESCRIPTION = (
     "Write an interactive, self-contained HTML page of a planned flight. The page (plotly.js inlined, "
     "opens from disk with no network) shows the scene, the path coloured by speed and the robot moving "
-    "along it, with the rotor thrusts, speed and tilt on the same time slider."
+    "along it, with the rotor thrusts, speed and tilt on the same time slider; with --trials, the flights "
+    "kat fly executed are drawn over the plan."
 )
 
 
@@ -25,6 +26,12 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("json", type=Path, metavar="TRAJ.json", help="the JSON written by kat plan --out (CSV beside it)")
     p.add_argument("--html", type=Path, help="where to write the page (.html; default: the JSON's name with .html)")
     p.add_argument("--scene", type=Path, help="the scene file (default: the one named in the JSON)")
+    p.add_argument(
+        "--trials",
+        type=Path,
+        metavar="DIR",
+        help="a kat fly --out folder: draw its executed trials over the plan (green passed, red touched)",
+    )
     p.set_defaults(func=run_view)
 
 
@@ -35,7 +42,7 @@ def run_view(args: argparse.Namespace) -> int:
 
     from ..viz.viewer import write_view  # plotly is only imported by the command that needs it
 
-    out = write_view(args.json, out, args.scene)
+    out = write_view(args.json, out, args.scene, args.trials)
     size = out.stat().st_size / 1e6
     print(f"wrote {out} ({size:.1f} MB); open it in a browser")
     return 0

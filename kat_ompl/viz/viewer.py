@@ -18,6 +18,12 @@ frame [m]), ``data-mean`` (mean of the drawn robot vertices, "x,y,z"),
 ``data-frame`` (frame index), ``data-frames`` (frame count), ``data-traces``
 (JSON list of ``[type, name]`` of every trace) and ``data-gl`` (1 when the 3D
 scene has a WebGL canvas).
+
+Executed trials (``kat view traj.json --trials DIR``, ``DIR`` written by
+``kat fly --out``): the executed paths of ``DIR/paths.npz`` drawn over the
+plan in 3D, one trace for the trials that passed (green) and one for those
+that touched an obstacle (red, each ending in a cross at its last recorded
+position), hover naming the trial and where it failed (:func:`load_trials`).
 """
 
 from __future__ import annotations
@@ -40,7 +46,17 @@ from ..files import write_atomic
 from ..io.trajectory import HEADER, Trajectory, read_csv
 from ..world.scene import Scene, WallObstacle, load_scene
 
-__all__ = ["Flight", "build_figure", "frame_rows", "load_flight", "nearest_rows", "page_html", "write_view"]
+__all__ = [
+    "ExecutedTrials",
+    "Flight",
+    "build_figure",
+    "frame_rows",
+    "load_flight",
+    "load_trials",
+    "nearest_rows",
+    "page_html",
+    "write_view",
+]
 
 MAX_FRAMES = 300
 """Most animation frames on a page (window passages come on top)."""
@@ -80,7 +96,8 @@ class Flight:
     passages: np.ndarray
 
 
-def _read_json(path: Path) -> dict[str, Any]:
+def _read_object(path: Path, what: str) -> dict[str, Any]:
+    """The JSON object in ``path`` (``what`` names the expected file in the error)."""
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -88,7 +105,12 @@ def _read_json(path: Path) -> dict[str, Any]:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise KATError(f"{path}: not valid JSON: {exc}") from None
     if not isinstance(meta, dict):
-        raise KATError(f"{path}: expected a JSON object as written by kat plan --out")
+        raise KATError(f"{path}: expected a JSON object {what}")
+    return meta
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    meta = _read_object(path, "as written by kat plan --out")
     for key in ("csv", "scene"):
         if not isinstance(meta.get(key), str) or not meta[key]:
             raise KATError(f"{path}: missing field {key!r} (is this a traj.json written by kat plan --out?)")
@@ -170,6 +192,79 @@ def load_flight(json_path: str | Path, scene_path: str | Path | None = None) -> 
     if not isinstance(raw, list) or not all(isinstance(t, (int, float)) and math.isfinite(t) for t in raw):
         raise KATError(f"{json_path}: window_passage_times: expected a list of numbers")
     return Flight(json_path, meta, scene, traj, np.array(raw, dtype=float))
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutedTrials:
+    """Executed flights of a plan as ``kat fly --out`` wrote them.
+
+    Attributes
+    ----------
+    folder : Path
+        The ``kat fly`` output folder.
+    disturbance : str
+        The disturbance model's name.
+    trials : (k,) int
+        Trial numbers.
+    passed : (k,) bool
+        No contact over the whole flight.
+    failed_at : list of str
+        ``""`` or where each trial first touched (``window i``, ``obstacle j``).
+    paths : list of (n_i, 3) float
+        Executed positions of each trial, about every 20 ms [m].
+    """
+
+    folder: Path
+    disturbance: str
+    trials: np.ndarray
+    passed: np.ndarray
+    failed_at: list[str]
+    paths: list[np.ndarray]
+
+
+def load_trials(folder: str | Path, flight: Flight) -> ExecutedTrials:
+    """Read ``fly.json`` and ``paths.npz`` of a ``kat fly`` output folder, for ``flight``.
+
+    Raises
+    ------
+    KATError
+        A missing or malformed file, or trials flown in another scene than the flight's.
+    """
+    folder = Path(folder)
+    json_path, npz_path = folder / "fly.json", folder / "paths.npz"
+    doc = _read_object(json_path, "as written by kat fly --out")
+    records = doc.get("trials")
+    if not isinstance(records, list) or not records:
+        raise KATError(f"{json_path}: trials: expected a non-empty list (is this a fly.json written by kat fly?)")
+    if doc.get("scene") != flight.scene.name:
+        raise KATError(
+            f"{json_path}: scene: the trials were flown in {doc.get('scene')!r}, the plan is in {flight.scene.name!r}"
+        )
+    trials, passed, failed_at = [], [], []
+    for n, rec in enumerate(records):
+        ok = isinstance(rec, dict) and isinstance(rec.get("trial"), int) and isinstance(rec.get("passed"), bool)
+        if not ok or not isinstance(rec.get("failed_at"), str):
+            raise KATError(f"{json_path}: trials[{n}]: expected trial (int), passed (bool) and failed_at (text)")
+        trials.append(rec["trial"])
+        passed.append(rec["passed"])
+        failed_at.append(rec["failed_at"])
+    try:
+        with np.load(npz_path) as npz:
+            arrays = {name: np.asarray(npz[name], dtype=float) for name in npz.files}
+    except OSError as exc:
+        raise KATError(f"{npz_path}: cannot read: {exc.strerror or exc}") from None
+    except (ValueError, EOFError) as exc:
+        raise KATError(f"{npz_path}: not a paths.npz written by kat fly: {exc}") from None
+    paths = []
+    for t in trials:
+        path = arrays.get(f"trial{t}")
+        if path is None or path.ndim != 2 or path.shape[1] != 3 or not np.isfinite(path).all():
+            raise KATError(f"{npz_path}: trial{t}: expected a finite (n, 3) array of executed positions")
+        paths.append(path)
+    name = doc.get("disturbance_name")
+    return ExecutedTrials(
+        folder, name if isinstance(name, str) else "?", np.array(trials), np.array(passed), failed_at, paths
+    )
 
 
 def frame_rows(times: np.ndarray, passages: np.ndarray, n_frames: int) -> np.ndarray:
@@ -254,12 +349,60 @@ def _camera_buttons(scene: Scene) -> list[dict[str, Any]]:
     return buttons
 
 
-def build_figure(flight: Flight) -> go.Figure:
+def _executed_traces(executed: ExecutedTrials) -> list[go.Scatter3d]:
+    """The passed and the failed trials' paths (each one trace, paths NaN-separated) and the failed ones' ends."""
+    traces = []
+    for ok, name, color in ((True, "executed: passed", "#2ca02c"), (False, "executed: touched", "#d62728")):
+        points: list[np.ndarray] = []
+        text: list[str] = []
+        for t, passed, where, path in zip(
+            executed.trials, executed.passed, executed.failed_at, executed.paths, strict=True
+        ):
+            if bool(passed) != ok:
+                continue
+            label = f"trial {t}: " + ("passed" if ok else f"failed at {where}")
+            points += [path, np.full((1, 3), np.nan)]
+            text += [label] * (len(path) + 1)
+        if not points:
+            continue
+        xyz = np.round(np.concatenate(points), 4)
+        traces.append(
+            go.Scatter3d(
+                x=xyz[:, 0],
+                y=xyz[:, 1],
+                z=xyz[:, 2],
+                mode="lines",
+                name=name,
+                line={"color": color, "width": 2},
+                opacity=0.6,
+                text=text,
+                hoverinfo="text",
+            )
+        )
+    ends = [p[-1] for p, ok in zip(executed.paths, executed.passed, strict=True) if not ok and len(p)]
+    if ends:
+        e = np.round(np.array(ends), 4)
+        traces.append(
+            go.Scatter3d(
+                x=e[:, 0],
+                y=e[:, 1],
+                z=e[:, 2],
+                mode="markers",
+                name="executed: contact",
+                marker={"size": 4, "color": "#d62728", "symbol": "x"},
+                hoverinfo="skip",
+            )
+        )
+    return traces
+
+
+def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.Figure:
     """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
 
     Trace order: obstacles, window outlines, path, start and goal, window
-    passages, robot (the only trace frames change in 3D), four thrusts,
-    speed, tilt, three time cursors.
+    passages, the executed trials if given (passed, touched, contact
+    points; see :func:`load_trials`), robot (the only trace frames change in
+    3D), four thrusts, speed, tilt, three time cursors.
     """
     scene, traj, passages = flight.scene, flight.trajectory, flight.passages
     states, times = traj.states, traj.times
@@ -369,6 +512,8 @@ def build_figure(flight: Flight) -> go.Figure:
             1,
             1,
         )
+    for trace in _executed_traces(executed) if executed is not None else []:
+        fig.add_trace(trace, 1, 1)
     robot_index = len(fig.data)
     fig.add_trace(
         go.Mesh3d(
@@ -594,9 +739,9 @@ Red: the windows and their passages.</p>
 """
 
 
-def page_html(flight: Flight) -> str:
-    """The whole self-contained HTML page of ``flight`` (plotly.js inlined)."""
-    fig = build_figure(flight)
+def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
+    """The whole self-contained HTML page of ``flight`` (plotly.js inlined), with its executed trials if given."""
+    fig = build_figure(flight, executed)
     times = [float(f.data[0].meta[0]) for f in fig.frames]
     script = _STATE_SCRIPT % {"robot": json.dumps(_ROBOT_NAME), "times": json.dumps(times)}
     figure = fig.to_html(
@@ -617,12 +762,18 @@ def page_html(flight: Flight) -> str:
         f"{traj.states.shape[0]} states, {len(times)} frames",
     ]
     parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(flight.passages)]
+    if executed is not None:
+        ok = int(executed.passed.sum())
+        parts.append(f"executed ({executed.disturbance}): {ok} of {len(executed.trials)} trials passed")
     title = f"KAT flight: {meta.get('scene_name', flight.scene.name)}, seed {meta.get('seed', '?')}"
     return _PAGE % {"title": html.escape(title), "summary": html.escape("; ".join(parts)), "figure": figure}
 
 
 def write_view(
-    json_path: str | Path, html_path: str | Path | None = None, scene_path: str | Path | None = None
+    json_path: str | Path,
+    html_path: str | Path | None = None,
+    scene_path: str | Path | None = None,
+    trials: str | Path | None = None,
 ) -> Path:
     """Write the page of the flight in ``json_path``; return its path.
 
@@ -634,15 +785,19 @@ def write_view(
         Default: ``json_path`` with the suffix ``.html``. Written atomically.
     scene_path : str or Path, optional
         See :func:`load_flight`.
+    trials : str or Path, optional
+        A ``kat fly --out`` folder: its executed trials are drawn over the plan.
 
     Raises
     ------
     KATError
-        Bad input (see :func:`load_flight`) or a missing output folder.
+        Bad input (see :func:`load_flight` and :func:`load_trials`) or a missing output folder.
     """
     json_path = Path(json_path)
     out = Path(html_path) if html_path is not None else json_path.with_suffix(".html")
     if not out.parent.resolve().is_dir():
         raise KATError(f"{out}: the folder {out.parent} does not exist")
-    write_atomic(out, page_html(load_flight(json_path, scene_path)))
+    flight = load_flight(json_path, scene_path)
+    executed = load_trials(trials, flight) if trials is not None else None
+    write_atomic(out, page_html(flight, executed))
     return out
