@@ -21,9 +21,8 @@ import sys
 import time
 from pathlib import Path
 
-from kat_ompl.sim.controller import TrackingGains
 from kat_ompl.sim.disturbances import load_disturbance
-from kat_ompl.sim.execute import TrialResult, run_trials
+from kat_ompl.sim.execute import TrialResult, default_gains, run_trials
 from kat_ompl.sim.summary import rate_text, summarize, write_outputs
 from kat_ompl.world.scene import load_scene
 
@@ -68,7 +67,7 @@ def main() -> int:
                 rows.append(f"| {scene.stem} | seed {seed} | not solved | 0 |" + " – |" * (n_windows + 3))
                 continue
             for name, model in models:
-                gains = TrackingGains(thrust_lead=model.motor_time_constant)
+                gains = default_gains(model)
                 results = run_trials(
                     csv_path.with_suffix(".json"), model, 1, a.trials, scene_path=scene, gains=gains, workers=a.workers
                 )

@@ -51,6 +51,20 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
         help="the geometric problem in SE(3) with WhitelistRRT and OMPL's geometric planners (Table I)",
     )
     p.add_argument(
+        "--fly",
+        type=int,
+        default=0,
+        metavar="N",
+        help="fly each verified KAT path N times closed-loop in RotorPy (as kat fly) and add the executed "
+        "success to the tables and the database; default 0 (needs 'kat_ompl[sim]')",
+    )
+    p.add_argument(
+        "--disturbance",
+        default="indoor",
+        metavar="NAME|FILE",
+        help="with --fly: nominal, indoor (default) or outdoor, or a TOML file (as kat fly)",
+    )
+    p.add_argument(
         "--allow-outside-mesh",
         action="store_true",
         help="let the scenes name mesh files outside their own folders (refused by default)",
@@ -73,7 +87,15 @@ def run_bench(args: argparse.Namespace) -> int:
     planners = None if args.planners is None else [p.strip() for p in args.planners.split(",")]
     ou.setLogLevel(ou.LOG_WARN)
     sweep = Sweep.create(
-        args.scenes, planners, args.runs, args.time, args.seed, args.holonomic, args.allow_outside_mesh
+        args.scenes,
+        planners,
+        args.runs,
+        args.time,
+        args.seed,
+        args.holonomic,
+        args.allow_outside_mesh,
+        args.fly,
+        args.disturbance,
     )
     outcome = run_sweep(
         sweep,

@@ -15,7 +15,16 @@ Planner Arena reads) and ``computeViews`` (as OMPL's
     times ``time_<stage>``, ``passages``, ``escape_speeds`` per window, ``max_speed``, ...);
 ``planner_settings``
     ``(experimentid, plannerid, name, value)``: ``planner.settings()`` of the Python planners
-    (KAT, WhitelistRRT), for which the bindings record no parameters.
+    (KAT, WhitelistRRT), for which the bindings record no parameters;
+``fly_runs``
+    with ``kat bench --fly N``: one row per flown run (KAT, verified), same keys, and the
+    executed success of :func:`~kat_ompl.bench.runner.fly_record`: ``disturbance`` (name),
+    ``seed`` (of the trials: the run's seed), ``trials``, ``passed`` (trials with no contact
+    at all), ``rate``, ``low``, ``high`` (95% Wilson interval), ``window<i>_passed`` and
+    ``window<i>_attempted`` per window (a trial attempts a window when it passed every one
+    before it), ``position_error_median``/``_worst`` [m] and
+    ``attitude_error_deg_median``/``_worst`` [deg] of the per-trial largest tracking errors.
+    Empty without ``--fly``.
 
 The database is built in a temporary file beside the target and moved over it
 with ``os.replace``, so it is never seen half-written.
@@ -42,7 +51,7 @@ __all__ = ["EXTRA_TABLES", "OMPL_TABLES", "build_database"]
 
 OMPL_TABLES = ("experiments", "plannerConfigs", "enums", "runs", "progress")
 """The tables ``readBenchmarkLog`` makes, which Planner Arena reads."""
-EXTRA_TABLES = ("bench_runs", "kat_runs", "planner_settings")
+EXTRA_TABLES = ("bench_runs", "kat_runs", "planner_settings", "fly_runs")
 """The tables :func:`build_database` adds."""
 
 _KEYS = """runid INTEGER PRIMARY KEY, experimentid INTEGER, plannerid INTEGER, run INTEGER,
@@ -75,6 +84,21 @@ def _kat_columns(experiments: Sequence[ExperimentRuns]) -> dict[str, str]:
     return columns
 
 
+def _fly_columns(experiments: Sequence[ExperimentRuns]) -> dict[str, str]:
+    """Every key of the runs' ``fly`` dicts (the window columns depend on the scenes), with types."""
+    columns: dict[str, str] = {}
+    for exp in experiments:
+        for result in exp.results:
+            for key, value in (result.get("fly") or {}).items():
+                if key not in columns:
+                    columns[key] = (
+                        "REAL"
+                        if key in ("rate", "low", "high") or key.endswith(("_median", "_worst"))
+                        else _sql_type(value)
+                    )
+    return columns or {"disturbance": "TEXT"}
+
+
 def _run_ids(conn: sqlite3.Connection) -> dict[tuple[str, str], list[tuple[int, int, int]]]:
     """``(experiment, planner name without control_/geometric_) -> [(runid, experimentid, plannerid)]`` in id order."""
     rows = conn.execute(
@@ -96,7 +120,8 @@ def _insert(conn: sqlite3.Connection, table: str, row: dict[str, Any]) -> None:
 
 def _add_tables(conn: sqlite3.Connection, experiments: Sequence[ExperimentRuns]) -> None:
     kat_columns = _kat_columns(experiments)
-    for table, columns in (("bench_runs", _BENCH_COLUMNS), ("kat_runs", kat_columns)):
+    fly_columns = _fly_columns(experiments)
+    for table, columns in (("bench_runs", _BENCH_COLUMNS), ("kat_runs", kat_columns), ("fly_runs", fly_columns)):
         decl = ",\n    ".join(f'"{name}" {kind}' for name, kind in columns.items())
         conn.execute(f"CREATE TABLE {table} ({_KEYS.format(columns=decl)})")
     conn.execute(
@@ -118,6 +143,8 @@ def _add_tables(conn: sqlite3.Connection, experiments: Sequence[ExperimentRuns])
             _insert(conn, "bench_runs", {**keys, **{c: row[c] for c in _BENCH_COLUMNS}})
             if result.get("kat") is not None:
                 _insert(conn, "kat_runs", {**keys, **{c: result["kat"].get(c) for c in kat_columns}})
+            if result.get("fly"):
+                _insert(conn, "fly_runs", {**keys, **{c: result["fly"].get(c) for c in fly_columns}})
             if k == 0 and result.get("settings"):
                 for key, value in result["settings"].items():
                     _insert(

@@ -53,8 +53,15 @@ SUMMARY_COLUMNS = (
     "max_tilt_deg_median",
     "path_length_median",
     "min_clearance_median",
+    "fly_disturbance",
+    "fly_trials",
+    "fly_passed",
+    "fly_rate",
+    "fly_low",
+    "fly_high",
 )
-"""The columns of :func:`summarize`."""
+"""The columns of :func:`summarize`. ``fly_*``: executed success pooled over the flown runs
+(``kat bench --fly``): trials, trials with no contact, their fraction and its 95% Wilson interval."""
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], columns: Iterable[str] | None = None) -> None:
@@ -112,9 +119,30 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     f"{key}_median": _median([r[key] for r in good if r.get(key) is not None])
                     for key in ("path_duration", "max_speed", "max_tilt_deg", "path_length", "min_clearance")
                 },
+                **_pooled_fly([r for r in good if r.get("fly_trials")]),
             }
         )
     return out
+
+
+def _pooled_fly(flown: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The ``fly_*`` columns of a group: trials and passes summed over its flown runs, with the Wilson interval."""
+    from ..sim.summary import wilson_interval
+
+    if not flown:
+        return dict.fromkeys(("fly_disturbance", "fly_trials", "fly_passed", "fly_rate", "fly_low", "fly_high"))
+    n = sum(r["fly_trials"] for r in flown)
+    k = sum(r["fly_passed"] for r in flown)
+    low, high = wilson_interval(k, n)
+    names = sorted({r["fly_disturbance"] for r in flown})
+    return {
+        "fly_disturbance": ",".join(names),
+        "fly_trials": n,
+        "fly_passed": k,
+        "fly_rate": _rounded(k / n),
+        "fly_low": _rounded(low),
+        "fly_high": _rounded(high),
+    }
 
 
 def _cell(value: float | None, fmt: str) -> str:
@@ -122,19 +150,34 @@ def _cell(value: float | None, fmt: str) -> str:
 
 
 def summary_markdown(summary: Sequence[dict[str, Any]]) -> str:
-    """The summary as a Markdown table (medians; path figures over verified runs)."""
+    """The summary as a Markdown table (medians; path figures over verified runs).
+
+    With flown runs (``kat bench --fly``) a last column gives the executed success: passed / trials,
+    percent and 95% Wilson interval, the disturbance in the header.
+    """
+    flown = sorted({s["fly_disturbance"] for s in summary if s.get("fly_trials")})
+    fly_head = f" executed success ({', '.join(flown)}) |" if flown else ""
     lines = [
         "| scene | planner | runs | solved (OMPL) | verified | success | time [s] median (q1–q3) "
-        "| path duration [s] | max speed [m/s] | max tilt [deg] | min clearance [mm] |",
-        "| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |",
+        "| path duration [s] | max speed [m/s] | max tilt [deg] | min clearance [mm] |" + fly_head,
+        "| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |" + (" --- |" if flown else ""),
     ]
     for s in summary:
+        fly_cell = ""
+        if flown:
+            fly_cell = (
+                f" {s['fly_passed']}/{s['fly_trials']} = {100 * s['fly_rate']:.0f}% "
+                f"[{100 * s['fly_low']:.0f}%, {100 * s['fly_high']:.0f}%] |"
+                if s.get("fly_trials")
+                else " – |"
+            )
         lines.append(
             f"| {s['scene']} | {s['planner']} | {s['runs']} | {s['ompl_solved']} | {s['verified']} "
             f"| {100 * s['success_rate']:.0f}% | {s['time_median']:.2f} ({s['time_q1']:.2f}–{s['time_q3']:.2f}) "
             f"| {_cell(s['path_duration_median'], '.1f')} | {_cell(s['max_speed_median'], '.2f')} "
             f"| {_cell(s['max_tilt_deg_median'], '.1f')} "
             f"| {_cell(None if s['min_clearance_median'] is None else 1000 * s['min_clearance_median'], '.1f')} |"
+            + fly_cell
         )
     return "\n".join(lines) + "\n"
 

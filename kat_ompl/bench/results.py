@@ -8,7 +8,7 @@ from typing import Any
 
 from .runner import RECORD_FIELDS
 
-__all__ = ["ExperimentRuns", "RUN_COLUMNS", "run_row"]
+__all__ = ["ExperimentRuns", "FLY_COLUMNS", "RUN_COLUMNS", "run_row"]
 
 
 RUN_COLUMNS = (
@@ -22,7 +22,11 @@ RUN_COLUMNS = (
     "host",
     *RECORD_FIELDS,
 )
-"""The columns of :func:`run_row` before the KAT report's (``kat_<field>``)."""
+"""The columns of :func:`run_row` before the executed success and the KAT report's (``kat_<field>``)."""
+
+FLY_COLUMNS = ("fly_disturbance", "fly_trials", "fly_passed", "fly_rate", "fly_low", "fly_high")
+"""Executed success of a run flown by ``kat bench --fly N`` (:func:`~kat_ompl.bench.runner.fly_record`):
+disturbance name, trials, trials with no contact, their fraction and its 95% Wilson interval; empty otherwise."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +49,7 @@ class ExperimentRuns:
 
 
 def run_row(exp: ExperimentRuns, result: dict[str, Any]) -> dict[str, Any]:
-    """One run as a flat dict: :data:`RUN_COLUMNS`, then the KAT report's fields prefixed ``kat_``.
+    """One run as a flat dict: :data:`RUN_COLUMNS`, :data:`FLY_COLUMNS`, then the KAT report's fields prefixed ``kat_``.
 
     ``seed`` is the seed OMPL's generator got (the sweep's seed plus the run index).
     """
@@ -61,5 +65,7 @@ def run_row(exp: ExperimentRuns, result: dict[str, Any]) -> dict[str, Any]:
         "host": result.get("host"),
         **result["record"],
     }
+    fly = result.get("fly") or {}
+    row.update({c: fly.get(c.removeprefix("fly_")) for c in FLY_COLUMNS})
     row.update({f"kat_{k}": v for k, v in (result.get("kat") or {}).items()})
     return row

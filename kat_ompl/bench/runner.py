@@ -15,6 +15,13 @@ geometric ones) and measures, ``planner.report`` when the planner has one
 returns the result as a JSON-ready dict; :func:`run_shard` runs several, one
 after another, and is what a Dask task executes. A run that crashes or hangs
 gives a failure dict (``{"spec": ..., "error": ...}``) instead of a result.
+
+Executed success (``kat bench --fly N``): a run whose spec has ``fly > 0`` and
+whose path was verified is then flown ``fly`` times closed-loop in RotorPy
+(:func:`kat_ompl.sim.execute.fly_plan`, the controller of ``kat fly``) under the
+spec's disturbance, with the trial seed ``seed + run``; the result gets a
+``fly`` dict (:func:`fly_record`). Only KAT's runs are flown (the sweep sets
+``fly`` on them alone).
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ from ..dynamics.rotations import tilt_angle
 from ..dynamics.spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..files import Terminated, terminate_as_exception, write_atomic
+from ..io.trajectory import Trajectory
 from ..planners.kat import KAT
 from ..planners.registry import GEOMETRIC_PLANNERS
 from ..planning.verify import check_path
@@ -64,7 +72,9 @@ __all__ = [
     "allow_runs",
     "check_geometric",
     "die_with_parent",
+    "FLY_TIMEOUT_PER_TRIAL",
     "failure",
+    "fly_record",
     "make_planner",
     "ompl_version",
     "path_figures",
@@ -120,6 +130,8 @@ speed [m/s] (control paths) and largest tilt from upright [deg].
 RUN_TIMEOUT_FACTOR = 2.0
 """A run process gets ``RUN_TIMEOUT_FACTOR * time + RUN_TIMEOUT_EXTRA`` seconds before it is killed."""
 RUN_TIMEOUT_EXTRA = 300.0
+FLY_TIMEOUT_PER_TRIAL = 120.0
+"""A run with ``fly`` trials gets this many more seconds per trial [s]."""
 
 
 def ompl_version() -> str:
@@ -176,6 +188,10 @@ class RunSpec:
         Planning time limit [s].
     holonomic : bool
         The geometric problem (``geometric_setup``) instead of the control one.
+    fly : int
+        Closed-loop trials of a verified path (0: none).
+    disturbance : str
+        With ``fly``: the disturbance model, a name of ``kat fly`` or the absolute path of a TOML file.
     """
 
     scene: str
@@ -185,6 +201,8 @@ class RunSpec:
     seed: int
     time: float
     holonomic: bool = False
+    fly: int = 0
+    disturbance: str = ""
 
     @property
     def rng_seed(self) -> int:
@@ -196,9 +214,20 @@ class RunSpec:
         """``scene planner run N``, for progress lines and messages."""
         return f"{self.scene_name} {self.planner} run {self.run}"
 
+    @property
+    def timeout(self) -> float:
+        """Seconds the run's process gets before it is killed."""
+        return RUN_TIMEOUT_FACTOR * self.time + RUN_TIMEOUT_EXTRA + FLY_TIMEOUT_PER_TRIAL * self.fly
+
     def as_dict(self) -> dict[str, Any]:
-        """The fields as a plain dict (JSON)."""
-        return dataclasses.asdict(self)
+        """The fields as a plain dict (JSON); without ``fly`` and ``disturbance`` when ``fly`` is 0.
+
+        (So a sweep without ``--fly`` keeps the run files of earlier versions.)
+        """
+        out = dataclasses.asdict(self)
+        if not self.fly:
+            del out["fly"], out["disturbance"]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
@@ -331,6 +360,8 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
             seen["record"] = _inspect(p, run.to_dict(), start, spec.holonomic)
             report = getattr(p, "report", None)
             seen["kat"] = report.as_dict() if report is not None else None
+            if spec.fly and seen["record"]["verified"] and report is not None:
+                seen["flight"] = (Trajectory.from_path(p.getProblemDefinition().getSolutionPath()), report.narrow_times)
         except Exception as exc:  # noqa: BLE001 (reported with the run)
             seen["error"] = f"{type(exc).__name__}: {exc}"
 
@@ -345,7 +376,7 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
     log_file = workdir / "run.log"
     bench.saveResultsToFile(str(log_file))
     settings = getattr(planner, "settings", None)
-    return {
+    result = {
         "spec": spec.as_dict(),
         "planner_name": planner.getName(),
         "log": log_file.read_text(),
@@ -354,6 +385,42 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
         "settings": settings() if settings is not None else None,
         "host": platform.node(),
     }
+    if "flight" in seen:
+        result["fly"] = _fly(spec, scene, *seen["flight"])
+    return result
+
+
+def _fly(spec: RunSpec, scene: Scene, traj: Trajectory, passages: Sequence[float]) -> dict[str, Any]:
+    """Fly a verified KAT path ``spec.fly`` times under ``spec.disturbance``; :func:`fly_record` of the trials."""
+    from ..sim.disturbances import load_disturbance
+    from ..sim.execute import Plan, default_gains, fly_plan
+
+    name, disturbance = load_disturbance(spec.disturbance)
+    plan = Plan(Path(spec.scene), scene, scene.model, traj, np.array(passages, dtype=float))
+    results = fly_plan(plan, disturbance, spec.rng_seed, spec.fly, default_gains(disturbance))
+    return fly_record(results, len(scene.windows), name, spec.rng_seed)
+
+
+def fly_record(results: Sequence[Any], n_windows: int, disturbance: str, seed: int) -> dict[str, Any]:
+    """The ``fly`` dict of a run from its trials (:class:`kat_ompl.sim.execute.TrialResult`).
+
+    Keys: ``disturbance`` (name), ``seed`` (of the trials), ``trials``, ``passed`` (both, or all,
+    windows passed: no contact), ``rate``, ``low`` and ``high`` (95% Wilson interval), per window
+    ``window<i>_passed`` of ``window<i>_attempted``, and the medians and worst of the per-trial largest
+    tracking errors ``position_error_median``/``_worst`` [m], ``attitude_error_deg_median``/``_worst``.
+    """
+    from ..sim.summary import summarize
+
+    s = summarize(results, n_windows)
+    out: dict[str, Any] = {"disturbance": disturbance, "seed": seed, "trials": s["trials"]}
+    out.update({k: s["all"][k] for k in ("passed", "rate", "low", "high")})
+    for w, rate in enumerate(s["windows"], start=1):
+        out[f"window{w}_passed"] = rate["passed"]
+        out[f"window{w}_attempted"] = rate["attempted"]
+    for key in ("position_error", "attitude_error_deg"):
+        out[f"{key}_median"] = s[key]["median"]
+        out[f"{key}_worst"] = s[key]["worst"]
+    return out
 
 
 def _last_error_line(stderr: str) -> str:
@@ -406,7 +473,7 @@ def run_isolated(spec: RunSpec, workroot: Path | None = None) -> dict[str, Any]:
     try:
         out = workdir / "result.json"
         cmd = [sys.executable, "-m", "kat_ompl.bench.runner", json.dumps(spec.as_dict()), str(out), str(os.getpid())]
-        timeout = RUN_TIMEOUT_FACTOR * spec.time + RUN_TIMEOUT_EXTRA
+        timeout = spec.timeout
         with _LIVE_LOCK:
             if _STOPPED.is_set():
                 return failure(spec, "not started: the sweep was interrupted")

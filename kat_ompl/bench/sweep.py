@@ -114,6 +114,9 @@ class Sweep:
     time: float
     seed: int
     holonomic: bool
+    fly: int = 0
+    disturbance: str = ""
+    disturbance_values: tuple[tuple[str, Any], ...] = ()
 
     @classmethod
     def create(
@@ -125,6 +128,8 @@ class Sweep:
         seed: int = 1,
         holonomic: bool = False,
         allow_outside_mesh: bool = False,
+        fly: int = 0,
+        disturbance: str = "indoor",
     ) -> Sweep:
         """Validate a sweep's arguments.
 
@@ -147,6 +152,10 @@ class Sweep:
             The geometric problem of ``geometric_setup`` instead of the control problem.
         allow_outside_mesh : bool
             Accept scenes whose mesh files lie outside their folder (the runs then load them as they are).
+        fly : int
+            Closed-loop trials of each verified KAT path (0: none; needs RotorPy).
+        disturbance : str
+            With ``fly``: a disturbance model of ``kat fly`` (name or TOML file).
 
         Raises
         ------
@@ -161,6 +170,22 @@ class Sweep:
             raise KATError(f"--seed: must be in [1, {MAX_SEED - runs + 1}] for {runs} runs, got {seed}")
         if not scenes:
             raise KATError("no scene given")
+        if fly < 0:
+            raise KATError(f"--fly: must be >= 0, got {fly}")
+        if fly and holonomic:
+            raise KATError("--fly: executes control paths; it cannot be used with --holonomic")
+        values: tuple[tuple[str, Any], ...] = ()
+        if fly:
+            from ..sim.disturbances import NAMED, load_disturbance
+            from ..sim.vehicle import import_rotorpy
+
+            _, model = load_disturbance(disturbance)
+            import_rotorpy()
+            if disturbance not in NAMED:  # a file: the runs (and a cluster's workers) read it at this path
+                disturbance = str(Path(disturbance).resolve())
+            values = tuple(model.as_dict().items())
+        else:
+            disturbance = ""
         names = list(planners) if planners is not None else list(DEFAULT_PLANNERS[holonomic])
         for name in names:
             if not name or names.count(name) > 1:
@@ -175,16 +200,20 @@ class Sweep:
         si = (geometric_setup(first) if holonomic else control_setup(first)).getSpaceInformation()
         for name in names:
             make_planner(name, si, holonomic)
-        return cls(entries, tuple(names), runs, float(time), seed, holonomic)
+        return cls(entries, tuple(names), runs, float(time), seed, holonomic, fly, disturbance, values)
 
     def specs(self) -> list[RunSpec]:
         """Every run, by scene, planner, run index: the order of the merged logs."""
         return [
-            RunSpec(s.path, s.name, p, i, self.seed, self.time, self.holonomic)
+            RunSpec(s.path, s.name, p, i, self.seed, self.time, self.holonomic, *self._fly_of(p))
             for s in self.scenes
             for p in self.planners
             for i in range(self.runs)
         ]
+
+    def _fly_of(self, planner: str) -> tuple[int, str]:
+        """``(fly, disturbance)`` of a planner's runs: only KAT's paths are flown."""
+        return (self.fly, self.disturbance) if self.fly and planner == "kat" else (0, "")
 
     def identity(self) -> dict[str, Any]:
         """What ``sweep.json`` holds: equal for a sweep and its resumption."""
@@ -195,7 +224,11 @@ class Sweep:
             "time": self.time,
             "seed": self.seed,
             "holonomic": self.holonomic,
-        }
+        } | (
+            {"fly": {"trials": self.fly, "disturbance": self.disturbance, "values": dict(self.disturbance_values)}}
+            if self.fly
+            else {}
+        )
 
 
 @dataclasses.dataclass
@@ -291,7 +324,9 @@ def _verdict(result: dict[str, Any]) -> str:
         return f"FAILED: {result['error']}"
     record = result["record"]
     if record["verified"]:
-        return f"verified, {record['time']:.2f} s"
+        fly = result.get("fly")
+        flown = f", flown: {fly['passed']}/{fly['trials']} trials passed ({fly['disturbance']})" if fly else ""
+        return f"verified, {record['time']:.2f} s{flown}"
     if record["ompl_solved"]:
         return f"solved by OMPL but rejected: {record['verify_reason']}"
     return f"not solved ({record['ompl_status']})"

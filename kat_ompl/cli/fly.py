@@ -43,9 +43,8 @@ def add_fly_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_fly(args: argparse.Namespace) -> int:
     """Run ``kat fly``; exit 0 when every trial ran (whatever their outcome), 2 on bad input."""
     from ..bench.sweep import connect
-    from ..sim.controller import TrackingGains
     from ..sim.disturbances import load_disturbance
-    from ..sim.execute import TrialResult, load_plan, run_trials
+    from ..sim.execute import TrialResult, default_gains, load_plan, run_trials
     from ..sim.figure import plot_trials
     from ..sim.summary import rate_text, summarize, write_outputs
     from ..sim.vehicle import import_rotorpy
@@ -64,7 +63,7 @@ def run_fly(args: argparse.Namespace) -> int:
     plan = load_plan(args.json, args.scene)
     client = connect(args.scheduler) if args.scheduler is not None else None
     out = args.out if args.out is not None else args.json.with_name(args.json.stem + "_fly")
-    gains = TrackingGains(thrust_lead=disturbance.motor_time_constant)
+    gains = default_gains(disturbance)
     n_windows = len(plan.scene.windows)
     duration = float(plan.trajectory.times[-1])
     print(

@@ -65,6 +65,12 @@ class TrackingGains(Options):
     thrust_lead: float = option(
         0.0, "the planned thrusts are fed forward this far ahead, for the motors' lag [s]", 0.0, 0.5
     )
+    aero_compensation: bool = option(
+        False, "cancel RotorPy's aerodynamic wrench predicted at the estimated state (Hummingbird coefficients)"
+    )
+    position_filter: float = option(
+        0.0, "time constant of a first-order low-pass on the estimated position error [s] (0: none)", 0.0, 1.0
+    )
 
 
 def _half_vee(a: np.ndarray) -> np.ndarray:
@@ -92,12 +98,16 @@ class TrackingController:
     model : QuadrotorModel
         The planning model: the controller knows only the nominal vehicle.
     gains : TrackingGains, optional
+    period : float
+        Time between two calls of :meth:`thrusts` [s] (for ``position_filter``).
     """
 
-    def __init__(self, model: QuadrotorModel, gains: TrackingGains | None = None) -> None:
+    def __init__(self, model: QuadrotorModel, gains: TrackingGains | None = None, period: float = 0.001) -> None:
         self.model = model
         self.gains = gains or TrackingGains()
         g = self.gains
+        self._keep = math.exp(-period / g.position_filter) if g.position_filter > 0 else 0.0
+        self._e_x: np.ndarray | None = None
         j = np.array(model.inertia)
         self.k_x = model.mass * g.position_frequency**2
         self.k_v = 2.0 * g.position_damping * g.position_frequency * model.mass
@@ -106,7 +116,13 @@ class TrackingController:
         self.floor = g.thrust_floor * model.mass * model.gravity
         self.mixer = model.mixer
 
-    def thrusts(self, s: np.ndarray, ref: np.ndarray, u_ref: np.ndarray) -> tuple[float, float, float, float]:
+    def thrusts(
+        self,
+        s: np.ndarray,
+        ref: np.ndarray,
+        u_ref: np.ndarray,
+        external: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[float, float, float, float]:
         """Rotor thrusts [N] for the (estimated) state ``s`` tracking ``ref`` with planned thrusts ``u_ref``.
 
         Parameters
@@ -115,13 +131,22 @@ class TrackingController:
             States ``[x y z qw qx qy qz vx vy vz wx wy wz]``.
         u_ref : (4,) float
             Planned rotor thrusts [N].
+        external : ((3,) float, (3,) float), optional
+            A predicted wrench beyond the rotor thrusts (aerodynamics), to be cancelled: force in
+            the world frame [N], moment in the body frame [N m].
         """
         wrench = self.mixer @ u_ref
         f_r, m_r = float(wrench[0]), wrench[1:]
         r_ref = quat_to_matrix(ref[3:7])
         r = quat_to_matrix(s[3:7])
         b3_r = r_ref[:, 2]
-        d_f = -self.k_x * (s[0:3] - ref[0:3]) - self.k_v * (s[7:10] - ref[7:10])
+        e_x = s[0:3] - ref[0:3]
+        if self._e_x is not None:
+            e_x = self._keep * self._e_x + (1.0 - self._keep) * e_x
+        self._e_x = e_x
+        d_f = -self.k_x * e_x - self.k_v * (s[7:10] - ref[7:10])
+        if external is not None:
+            d_f = d_f - external[0]
         axis = max(f_r, self.floor) * b3_r + d_f
         n = float(np.linalg.norm(axis))
         r_d = _turn(b3_r, axis / n) @ r_ref if n > 1e-9 else r_ref
@@ -129,6 +154,8 @@ class TrackingController:
         e_r = _half_vee(r_d.T @ r - r.T @ r_d)
         e_w = s[10:13] - r.T @ r_d @ ref[10:13]
         moment = m_r - self.k_r * e_r - self.k_w * e_w
+        if external is not None:
+            moment = moment - external[1]
         return allocate(self.model, f, moment)
 
 

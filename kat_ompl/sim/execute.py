@@ -35,7 +35,7 @@ import numpy as np
 
 from ..dynamics.model import QuadrotorModel
 from ..dynamics.model import rk4_step as model_rk4_step
-from ..dynamics.rotations import quat_mul, rotvec_quat, slerp
+from ..dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, slerp
 from ..errors import KATError
 from ..io.trajectory import Trajectory
 from ..viz.viewer import load_flight
@@ -56,6 +56,8 @@ __all__ = [
     "SUBSTEP_TRAVEL",
     "TrialResult",
     "build_reference",
+    "default_gains",
+    "fly_plan",
     "fly_trial",
     "load_plan",
     "run_trials",
@@ -82,6 +84,7 @@ class Plan:
     Attributes
     ----------
     json_path : Path
+        The file the plan was read from (``traj.json``; the scene file for a plan made in memory).
     scene : Scene
     model : QuadrotorModel
         The model the plan was made with (from the JSON).
@@ -324,7 +327,10 @@ def fly_trial(
     vehicle = rp.make_vehicle(params, disturbance.aerodynamics)
     k_eta = params["k_eta"]
     ideal_motors = disturbance.motor_time_constant == 0.0
-    controller = TrackingController(model, gains)
+    controller = TrackingController(model, gains, float(np.median(reference.steps)))
+    aero = None
+    if controller.gains.aero_compensation:
+        aero = tuple(rp.make_vehicle(rp.rotorpy_params(model, aerodynamics=on), on) for on in (True, False))
     monitor = ClearanceMonitor(plan.scene)
     gust = Gust(disturbance.gust_std, disturbance.gust_time_constant, gust_rng)
     wind_mean = np.array(drawn.wind_mean)
@@ -352,7 +358,9 @@ def fly_trial(
         est[0:3] += noise[0:3]
         est[3:7] = quat_mul(s[3:7], rotvec_quat(noise[3:6]))
         est[7:13] += noise[6:12]
-        u = np.asarray(controller.thrusts(est, reference.states[i], reference.controls[min(i + lead, last)]))
+        u_ff = reference.controls[min(i + lead, last)]
+        external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
+        u = np.asarray(controller.thrusts(est, reference.states[i], u_ff, external))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
             r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
@@ -372,6 +380,19 @@ def fly_trial(
         if contact is not None:
             break
     return _result(plan, monitor, trial, contact, t, max_pos, max_att, drawn.as_dict(), np.array(path))
+
+
+def _aero_wrench(vehicles: tuple[Any, Any], s: np.ndarray, speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RotorPy's wrench with aerodynamics less the one without, at state ``s`` in still air.
+
+    ``vehicles`` are the nominal vehicle with and without aerodynamics; returns the force in the
+    world frame [N] and the moment in the body frame [N m].
+    """
+    r = quat_to_matrix(s[3:7])
+    airspeed = r.T @ s[7:10]
+    force, moment = vehicles[0].compute_body_wrench(s[10:13], speeds, airspeed)
+    force0, moment0 = vehicles[1].compute_body_wrench(s[10:13], speeds, airspeed)
+    return r @ (force - force0), moment - moment0
 
 
 def _result(
@@ -411,6 +432,27 @@ def _result(
         disturbance=drawn,
         path=path,
     )
+
+
+def default_gains(disturbance: Disturbance) -> TrackingGains:
+    """The controller ``kat fly`` uses under ``disturbance``: default gains, the thrusts led by the motor lag."""
+    return TrackingGains(thrust_lead=disturbance.motor_time_constant)
+
+
+def fly_plan(
+    plan: Plan,
+    disturbance: Disturbance,
+    seed: int,
+    trials: int,
+    gains: TrackingGains | None = None,
+    step: float = STEP,
+) -> list[TrialResult]:
+    """Trials ``0 .. trials - 1`` of a plan held in memory, one after another in this process.
+
+    The same trials as :func:`run_trials` gives for the plan's files with the same arguments.
+    """
+    reference = build_reference(plan.trajectory, plan.model, step)
+    return [fly_trial(plan, reference, disturbance, seed, i, gains) for i in range(trials)]
 
 
 _WORKER: dict[str, Any] = {}
