@@ -1,53 +1,121 @@
 """Executed success of KAT's plans: plan each scene with several seeds (``kat plan``), fly each plan in RotorPy.
 
-For every scene, ``--plans`` plans are made with ``kat plan SCENE --seed s`` (s = 1, 2, ...) in a
-subprocess; every solved plan is flown ``--trials`` times under each disturbance model
-(``kat_ompl.sim``, the same trials as ``kat fly PLAN --trials T --seed 1 --disturbance D``), and the
-success per window with its 95% Wilson interval is printed and written as a Markdown table
-(one row per plan and disturbance, and a pooled row per scene and disturbance). Each plan's
-trials are also written as ``kat fly`` writes them, into ``OUT/<scene>/seed<s>/<disturbance>/``.
+For every scene and planner safety margin (``--margin``, default: the planner's default), ``--plans``
+plans are made with ``kat plan SCENE --seed s [--set safety_margin=M]`` (s = 1, 2, ...) in a subprocess;
+every solved plan is flown ``--trials`` times under each disturbance model (``kat_ompl.sim``, the same
+trials as ``kat fly PLAN --trials T --seed 1 --disturbance D``) with the controller of ``kat fly``
+(``--controller NAME=VALUE`` changes a ``TrackingGains`` field), and the success per window with its
+95% Wilson interval is printed and written as a Markdown table: one row per plan, margin and
+disturbance, and a pooled row per scene, margin and disturbance (the trials of all its plans).
 
-Example (the table in docs/benchmarks.md)::
+Each plan and its trials are written as ``kat plan`` and ``kat fly`` write them, into
+``OUT/<scene>/margin<M>/seed<s>/`` (``traj.csv``, ``traj.json``) and its ``<disturbance>[_<controller>]/``
+folder. A second invocation reuses them (resume): a plan already in its folder is not made again,
+and trials already flown with the same disturbance and controller are read back (the first ``--trials``
+of them when more were flown), so an interrupted run loses nothing and a table with fewer trials
+per plan can be cut from a larger run.
 
-    python benchmarks/fly_success.py scenes/two_walls_50.toml --plans 2 --trials 20 \\
-        --disturbance nominal indoor --workers 2 --out out/fly_success
+Examples (the tables in docs/benchmarks.md)::
+
+    python benchmarks/fly_success.py scenes/two_walls_50.toml scenes/two_walls_85.toml --plans 5 \\
+        --trials 20 --workers 2 --out out/fly_success --md out/fly_success/windows.md
+    python benchmarks/fly_success.py scenes/two_walls_50.toml --plans 5 --trials 10 \\
+        --margin 0 0.01 0.02 0.04 --workers 2 --out out/fly_success --md out/fly_success/margins.md
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import math
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-from kat_ompl.sim.disturbances import load_disturbance
+import numpy as np
+
+from kat_ompl.planners.kat import KATOptions
+from kat_ompl.sim.controller import TrackingGains
+from kat_ompl.sim.disturbances import Disturbance, load_disturbance
 from kat_ompl.sim.execute import TrialResult, default_gains, run_trials
 from kat_ompl.sim.summary import rate_text, summarize, write_outputs
 from kat_ompl.world.scene import load_scene
 
 
-def _row(scene: str, plan: str, dist: str, results: list[TrialResult], n_windows: int) -> str:
+def _row(cells: list[str], results: list[TrialResult], n_windows: int) -> str:
     s = summarize(results, n_windows)
     windows = " | ".join(rate_text(w) for w in s["windows"])
     pos, att = s["position_error"], s["attitude_error_deg"]
     return (
-        f"| {scene} | {plan} | {dist} | {s['trials']} | {windows} | {rate_text(s['all'])} | "
+        f"| {' | '.join(cells)} | {s['trials']} | {windows} | {rate_text(s['all'])} | "
         f"{1000 * pos['median']:.1f} / {1000 * pos['worst']:.1f} | {att['median']:.1f} / {att['worst']:.1f} |"
     )
+
+
+def _gains(disturbance: Disturbance, settings: list[str]) -> TrackingGains:
+    """``kat fly``'s controller for ``disturbance`` with the ``NAME=VALUE`` changes of ``--controller``."""
+    changes: dict[str, Any] = {}
+    for item in settings:
+        name, _, text = item.partition("=")
+        default = TrackingGains().get(name)
+        changes[name] = text.lower() in ("1", "true", "yes") if isinstance(default, bool) else float(text)
+    return dataclasses.replace(default_gains(disturbance), **changes)
+
+
+def _reuse(folder: Path, header: dict[str, Any], trials: int) -> list[TrialResult] | None:
+    """The first ``trials`` trials already in ``folder/fly.json`` if it was flown with the same header."""
+    try:
+        doc = json.loads((folder / "fly.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if {k: doc.get(k) for k in header} != header or len(doc["trials"]) < trials:
+        return None
+    with np.load(folder / "paths.npz") as npz:
+        paths = {name: npz[name] for name in npz.files}
+    out = []
+    for rec in doc["trials"][:trials]:
+        fields = dict(rec, window_clearance=tuple(math.inf if c is None else c for c in rec["window_clearance"]))
+        fields["windows_passed"] = tuple(rec["windows_passed"])
+        fields["min_clearance"] = math.inf if rec["min_clearance"] is None else rec["min_clearance"]
+        out.append(TrialResult(**fields, path=paths[f"trial{rec['trial']}"]))
+    return out
+
+
+def _plan(scene: Path, seed: int, margin: float, default_margin: float, folder: Path) -> str | None:
+    """Make (or find) the plan in ``folder``; ``None`` when solved, else why not."""
+    csv_path = folder / "traj.csv"
+    if csv_path.with_suffix(".json").is_file():
+        return None
+    folder.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "kat_ompl", "plan", str(scene), "--seed", str(seed), "--out", str(csv_path)]
+    if margin != default_margin:
+        cmd += ["--set", f"safety_margin={margin}"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        lines = done.stdout.strip().splitlines() + done.stderr.strip().splitlines()
+        return lines[-1] if lines else f"exit status {done.returncode}"
+    return None
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenes", nargs="+", type=Path)
-    ap.add_argument("--plans", type=int, default=2, help="plans per scene (seeds 1..N), default 2")
+    ap.add_argument("--plans", type=int, default=2, help="plans per scene and margin (seeds 1..N), default 2")
     ap.add_argument("--trials", type=int, default=20, help="trials per plan and disturbance, default 20")
     ap.add_argument("--disturbance", nargs="+", default=["indoor"], help="models or TOML files, default indoor")
+    ap.add_argument("--margin", nargs="+", type=float, help="planner safety margins [m], default the planner's")
+    ap.add_argument("--controller", nargs="*", default=[], metavar="NAME=VALUE", help="TrackingGains changes")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("out/fly_success"))
     ap.add_argument("--md", type=Path, help="Markdown table file (default OUT/fly_success.md)")
     a = ap.parse_args()
     models = [load_disturbance(d) for d in a.disturbance]
+    default_margin = KATOptions().safety_margin
+    margins = a.margin or [default_margin]
+    tag = "_".join(c.replace("=", "") for c in a.controller)
     md_path = a.md or a.out / "fly_success.md"
     rows: list[str] = []
     pooled: list[str] = []
@@ -55,36 +123,41 @@ def main() -> int:
     start = time.perf_counter()
     for scene in a.scenes:
         n_windows = len(load_scene(scene).windows)
-        per_model: dict[str, list[TrialResult]] = {name: [] for name, _ in models}
-        for seed in range(1, a.plans + 1):
-            folder = a.out / scene.stem / f"seed{seed}"
-            folder.mkdir(parents=True, exist_ok=True)
-            csv_path = folder / "traj.csv"
-            cmd = [sys.executable, "-m", "kat_ompl", "plan", str(scene), "--seed", str(seed), "--out", str(csv_path)]
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                print(f"{scene.stem} seed {seed}: not solved ({done.stdout.strip().splitlines()[:1]})", flush=True)
-                rows.append(f"| {scene.stem} | seed {seed} | not solved | 0 |" + " – |" * (n_windows + 3))
-                continue
-            for name, model in models:
-                gains = default_gains(model)
-                results = run_trials(
-                    csv_path.with_suffix(".json"), model, 1, a.trials, scene_path=scene, gains=gains, workers=a.workers
-                )
-                header = {"plan": str(csv_path), "scene": scene.stem, "seed": 1, "disturbance_name": name,
-                          "disturbance": model.as_dict(), "controller": gains.as_dict()}  # fmt: skip
-                write_outputs(folder / name, results, n_windows, header)
-                per_model[name] += results
-                rows.append(_row(scene.stem, f"seed {seed}", name, results, n_windows))
-                print(rows[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
-        for name, results in per_model.items():
-            if results:
-                pooled.append(_row(scene.stem, f"{a.plans} plans pooled", name, results, n_windows))
+        for margin in margins:
+            per_model: dict[str, list[TrialResult]] = {name: [] for name, _ in models}
+            for seed in range(1, a.plans + 1):
+                folder = a.out / scene.stem / f"margin{margin:g}" / f"seed{seed}"
+                why = _plan(scene, seed, margin, default_margin, folder)
+                if why is not None:
+                    print(f"{scene.stem} margin {margin:g} seed {seed}: not solved ({why})", flush=True)
+                    cells = [scene.stem, f"{1000 * margin:g}", f"seed {seed}", "not solved", "0"]
+                    rows.append("| " + " | ".join(cells) + " |" + " – |" * (n_windows + 3))
+                    continue
+                json_path = folder / "traj.json"
+                for name, model in models:
+                    gains = _gains(model, a.controller)
+                    header = {"plan": str(json_path), "scene": scene.stem, "seed": 1, "disturbance_name": name,
+                              "disturbance": model.as_dict(), "controller": gains.as_dict()}  # fmt: skip
+                    fly_folder = folder / (f"{name}_{tag}" if tag else name)
+                    results = _reuse(fly_folder, header, a.trials)
+                    if results is None:
+                        results = run_trials(json_path, model, 1, a.trials, gains=gains, workers=a.workers)
+                        write_outputs(fly_folder, results, n_windows, header)
+                    per_model[name] += results
+                    rows.append(_row([scene.stem, f"{1000 * margin:g}", f"seed {seed}", name], results, n_windows))
+                    print(rows[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
+            for name, results in per_model.items():
+                if results:
+                    cells = [scene.stem, f"{1000 * margin:g}", f"{a.plans} plans pooled", name]
+                    pooled.append(_row(cells, results, n_windows))
     heads = " | ".join(f"window {w + 1}" for w in range(n_windows))
+    controller = ", ".join(a.controller) or "kat fly's default"
     table = [
-        f"| scene | plan | disturbance | trials | {heads} | all windows | "
+        f"Controller: {controller}; {a.trials} trials per plan.",
+        "",
+        f"| scene | safety margin [mm] | plan | disturbance | trials | {heads} | all windows | "
         "largest position error [mm] median / worst | largest attitude error [deg] median / worst |",
-        "| --- | --- | --- | ---: |" + " --- |" * n_windows + " --- | ---: | ---: |",
+        "| --- | ---: | --- | --- | ---: |" + " --- |" * n_windows + " --- | ---: | ---: |",
         *rows,
         *pooled,
     ]
