@@ -278,3 +278,48 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     assert not grazing.passed and grazing.failed_at == "window 1"
     assert grazing.windows_passed == (False, False)
     assert abs(grazing.contact_time - plan.passages[0]) < 0.5
+
+
+def test_position_filter_smooths_estimate_noise_and_keeps_a_steady_error() -> None:
+    """The low-pass on the position error: white estimate noise is cut, a constant error passes unchanged."""
+    from kat_ompl.sim.controller import TrackingController, TrackingGains
+
+    model = QuadrotorModel()
+    ref = np.array([0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    hover = np.full(4, model.mass * model.gravity / 4)
+    rng = np.random.default_rng(5)
+    noise = 0.005 * rng.standard_normal((2000, 3))
+    spread = {}
+    for tau in (0.0, 0.02):
+        ctrl = TrackingController(model, TrackingGains(position_filter=tau), period=0.001)
+        out = []
+        for n in noise:
+            est = ref.copy()
+            est[0:3] += n
+            out.append(ctrl.thrusts(est, ref, hover))
+        spread[tau] = float(np.std(np.array(out)[200:]))
+    assert spread[0.02] < 0.3 * spread[0.0]
+    steady = TrackingController(model, TrackingGains(position_filter=0.02), period=0.001)
+    est = ref.copy()
+    est[2] += 0.01
+    first = steady.thrusts(est, ref, hover)
+    for _ in range(50):
+        later = steady.thrusts(est, ref, hover)
+    assert np.allclose(first, later) and sum(first) < sum(hover)  # 1 cm too high: less thrust, at once
+
+
+def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> None:
+    """RotorPy's aerodynamics alone (deterministic): the compensated controller tracks several times closer."""
+    from kat_ompl.sim.controller import TrackingGains
+    from kat_ompl.sim.disturbances import Disturbance
+
+    plan = load_plan(short_plan)
+    reference = build_reference(plan.trajectory, plan.model)
+    aero = Disturbance(aerodynamics=True)
+    plain = fly_trial(plan, reference, aero, 1, 0)
+    compensated = fly_trial(plan, reference, aero, 1, 0, TrackingGains(aero_compensation=True))
+    assert plain.max_position_error > 0.005  # the drag is felt
+    assert compensated.max_position_error < 0.4 * plain.max_position_error
+    # without aerodynamics in the simulator the compensation is a model error of its own; small on this slow flight
+    nominal = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(aero_compensation=True))
+    assert nominal.max_position_error < 0.01 and nominal.max_attitude_error_deg < 1.0

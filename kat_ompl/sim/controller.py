@@ -32,6 +32,29 @@ mass and inertia errors). Measured on the first window of ``two_walls_50``
 lead, 8 mm with it (gains 8 and 30 rad/s). Default gains: ``w_pos`` 8 rad/s
 and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
 45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
+
+Two options, off by default (measured on the default ``two_walls_50`` plan,
+seed 1, with one disturbance at a time; ``docs/benchmarks.md`` has the
+tables):
+
+* ``position_filter``: a first-order low-pass of time constant ``tau`` on
+  the estimated position error ``p - p_r`` (not on the position itself, which
+  moves at metres per second through a window). The ``indoor`` estimate noise
+  is white at every 1 ms step; through ``k_x`` it asks for force jumps that
+  the rotors cannot give near their bounds in a passage, and the clipped part
+  does not average out. Position noise of 5 mm alone: 0 of 6 trials passed
+  (largest errors 33 to 47 mm); with ``tau`` = 0.02 s, 3 of 3 (1.1 to 1.7 mm).
+* ``aero_compensation``: the wrench RotorPy's aerodynamic model adds at the
+  estimated state in still air (with the Hummingbird coefficients, the rotor
+  speeds of the planned thrusts), less the wrench without it, is cancelled:
+  its force through the thrust axis, its moment directly. The controller thus
+  knows the drag model exactly (an identified model, as rotor-drag
+  compensation does on real vehicles), but not the wind. Aerodynamics alone:
+  largest error 42 mm and 20 degrees, 0 of 6 passed window 2; compensated,
+  10 mm and 15 degrees, 0 of 3: the plan is not flyable with drag at its
+  attitudes (at 5.5 m/s the in-plane rotor drag of about 1 N needs a thrust
+  axis 10 to 15 degrees from the planned one), so a plan made with the drag in
+  its model is what these options cannot replace.
 """
 
 from __future__ import annotations
@@ -66,7 +89,7 @@ class TrackingGains(Options):
         0.0, "the planned thrusts are fed forward this far ahead, for the motors' lag [s]", 0.0, 0.5
     )
     aero_compensation: bool = option(
-        False, "cancel RotorPy's aerodynamic wrench predicted at the estimated state (Hummingbird coefficients)"
+        False, "cancel RotorPy's aerodynamic wrench predicted at the estimated state in still air (Hummingbird)"
     )
     position_filter: float = option(
         0.0, "time constant of a first-order low-pass on the estimated position error [s] (0: none)", 0.0, 1.0
