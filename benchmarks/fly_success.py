@@ -4,14 +4,15 @@ For every scene and planner safety margin (``--margin``, default: the planner's 
 plans are made with ``kat plan SCENE --seed s [--set safety_margin=M]`` (s = 1, 2, ...) in a subprocess;
 every solved plan is flown ``--trials`` times under each disturbance model (``kat_ompl.sim``, the same
 trials as ``kat fly PLAN --trials T --seed 1 --disturbance D``) with the controller of ``kat fly``
-(``--controller NAME=VALUE`` changes a ``TrackingGains`` field), and the success per window with its
-95% Wilson interval is printed and written as a Markdown table: one row per plan, margin and
-disturbance, and a pooled row per scene, margin and disturbance (the trials of all its plans).
+(``--controller NAME=VALUE`` changes a ``TrackingGains`` field; ``--set NAME=VALUE`` a KAT option
+of the plans), and the success per window with its 95% Wilson interval is printed and written as a
+Markdown table: one row per plan, margin and disturbance, and a pooled row per scene, margin and
+disturbance (the trials of all its plans).
 
 Each plan and its trials are written as ``kat plan`` and ``kat fly`` write them, into
-``OUT/<scene>/margin<M>/seed<s>/`` (``traj.csv``, ``traj.json``) and its ``<disturbance>[_<controller>]/``
-folder. A second invocation reuses them (resume): a plan already in its folder is not made again,
-and trials already flown with the same disturbance and controller are read back (the first ``--trials``
+``OUT/<scene>/margin<M>[_<set>]/seed<s>/`` (``traj.csv``, ``traj.json``) and its
+``<disturbance>[_<controller>]/`` folder. A second invocation reuses them (resume): a plan already
+in its folder is not made again, and trials already flown with the same disturbance and controller are read back (the first ``--trials``
 of them when more were flown), so an interrupted run loses nothing and a table with fewer trials
 per plan can be cut from a larger run.
 
@@ -21,6 +22,8 @@ Examples (the tables in docs/benchmarks.md)::
         --trials 20 --workers 2 --out out/fly_success --md out/fly_success/windows.md
     python benchmarks/fly_success.py scenes/two_walls_50.toml --plans 5 --trials 10 \\
         --margin 0 0.01 0.02 0.04 --workers 2 --out out/fly_success --md out/fly_success/margins.md
+    python benchmarks/fly_success.py scenes/two_walls_50.toml --plans 5 --trials 10 --set speed_max=2 \
+        --controller position_filter=0.02 aero_compensation=true --workers 2 --out out/fly_success
 """
 
 from __future__ import annotations
@@ -84,7 +87,7 @@ def _reuse(folder: Path, header: dict[str, Any], trials: int) -> list[TrialResul
     return out
 
 
-def _plan(scene: Path, seed: int, margin: float, default_margin: float, folder: Path) -> str | None:
+def _plan(scene: Path, seed: int, margin: float, default_margin: float, sets: list[str], folder: Path) -> str | None:
     """Make (or find) the plan in ``folder``; ``None`` when solved, else why not."""
     csv_path = folder / "traj.csv"
     if csv_path.with_suffix(".json").is_file():
@@ -93,6 +96,8 @@ def _plan(scene: Path, seed: int, margin: float, default_margin: float, folder: 
     cmd = [sys.executable, "-m", "kat_ompl", "plan", str(scene), "--seed", str(seed), "--out", str(csv_path)]
     if margin != default_margin:
         cmd += ["--set", f"safety_margin={margin}"]
+    for item in sets:
+        cmd += ["--set", item]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         lines = done.stdout.strip().splitlines() + done.stderr.strip().splitlines()
@@ -107,6 +112,7 @@ def main() -> int:
     ap.add_argument("--trials", type=int, default=20, help="trials per plan and disturbance, default 20")
     ap.add_argument("--disturbance", nargs="+", default=["indoor"], help="models or TOML files, default indoor")
     ap.add_argument("--margin", nargs="+", type=float, help="planner safety margins [m], default the planner's")
+    ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="other KAT options of the plans")
     ap.add_argument("--controller", nargs="*", default=[], metavar="NAME=VALUE", help="TrackingGains changes")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("out/fly_success"))
@@ -126,8 +132,9 @@ def main() -> int:
         for margin in margins:
             per_model: dict[str, list[TrialResult]] = {name: [] for name, _ in models}
             for seed in range(1, a.plans + 1):
-                folder = a.out / scene.stem / f"margin{margin:g}" / f"seed{seed}"
-                why = _plan(scene, seed, margin, default_margin, folder)
+                variant = "_".join([f"margin{margin:g}", *(item.replace("=", "") for item in a.set)])
+                folder = a.out / scene.stem / variant / f"seed{seed}"
+                why = _plan(scene, seed, margin, default_margin, a.set, folder)
                 if why is not None:
                     print(f"{scene.stem} margin {margin:g} seed {seed}: not solved ({why})", flush=True)
                     cells = [scene.stem, f"{1000 * margin:g}", f"seed {seed}", "not solved", "0"]
@@ -152,8 +159,10 @@ def main() -> int:
                     pooled.append(_row(cells, results, n_windows))
     heads = " | ".join(f"window {w + 1}" for w in range(n_windows))
     controller = ", ".join(a.controller) or "kat fly's default"
+    planner = ", ".join(a.set) or "KAT's defaults"
     table = [
-        f"Controller: {controller}; {a.trials} trials per plan.",
+        f"Planner options: {planner} (and the margin of each row); controller: {controller}; "
+        f"{a.trials} trials per plan.",
         "",
         f"| scene | safety margin [mm] | plan | disturbance | trials | {heads} | all windows | "
         "largest position error [mm] median / worst | largest attitude error [deg] median / worst |",
