@@ -11,10 +11,10 @@ disturbance (the trials of all its plans).
 
 Each plan and its trials are written as ``kat plan`` and ``kat fly`` write them, into
 ``OUT/<scene>/margin<M>[_<set>]/seed<s>/`` (``traj.csv``, ``traj.json``) and its
-``<disturbance>[_<controller>]/`` folder. A second invocation reuses them (resume): a plan already
-in its folder is not made again, and trials already flown with the same disturbance and controller are read back (the first ``--trials``
-of them when more were flown), so an interrupted run loses nothing and a table with fewer trials
-per plan can be cut from a larger run.
+``<disturbance>[_<controller>]/`` folder. A second invocation reuses them (resume): a plan
+already in its folder is not made again, and trials already flown with the same disturbance and
+controller are read back (the first ``--trials`` of them when more were flown), so an interrupted
+run loses nothing and a table with fewer trials per plan can be cut from a larger run.
 
 Examples (the tables in docs/benchmarks.md)::
 
