@@ -34,27 +34,32 @@ and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
 45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
 
 Two options, off by default (measured on the default ``two_walls_50`` plan,
-seed 1, with one disturbance at a time; ``docs/benchmarks.md`` has the
-tables):
+seed 1, 10 trials per disturbance component alone, ``benchmarks/fly_success.py``;
+``docs/benchmarks.md`` has the tables):
 
 * ``position_filter``: a first-order low-pass of time constant ``tau`` on
   the estimated position error ``p - p_r`` (not on the position itself, which
   moves at metres per second through a window). The ``indoor`` estimate noise
   is white at every 1 ms step; through ``k_x`` it asks for force jumps that
   the rotors cannot give near their bounds in a passage, and the clipped part
-  does not average out. Position noise of 5 mm alone: 0 of 6 trials passed
-  (largest errors 33 to 47 mm); with ``tau`` = 0.02 s, 3 of 3 (1.1 to 1.7 mm).
+  does not average out. Position noise of 5 mm alone: 0 of 10 passed window 1
+  (largest errors 47 mm median); with ``tau`` = 0.02 s alone, 3 of 3 passed
+  both windows with 1.1 to 1.7 mm (a 3-trial probe); with the compensation
+  below as well, the noise adds nothing to the compensation's own error.
 * ``aero_compensation``: the wrench RotorPy's aerodynamic model adds at the
   estimated state in still air (with the Hummingbird coefficients, the rotor
   speeds of the planned thrusts), less the wrench without it, is cancelled:
   its force through the thrust axis, its moment directly. The controller thus
   knows the drag model exactly (an identified model, as rotor-drag
   compensation does on real vehicles), but not the wind. Aerodynamics alone:
-  largest error 42 mm and 20 degrees, 0 of 6 passed window 2; compensated,
-  10 mm and 15 degrees, 0 of 3: the plan is not flyable with drag at its
-  attitudes (at 5.5 m/s the in-plane rotor drag of about 1 N needs a thrust
-  axis 10 to 15 degrees from the planned one), so a plan made with the drag in
-  its model is what these options cannot replace.
+  largest error 42 mm and 20 degrees, 0 of 10 passed window 2; compensated,
+  11 mm and 15 degrees, still 0 of 10: the plan is not flyable with drag at
+  its attitudes (at 5.5 m/s the in-plane rotor drag of about 1 N needs a
+  thrust axis 10 to 15 degrees from the planned one, and the box's ends move
+  by centimetres for that). Without aerodynamics in the simulator the
+  compensation is a model error of the same size (nominal: 41 mm, 10 degrees,
+  window 2 touched), so it belongs only with a vehicle that has the drag. A
+  plan made with the drag in its model is what these options cannot replace.
 """
 
 from __future__ import annotations
