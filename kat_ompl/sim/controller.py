@@ -32,6 +32,34 @@ mass and inertia errors). Measured on the first window of ``two_walls_50``
 lead, 8 mm with it (gains 8 and 30 rad/s). Default gains: ``w_pos`` 8 rad/s
 and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
 45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
+
+Two options, off by default (measured on the default ``two_walls_50`` plan,
+seed 1, 10 trials per disturbance component alone, ``benchmarks/fly_success.py``;
+``docs/benchmarks.md`` has the tables):
+
+* ``position_filter``: a first-order low-pass of time constant ``tau`` on
+  the estimated position error ``p - p_r`` (not on the position itself, which
+  moves at metres per second through a window). The ``indoor`` estimate noise
+  is white at every 1 ms step; through ``k_x`` it asks for force jumps that
+  the rotors cannot give near their bounds in a passage, and the clipped part
+  does not average out. Position noise of 5 mm alone: 0 of 10 passed window 1
+  (largest errors 47 mm median); with ``tau`` = 0.02 s alone, 3 of 3 passed
+  both windows with 1.1 to 1.7 mm (a 3-trial probe); with the compensation
+  below as well, the noise adds nothing to the compensation's own error.
+* ``aero_compensation``: the wrench RotorPy's aerodynamic model adds at the
+  estimated state in still air (with the Hummingbird coefficients, the rotor
+  speeds of the planned thrusts), less the wrench without it, is cancelled:
+  its force through the thrust axis, its moment directly. The controller thus
+  knows the drag model exactly (an identified model, as rotor-drag
+  compensation does on real vehicles), but not the wind. Aerodynamics alone:
+  largest error 42 mm and 20 degrees, 0 of 10 passed window 2; compensated,
+  11 mm and 15 degrees, still 0 of 10: the plan is not flyable with drag at
+  its attitudes (at 5.5 m/s the in-plane rotor drag of about 1 N needs a
+  thrust axis 10 to 15 degrees from the planned one, and the box's ends move
+  by centimetres for that). Without aerodynamics in the simulator the
+  compensation is a model error of the same size (nominal: 41 mm, 10 degrees,
+  window 2 touched), so it belongs only with a vehicle that has the drag. A
+  plan made with the drag in its model is what these options cannot replace.
 """
 
 from __future__ import annotations
@@ -65,6 +93,12 @@ class TrackingGains(Options):
     thrust_lead: float = option(
         0.0, "the planned thrusts are fed forward this far ahead, for the motors' lag [s]", 0.0, 0.5
     )
+    aero_compensation: bool = option(
+        False, "cancel RotorPy's aerodynamic wrench predicted at the estimated state in still air (Hummingbird)"
+    )
+    position_filter: float = option(
+        0.0, "time constant of a first-order low-pass on the estimated position error [s] (0: none)", 0.0, 1.0
+    )
 
 
 def _half_vee(a: np.ndarray) -> np.ndarray:
@@ -92,12 +126,16 @@ class TrackingController:
     model : QuadrotorModel
         The planning model: the controller knows only the nominal vehicle.
     gains : TrackingGains, optional
+    period : float
+        Time between two calls of :meth:`thrusts` [s] (for ``position_filter``).
     """
 
-    def __init__(self, model: QuadrotorModel, gains: TrackingGains | None = None) -> None:
+    def __init__(self, model: QuadrotorModel, gains: TrackingGains | None = None, period: float = 0.001) -> None:
         self.model = model
         self.gains = gains or TrackingGains()
         g = self.gains
+        self._keep = math.exp(-period / g.position_filter) if g.position_filter > 0 else 0.0
+        self._e_x: np.ndarray | None = None
         j = np.array(model.inertia)
         self.k_x = model.mass * g.position_frequency**2
         self.k_v = 2.0 * g.position_damping * g.position_frequency * model.mass
@@ -106,7 +144,13 @@ class TrackingController:
         self.floor = g.thrust_floor * model.mass * model.gravity
         self.mixer = model.mixer
 
-    def thrusts(self, s: np.ndarray, ref: np.ndarray, u_ref: np.ndarray) -> tuple[float, float, float, float]:
+    def thrusts(
+        self,
+        s: np.ndarray,
+        ref: np.ndarray,
+        u_ref: np.ndarray,
+        external: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[float, float, float, float]:
         """Rotor thrusts [N] for the (estimated) state ``s`` tracking ``ref`` with planned thrusts ``u_ref``.
 
         Parameters
@@ -115,13 +159,22 @@ class TrackingController:
             States ``[x y z qw qx qy qz vx vy vz wx wy wz]``.
         u_ref : (4,) float
             Planned rotor thrusts [N].
+        external : ((3,) float, (3,) float), optional
+            A predicted wrench beyond the rotor thrusts (aerodynamics), to be cancelled: force in
+            the world frame [N], moment in the body frame [N m].
         """
         wrench = self.mixer @ u_ref
         f_r, m_r = float(wrench[0]), wrench[1:]
         r_ref = quat_to_matrix(ref[3:7])
         r = quat_to_matrix(s[3:7])
         b3_r = r_ref[:, 2]
-        d_f = -self.k_x * (s[0:3] - ref[0:3]) - self.k_v * (s[7:10] - ref[7:10])
+        e_x = s[0:3] - ref[0:3]
+        if self._e_x is not None:
+            e_x = self._keep * self._e_x + (1.0 - self._keep) * e_x
+        self._e_x = e_x
+        d_f = -self.k_x * e_x - self.k_v * (s[7:10] - ref[7:10])
+        if external is not None:
+            d_f = d_f - external[0]
         axis = max(f_r, self.floor) * b3_r + d_f
         n = float(np.linalg.norm(axis))
         r_d = _turn(b3_r, axis / n) @ r_ref if n > 1e-9 else r_ref
@@ -129,6 +182,8 @@ class TrackingController:
         e_r = _half_vee(r_d.T @ r - r.T @ r_d)
         e_w = s[10:13] - r.T @ r_d @ ref[10:13]
         moment = m_r - self.k_r * e_r - self.k_w * e_w
+        if external is not None:
+            moment = moment - external[1]
         return allocate(self.model, f, moment)
 
 
