@@ -10,6 +10,7 @@ whose validity checker is a plain Python function.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -18,7 +19,9 @@ from ompl import control as oc
 
 from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
+from ..problem.setups import SceneValidityChecker
 from ..typed import Vector
+from ..world.collision import CollisionChecker
 
 __all__ = ["POLL_EVERY", "PlanningInterrupted", "ProblemView", "ZERO_RATES"]
 
@@ -27,6 +30,16 @@ POLL_EVERY = 16
 
 
 ZERO_RATES = (0.0,) * 6
+
+_EPS = sys.float_info.epsilon
+"""OMPL's slack on real-vector bounds (``std::numeric_limits<double>::epsilon()``)."""
+_NORM_ERROR = 1e-9
+"""OMPL's ``MAX_QUATERNION_NORM_ERROR``: how far from 1 a quaternion's norm may be within bounds."""
+
+
+def _unit(q: Sequence[float]) -> bool:
+    """OMPL's ``SO3StateSpace::satisfiesBounds``: the norm within :data:`_NORM_ERROR` of 1."""
+    return abs(math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3] + q[0] * q[0]) - 1.0) < _NORM_ERROR
 
 
 class PlanningInterrupted(Exception):
@@ -65,6 +78,14 @@ class ProblemView:
         self._checker = si.getStateValidityChecker()
         self.checks = 0
         self.has_clearance = False
+        self._direct: CollisionChecker | None = None
+        if type(self._checker) is SceneValidityChecker and self._checker.compound:
+            # the package's own checker: ask its collision checker with the numbers OMPL would hold
+            space = si.getStateSpace()
+            bounds = [space.getSubspace(i).getBounds() for i in range(3)]
+            self._low = [float(v) for b in bounds for v in b.low]
+            self._high = [float(v) for b in bounds for v in b.high]
+            self._direct = self._checker.collision_checker
 
     def probe_clearance(self, pose: Vector) -> None:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
@@ -79,9 +100,33 @@ class ProblemView:
     def _write(self, s: Vector) -> None:
         array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
 
+    def _direct_pose(self, s: Vector) -> tuple[tuple[float, float, float], tuple[float, float, float, float]] | None:
+        """The position and unit quaternion OMPL would hold after :meth:`_write`, or None when out of bounds.
+
+        The same arithmetic as :func:`~kat_ompl.dynamics.spaces.array_to_pose` and the same tests as
+        OMPL's ``satisfiesBounds`` (each value within its bounds give or take one machine epsilon, the
+        quaternion's norm within 1e-9 of 1), so the answers are those of the OMPL route, without
+        writing an OMPL state and calling back into Python through ``si.isValid``.
+        """
+        x, y, z, qw, qx, qy, qz = (float(v) for v in s[:7])
+        n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
+        if not (0.0 < n < math.inf):
+            return None
+        q = (qw / n, qx / n, qy / n, qz / n)
+        if not _unit(q):
+            return None
+        values = (x, y, z, *(float(v) for v in s[7:13])) if len(s) == 13 else (x, y, z, *ZERO_RATES)
+        for v, lo, hi in zip(values, self._low, self._high, strict=True):
+            if v - _EPS > hi or v + _EPS < lo:
+                return None
+        return (x, y, z), q
+
     def state_valid(self, s: Vector) -> bool:
         """Bounds and validity checker on a 13-vector state, or on a 7-vector pose at rest."""
         self._count()
+        if self._direct is not None:
+            pose = self._direct_pose(s)
+            return pose is not None and not self._direct.in_collision(*pose)
         self._write(s)
         return bool(self.si.satisfiesBounds(self._scratch) and self.si.isValid(self._scratch))
 
@@ -93,6 +138,16 @@ class ProblemView:
         ``attitudes[first]`` is tried first. The position is written once and only the rotation
         changes between checks (cheaper than :meth:`pose_valid` per attitude).
         """
+        if self._direct is not None:
+            pose = self._direct_pose([*position[:3], 1.0, 0.0, 0.0, 0.0])
+            if pose is None:
+                return -1
+            for k in (first, *(i for i in range(len(attitudes)) if i != first)):
+                self._count()
+                q = tuple(float(v) for v in attitudes[k])
+                if _unit(q) and not self._direct.in_collision(pose[0], q):
+                    return k
+            return -1
         self._write([*position[:3], 1.0, 0.0, 0.0, 0.0])
         if not self.si.satisfiesBounds(self._scratch):
             return -1
@@ -120,6 +175,10 @@ class ProblemView:
     def clearance(self, pose: Vector) -> float:
         """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""
         self._count()
+        if self._direct is not None:
+            x, y, z, qw, qx, qy, qz = (float(v) for v in pose[:7])
+            n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
+            return float(self._direct.clearance((x, y, z), (qw / n, qx / n, qy / n, qz / n)))
         self._write(pose)
         return float(self._checker.clearance(self._scratch))
 

@@ -85,6 +85,16 @@ class SceneValidityChecker(ob.StateValidityChecker):
         p, q = self._pose(state)
         return not self._checker.in_collision(p, q)
 
+    @property
+    def collision_checker(self) -> CollisionChecker:
+        """The robot-versus-obstacles queries behind :meth:`isValid` and :meth:`clearance`."""
+        return self._checker
+
+    @property
+    def compound(self) -> bool:
+        """True on the compound quadrotor space, False on ``SE3StateSpace``."""
+        return self._compound
+
     def impassable_windows(self, margin: float) -> list[str]:
         """Windows no attitude of the robot can pass with ``margin`` [m] (see :mod:`kat_ompl.world.passability`)."""
         return impassable_windows(self._checker.obstacles, self._checker.robot, margin)

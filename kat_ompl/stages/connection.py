@@ -37,7 +37,7 @@ from ompl import geometric as og
 from ..dynamics.controllers import GeometricController
 from ..dynamics.model import QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
-from ..dynamics.rotations import matrix_quaternion, yaw_of
+from ..dynamics.rotations import cross, matrix_quaternion, yaw_of
 from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
@@ -245,9 +245,9 @@ def _reference_clear(view: ProblemView, q: Quintic, model: QuadrotorModel) -> bo
         b3 /= np.linalg.norm(b3)
         yaw = p[3]
         heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        b2 = np.cross(b3, heading)
+        b2 = cross(b3, heading)
         b2 /= np.linalg.norm(b2)
-        r = np.column_stack([np.cross(b2, b3), b2, b3])
+        r = np.column_stack([cross(b2, b3), b2, b3])
         if not view.pose_valid([*p[:3], *matrix_quaternion(r)]):
             return False
     return True
