@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..dynamics.rotations import slerp
+from ..dynamics.rotations import cross, slerp
 
 __all__ = ["densify", "perpendicular_basis", "tangents"]
 
@@ -40,9 +40,9 @@ def densify(path: np.ndarray, spacing: float) -> np.ndarray:
 def perpendicular_basis(tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors completing ``tangent`` to a right-handed orthonormal frame."""
     helper = np.array([0.0, 0.0, 1.0]) if abs(tangent[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    n1 = np.cross(helper, tangent)
+    n1 = cross(helper, tangent)
     n1 /= np.linalg.norm(n1)
-    return n1, np.cross(tangent, n1)
+    return n1, cross(tangent, n1)
 
 
 def tangents(path: np.ndarray) -> np.ndarray:
