@@ -168,14 +168,28 @@ def derivative(model: QuadrotorModel, s: Vector, u: Vector) -> list[float]:
         ``ds/dt``: ``p' = v``, ``v' = (f/m) R e3 - g e3``, ``q' = q (x) (0, w) / 2``,
         ``J w' = M - w x J w``.
     """
-    _, _, _, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = s
+    return _rates(s, *_constants(model, u))
+
+
+_Constants = tuple[float, float, float, float, float, float, float, float]
+
+
+def _constants(model: QuadrotorModel, u: Vector) -> _Constants:
+    """What :func:`_rates` needs of the model and the thrusts: ``(f/m, M1, M2, M3, Jx, Jy, Jz, g)``."""
     f, m1, m2, m3 = model.wrench(u)
-    a = f / model.mass
+    jx, jy, jz = model.inertia
+    return f / model.mass, m1, m2, m3, jx, jy, jz, model.gravity
+
+
+def _rates(
+    s: Vector, a: float, m1: float, m2: float, m3: float, jx: float, jy: float, jz: float, g: float
+) -> list[float]:
+    """:func:`derivative` with the wrench and the model's constants worked out once per step."""
+    _, _, _, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = s
     # R e3 (third column of the rotation matrix of q)
     b3x = 2.0 * (qx * qz + qw * qy)
     b3y = 2.0 * (qy * qz - qw * qx)
     b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
-    jx, jy, jz = model.inertia
     return [
         vx,
         vy,
@@ -186,7 +200,7 @@ def derivative(model: QuadrotorModel, s: Vector, u: Vector) -> list[float]:
         0.5 * (qw * wz + qx * wy - qy * wx),
         a * b3x,
         a * b3y,
-        a * b3z - model.gravity,
+        a * b3z - g,
         (m1 - (jz - jy) * wy * wz) / jx,
         (m2 - (jx - jz) * wz * wx) / jy,
         (m3 - (jy - jx) * wx * wy) / jz,
@@ -195,13 +209,15 @@ def derivative(model: QuadrotorModel, s: Vector, u: Vector) -> list[float]:
 
 def rk4_step(model: QuadrotorModel, s: Vector, u: Vector, h: float) -> list[float]:
     """One classical Runge-Kutta step of length ``h`` (negative for backward time); renormalizes q."""
-    k1 = derivative(model, s, u)
-    s2 = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
-    k2 = derivative(model, s2, u)
-    s3 = [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)]
-    k3 = derivative(model, s3, u)
-    s4 = [a + h * b for a, b in zip(s, k3, strict=True)]
-    k4 = derivative(model, s4, u)
+    return _rk4(s, _constants(model, u), h)
+
+
+def _rk4(s: Vector, c: _Constants, h: float) -> list[float]:
+    """:func:`rk4_step` given :func:`_constants` (the same arithmetic in the same order: the same numbers)."""
+    k1 = _rates(s, *c)
+    k2 = _rates([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], *c)
+    k3 = _rates([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], *c)
+    k4 = _rates([a + h * b for a, b in zip(s, k3, strict=True)], *c)
     h6 = h / 6.0
     out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)]
     n = math.sqrt(out[3] ** 2 + out[4] ** 2 + out[5] ** 2 + out[6] ** 2)
@@ -223,6 +239,7 @@ def integrate(model: QuadrotorModel, s: Vector, u: Vector, duration: float, step
     n = max(1, math.ceil(abs(duration) / step - 1e-9))
     h = duration / n
     out = list(s)
+    c = _constants(model, u)
     for _ in range(n):
-        out = rk4_step(model, out, u, h)
+        out = _rk4(out, c, h)
     return out

@@ -45,6 +45,7 @@ from ..planning.paths import densify, perpendicular_basis, tangents
 from ..planning.view import ProblemView
 
 __all__ = [
+    "BALLS",
     "simplify",
     "LiftFailed",
     "PROBE_ANGLES_DEG",
@@ -67,24 +68,31 @@ PROBE_ANGLES_DEG = tuple(range(-90, 91, 15))
 """Roll and pitch angles [deg] of the attitudes :func:`attitude_probe` tries (each about body x and y)."""
 
 
+BALLS = 16
+"""Free balls :func:`core_probe` remembers (the last open points' ones)."""
+
+
 def core_probe(point_clearance: PointClearance, core_radius: float) -> OpenPoint:
     """A point is open when the robot's core sphere (radius ``core_radius`` [m]) fits there.
 
-    The last open point's free ball is remembered: a point ``x`` with ``|x - p| < c(p) - core_radius``
-    of it has clearance ``c(x) >= c(p) - |x - p| > core_radius``, so it is open without a query. The
-    points of one motion come one after another, ``resolution`` apart, so in free space most of them
-    are answered that way; the answers are the ones the query would give.
+    The free balls of the last :data:`BALLS` open points are remembered: a point ``x`` with
+    ``|x - p| < c(p) - core_radius`` of such a point ``p`` has clearance ``c(x) >= c(p) - |x - p| >
+    core_radius``, so it is open without a query. OMPL checks the points of a motion by halving it
+    (the middle first, then the quarters, ...), so the first few queries answer most of the rest in
+    free space; the answers are the ones the query would give.
     """
-    ball = [math.nan, math.nan, math.nan, 0.0]  # centre and free radius of the last open point
+    balls: list[tuple[float, float, float, float]] = []  # centre and squared free radius, newest last
 
     def open_point(x: float, y: float, z: float) -> bool:
-        cx, cy, cz, free = ball
-        if (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 < free * free:
-            return True
+        for cx, cy, cz, free2 in reversed(balls):
+            if (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 < free2:
+                return True
         c = point_clearance(x, y, z)
         if c <= core_radius:
             return False
-        ball[:] = [x, y, z, c - core_radius]
+        balls.append((x, y, z, (c - core_radius) ** 2))
+        if len(balls) > BALLS:
+            del balls[0]
         return True
 
     return open_point
