@@ -68,7 +68,7 @@ PROBE_ANGLES_DEG = tuple(range(-90, 91, 15))
 """Roll and pitch angles [deg] of the attitudes :func:`attitude_probe` tries (each about body x and y)."""
 
 
-BALLS = 16
+BALLS = 4
 """Free balls :func:`core_probe` remembers (the last open points' ones)."""
 
 
