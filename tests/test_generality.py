@@ -51,10 +51,13 @@ def test_rectangle_fits_by_hand() -> None:
     assert rectangle_fits(1.3, 0.05, 1.0, 1.0) and not rectangle_fits(1.5, 0.05, 1.0, 1.0)
 
 
-def small_window_scene(width: float, height: float) -> Scene:
+def one_wall_scene(
+    name: str, window: dict, normal: tuple[float, float, float] = (1.0, 0.0, 0.0), size: float = 6.0
+) -> Scene:
+    """One 0.1 m wall across x = 4 m (width ``size`` [m]) with a window, between hovers at x = 0 and 8 m."""
     return Scene.from_dict(
         {
-            "name": "small_window",
+            "name": name,
             "bounds": {"low": [-1.0, -3.0, 0.0], "high": [9.0, 3.0, 5.0]},
             "robot": {"box": [0.5, 0.5, 0.12]},
             "start": {"position": [0.0, 0.0, 2.5]},
@@ -63,14 +66,18 @@ def small_window_scene(width: float, height: float) -> Scene:
                 {
                     "type": "wall",
                     "position": [4.0, 0.0, 2.5],
-                    "normal": [1.0, 0.0, 0.0],
-                    "size": [6.0, 5.0],
+                    "normal": list(normal),
+                    "size": [size, 5.0],
                     "thickness": 0.1,
-                    "window": {"width": width, "height": height, "angle_deg": 30.0},
+                    "window": window,
                 }
             ],
         }
     )
+
+
+def small_window_scene(width: float, height: float) -> Scene:
+    return one_wall_scene("small_window", {"width": width, "height": height, "angle_deg": 30.0})
 
 
 def test_an_impassable_window_is_named_and_kat_fails_fast() -> None:
@@ -160,25 +167,7 @@ def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:
 def oblique_scene() -> Scene:
     """One wall whose normal is 40 degrees from the start-goal line, a 0.70 x 0.25 m window at 45 degrees."""
     c, s = math.cos(math.radians(40.0)), math.sin(math.radians(40.0))
-    return Scene.from_dict(
-        {
-            "name": "oblique",
-            "bounds": {"low": [-1.0, -3.0, 0.0], "high": [9.0, 3.0, 5.0]},
-            "robot": {"box": [0.5, 0.5, 0.12]},
-            "start": {"position": [0.0, 0.0, 2.5]},
-            "goal": {"position": [8.0, 0.0, 2.5]},
-            "obstacles": [
-                {
-                    "type": "wall",
-                    "position": [4.0, 0.0, 2.5],
-                    "normal": [c, s, 0.0],
-                    "size": [10.0, 5.0],
-                    "thickness": 0.1,
-                    "window": {"width": 0.70, "height": 0.25, "angle_deg": 45.0},
-                }
-            ],
-        }
-    )
+    return one_wall_scene("oblique", {"width": 0.70, "height": 0.25, "angle_deg": 45.0}, normal=(c, s, 0.0), size=10.0)
 
 
 def test_the_lift_crosses_an_oblique_wall_along_its_normal() -> None:

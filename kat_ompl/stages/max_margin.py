@@ -102,9 +102,9 @@ def max_margin_pose(
                 return probe_margin(view, p, n1, n2, radius)
 
             top = np.argsort(-score)[:PROBED]
-            probed = [measure(free[i]) - tilt_weight * tilt_angle(free[i][3:]) for i in top]
-            best = int(top[int(np.argmax(probed))])
-            pose, clearance = free[best], measure(free[best])
+            room = [measure(free[i]) for i in top]
+            k = int(np.argmax([r - tilt_weight * tilt_angle(free[i][3:]) for r, i in zip(room, top, strict=True)]))
+            pose, clearance = free[top[k]], room[k]
         pose, clearance = _refine(view, measure, pose, clearance, rng, n1, n2, refine, radius, rotation, tilt_weight)
     if heading is not None:
         pose = _nearest_symmetric_heading(view, pose, clearance, heading)
