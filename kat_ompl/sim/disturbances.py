@@ -83,28 +83,20 @@ class Disturbance(Options):
             raise OptionsError("disturbance.aerodynamics: wind_speed or gust_std is set but wind needs aerodynamics")
 
 
+_INDOOR = Disturbance(
+    mass_error=0.03,
+    inertia_error=0.10,
+    motor_time_constant=0.02,
+    position_noise=0.005,
+    attitude_noise_deg=0.5,
+    aerodynamics=True,
+    gust_std=0.5,
+)
+
 NAMED: dict[str, Disturbance] = {
     "nominal": Disturbance(),
-    "indoor": Disturbance(
-        mass_error=0.03,
-        inertia_error=0.10,
-        motor_time_constant=0.02,
-        position_noise=0.005,
-        attitude_noise_deg=0.5,
-        aerodynamics=True,
-        gust_std=0.5,
-    ),
-    "outdoor": Disturbance(
-        mass_error=0.03,
-        inertia_error=0.10,
-        motor_time_constant=0.02,
-        position_noise=0.005,
-        attitude_noise_deg=0.5,
-        aerodynamics=True,
-        wind_speed=3.0,
-        gust_std=1.5,
-        gust_time_constant=0.5,
-    ),
+    "indoor": _INDOOR,
+    "outdoor": dataclasses.replace(_INDOOR, wind_speed=3.0, gust_std=1.5, gust_time_constant=0.5),
 }
 """The named models of the module docstring."""
 
