@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from kat_ompl.cli import main
-from kat_ompl.dynamics.controllers import ControllerGains, GeometricController
+from kat_ompl.dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate
 from kat_ompl.errors import SimulationError
 from kat_ompl.io.trajectory import Trajectory, write_files
+from kat_ompl.planners.kat import KATOptions
 
 from .conftest import ROOT, SCENES, random_aggressive_state
 
@@ -269,6 +270,12 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and all(result.windows_passed)
     assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
+    assert result.end_error < 0.01 and result.max_time_shift < 1e-6
+    # the planner's controllers left the headroom free at both rotor bounds
+    narrow = headroom_model(plan.model, KATOptions().control_headroom)
+    assert narrow.min_thrust > plan.model.min_thrust
+    assert np.all(plan.trajectory.controls >= narrow.min_thrust - 1e-9)
+    assert np.all(plan.trajectory.controls <= narrow.max_thrust + 1e-9)
     # the same plan moved 8 cm down (its clearance at the windows is 2 to 5 cm): it touches the first window
     traj = plan.trajectory
     down = traj.states.copy()
@@ -316,8 +323,9 @@ def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> No
     plan = load_plan(short_plan)
     reference = build_reference(plan.trajectory, plan.model)
     aero = Disturbance(aerodynamics=True)
-    plain = fly_trial(plan, reference, aero, 1, 0)
-    compensated = fly_trial(plan, reference, aero, 1, 0, TrackingGains(aero_compensation=True))
+    # without path following (which absorbs the along-track part of the drag's effect)
+    plain = fly_trial(plan, reference, aero, 1, 0, TrackingGains(path_following=False))
+    compensated = fly_trial(plan, reference, aero, 1, 0, TrackingGains(path_following=False, aero_compensation=True))
     assert plain.max_position_error > 0.005  # the drag is felt
     assert compensated.max_position_error < 0.4 * plain.max_position_error
     # without aerodynamics in the simulator the compensation is a model error of its own; small on this slow flight

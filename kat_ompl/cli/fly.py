@@ -77,7 +77,12 @@ def run_fly(args: argparse.Namespace) -> int:
     def progress(r: TrialResult) -> None:
         nonlocal done
         done += 1
-        outcome = "passed" if r.passed else f"failed at {r.failed_at} (t = {r.contact_time:.2f} s)"
+        if r.passed:
+            outcome = "passed"
+        elif r.contact_time is None:
+            outcome = f"no contact, but ended {r.end_error:.2f} m from the plan's end"
+        else:
+            outcome = f"failed at {r.failed_at} (t = {r.contact_time:.2f} s)"
         print(
             f"[{done}/{args.trials} {time.perf_counter() - start:.0f} s] trial {r.trial}: {outcome}, "
             f"min clearance {1000 * r.min_clearance:.1f} mm, max error {1000 * r.max_position_error:.1f} mm "

@@ -33,12 +33,13 @@ import math
 
 import numpy as np
 
+from ..errors import DynamicsError
 from ..options import Options, option
 from ..typed import Vector
 from .model import QuadrotorModel
 from .rotations import cross, matrix_quaternion, norm3, quat_to_matrix
 
-__all__ = ["ControllerGains", "E3", "GeometricController", "allocate", "mirror"]
+__all__ = ["ControllerGains", "E3", "GeometricController", "allocate", "headroom_model", "mirror"]
 
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -96,6 +97,30 @@ def allocate(model: QuadrotorModel, f: float, moment: Vector) -> tuple[float, fl
         y_lo, y_hi = sorted(((lo - b) * sg, (hi - b) * sg))
         y = min(max(y, y_lo), y_hi)
     return tuple(float(min(max(b + sg * y, lo), hi)) for b, sg in zip(base, signs, strict=True))  # type: ignore[return-value]
+
+
+def headroom_model(model: QuadrotorModel, share: float) -> QuadrotorModel:
+    """``model`` with its rotor thrust bounds moved inwards by ``share`` of their range at each end.
+
+    The planner's controllers allocate inside these bounds, so a planned flight
+    never asks a rotor for its limits and a tracking controller keeps that much
+    thrust for feedback (roll, pitch and above all yaw, which :func:`allocate`
+    serves last). The plan is still checked against the model's own bounds.
+
+    Raises
+    ------
+    DynamicsError
+        One line naming ``control_headroom`` when the narrowed rotors could not hover.
+    """
+    if share <= 0.0:
+        return model
+    span = model.max_thrust - model.min_thrust
+    try:
+        return dataclasses.replace(
+            model, min_thrust=model.min_thrust + share * span, max_thrust=model.max_thrust - share * span
+        )
+    except DynamicsError as exc:
+        raise DynamicsError(f"control_headroom {share}: the narrowed rotor bounds fail: {exc}") from None
 
 
 class GeometricController:

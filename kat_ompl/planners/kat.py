@@ -33,7 +33,7 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import util as ou
 
-from ..dynamics.controllers import ControllerGains, GeometricController
+from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from ..dynamics.limits import motion_bounds, point_mass_time
 from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
 from ..dynamics.near_hover import NearHoverSet
@@ -91,7 +91,7 @@ class KATOptions(Options):
         ),
         "stage 5, local paths": (
             "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
-            "speed_candidates", "tracking_allowance", "w_v", "w_omega", "w_r", "epsilon",
+            "speed_candidates", "tracking_allowance", "control_headroom", "w_v", "w_omega", "w_r", "epsilon",
         ),
         "stage 6, flight": (
             "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
@@ -171,6 +171,13 @@ class KATOptions(Options):
     )
     tracking_allowance: float = option(
         0.005, "clearance the local paths keep beyond safety_margin, for the flight's tracking error [m]", 0.0, 1.0
+    )
+    control_headroom: float = option(
+        0.08,
+        "share of each rotor's thrust range the flight's controllers leave free at both bounds, for feedback "
+        "on the vehicle",
+        0.0,
+        0.2,
     )
     connection_time: float = option(3.0, "time limit of one connection waypoint search [s]", 0.0, None, low_open=True)
     max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
@@ -605,7 +612,7 @@ class _Attempt:
         o = planner.options.scaled(planner.length_scale())
         self.planner, self.o, self.model, self.view, self.rng = planner, o, model, view, rng
         self.start, self.goal, self.goal_state, self.goal_pose, self.ptc = start, goal, goal_state, goal_pose, ptc
-        self.ctrl = GeometricController(model, planner.gains)
+        self.ctrl = GeometricController(headroom_model(model, o.control_headroom), planner.gains)
         self.near_hover = NearHoverSet(w_v=o.w_v, w_omega=o.w_omega, w_r=o.w_r, epsilon=o.epsilon)
         si = planner.control_space_information()
         bounds = si.getStateSpace().getSubspace(0).getBounds()

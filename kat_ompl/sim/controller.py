@@ -7,10 +7,13 @@ With the planned state ``(p_r, R_r, v_r, W_r)`` and thrusts ``u_r`` (wrench
 ``[f_r, M_r] = mixer u_r``), z-up:
 
 * force correction ``dF = -k_x (p - p_r) - k_v (v - v_r)``, world frame;
-* desired thrust axis ``b3_d = normalize(max(f_r, floor) R_r e3 + dF)``, with
+* desired thrust axis ``b3_d = normalize(max(f_r, floor) R_r e3 + w dF)``, with
   ``floor = thrust_floor * m g`` so that a plan coasting at zero thrust is
-  not asked to turn around on a tiny force; ``R_d`` is ``R_r`` turned by the
-  smallest rotation taking ``R_r e3`` to ``b3_d``;
+  not asked to turn around on a tiny force, ``w`` the passage weight
+  (:meth:`TrackingGains.axis_weight`) and the part of ``w dF`` across
+  ``R_r e3`` cut so that the turn is at most ``max_axis_turn_deg``;
+  ``R_d`` is ``R_r`` turned by the smallest rotation taking ``R_r e3`` to
+  ``b3_d``;
 * collective thrust ``f = (f_r R_r e3 + dF) . R e3`` (at least 0);
 * moment ``M = M_r - k_R e_R - k_W (W - R^T R_d W_r)``,
   ``e_R = vee(R_d^T R - R^T R_d) / 2``;
@@ -33,33 +36,40 @@ lead, 8 mm with it (gains 8 and 30 rad/s). Default gains: ``w_pos`` 8 rad/s
 and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
 45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
 
-Two options, off by default (measured on the default ``two_walls_50`` plan,
-seed 1, 10 trials per disturbance component alone, ``benchmarks/fly_success.py``;
-``docs/benchmarks.md`` has the tables):
+Passages. Measured with RotorPy's aerodynamics on (``docs/benchmarks.md``),
+rotor drag slows a fast flight by about 1 m/s^2 along its track; a position
+loop that makes this up by turning the thrust axis rolls and pitches the
+vehicle 10 to 15 degrees away from the planned attitude, which at a window
+matters more than centimetres of position. Three parts of the default
+controller keep the planned attitude where it counts:
 
-* ``position_filter``: a first-order low-pass of time constant ``tau`` on
-  the estimated position error ``p - p_r`` (not on the position itself, which
-  moves at metres per second through a window). The ``indoor`` estimate noise
-  is white at every 1 ms step; through ``k_x`` it asks for force jumps that
-  the rotors cannot give near their bounds in a passage, and the clipped part
-  does not average out. Position noise of 5 mm alone: 0 of 10 passed window 1
-  (largest errors 47 mm median); with ``tau`` = 0.02 s alone, 3 of 3 passed
-  both windows with 1.1 to 1.7 mm (a 3-trial probe); with the compensation
-  below as well, the noise adds nothing to the compensation's own error.
-* ``aero_compensation``: the wrench RotorPy's aerodynamic model adds at the
-  estimated state in still air (with the Hummingbird coefficients, the rotor
-  speeds of the planned thrusts), less the wrench without it, is cancelled:
-  its force through the thrust axis, its moment directly. The controller thus
-  knows the drag model exactly (an identified model, as rotor-drag
-  compensation does on real vehicles), but not the wind. Aerodynamics alone:
-  largest error 42 mm and 20 degrees, 0 of 10 passed window 2; compensated,
-  11 mm and 15 degrees, still 0 of 10: the plan is not flyable with drag at
-  its attitudes (at 5.5 m/s the in-plane rotor drag of about 1 N needs a
-  thrust axis 10 to 15 degrees from the planned one, and the box's ends move
-  by centimetres for that). Without aerodynamics in the simulator the
-  compensation is a model error of the same size (nominal: 41 mm, 10 degrees,
-  window 2 touched), so it belongs only with a vehicle that has the drag. A
-  plan made with the drag in its model is what these options cannot replace.
+* path following (``path_following``, in :func:`kat_ompl.sim.execute.fly_trial`):
+  the reference is re-timed along the plan so that the along-track position
+  error is zero (the vehicle is late, not off the path), at 0.5 to 1.5 times
+  the clock's rate, where the plan is faster than 0.5 m/s;
+* a passage hold (``passage_hold``, ``passage_ramp``): within 0.1 s of a
+  planned window passage the thrust axis is the plan's and position errors
+  act through the collective thrust only; over the next 0.1 s the position
+  loop's turn of the axis fades back in;
+* an axis-turn limit (``max_axis_turn_deg``, 10 degrees), so that a
+  correction never tilts the vehicle into a fall during the plan's
+  saturated attitude manoeuvres;
+
+and ``position_filter`` (0.02 s, a first-order low-pass on the estimated
+position error, not on the position itself, which moves at metres per second
+through a window) keeps the ``indoor`` model's white 1 kHz estimate noise from
+asking for thrust steps (5 mm of noise alone: 0 of 10 passed window 1 without
+it). With no error at all the command is still exactly ``u_r``.
+
+``aero_compensation`` (off by default): the wrench RotorPy's aerodynamic model
+adds at the estimated state in still air (with the Hummingbird coefficients,
+the rotor speeds of the planned thrusts), less the wrench without it, is
+cancelled: its force through the thrust axis, its moment directly. The
+controller then knows the drag model exactly (an identified model, as
+rotor-drag compensation does on real vehicles), but not the wind; it turns
+the thrust axis against the drag, so it trades position error for attitude
+error at the windows, and where the simulated vehicle has no drag it is a
+model error of its own.
 """
 
 from __future__ import annotations
@@ -97,8 +107,33 @@ class TrackingGains(Options):
         False, "cancel RotorPy's aerodynamic wrench predicted at the estimated state in still air (Hummingbird)"
     )
     position_filter: float = option(
-        0.0, "time constant of a first-order low-pass on the estimated position error [s] (0: none)", 0.0, 1.0
+        0.02, "time constant of a first-order low-pass on the estimated position error [s] (0: none)", 0.0, 1.0
     )
+    path_following: bool = option(
+        True, "re-time the plan along its path: an along-track position error moves the reference, not the vehicle"
+    )
+    passage_hold: float = option(
+        0.1, "within this time of a planned window passage the thrust axis is the plan's [s] (0: never)", 0.0, 1.0
+    )
+    passage_ramp: float = option(
+        0.1, "over this time on each side of the hold the position loop's turn of the thrust axis fades [s]", 0.0, 1.0
+    )
+    max_axis_turn_deg: float = option(
+        10.0, "largest turn of the thrust axis from the planned one by the position loop [deg] (0: no limit)", 0.0, 90.0
+    )
+
+    def axis_weight(self, t: float, passages: np.ndarray) -> float:
+        """Share of the position loop's turn of the thrust axis at planned time ``t`` [s] (0 to 1).
+
+        0 within ``passage_hold`` of a planned window passage (``passages`` [s]), 1 farther than
+        ``passage_hold + passage_ramp``, linear between.
+        """
+        if self.passage_hold <= 0.0 or len(passages) == 0:
+            return 1.0
+        gap = float(np.min(np.abs(passages - t))) - self.passage_hold
+        if gap <= 0.0:
+            return 0.0
+        return 1.0 if self.passage_ramp <= 0.0 else min(1.0, gap / self.passage_ramp)
 
 
 def _half_vee(a: np.ndarray) -> np.ndarray:
@@ -142,6 +177,7 @@ class TrackingController:
         self.k_r = j * g.attitude_frequency**2
         self.k_w = 2.0 * g.attitude_damping * g.attitude_frequency * j
         self.floor = g.thrust_floor * model.mass * model.gravity
+        self.turn_tan = math.tan(math.radians(g.max_axis_turn_deg)) if g.max_axis_turn_deg > 0 else math.inf
         self.mixer = model.mixer
 
     def thrusts(
@@ -150,6 +186,7 @@ class TrackingController:
         ref: np.ndarray,
         u_ref: np.ndarray,
         external: tuple[np.ndarray, np.ndarray] | None = None,
+        axis_weight: float = 1.0,
     ) -> tuple[float, float, float, float]:
         """Rotor thrusts [N] for the (estimated) state ``s`` tracking ``ref`` with planned thrusts ``u_ref``.
 
@@ -162,6 +199,9 @@ class TrackingController:
         external : ((3,) float, (3,) float), optional
             A predicted wrench beyond the rotor thrusts (aerodynamics), to be cancelled: force in
             the world frame [N], moment in the body frame [N m].
+        axis_weight : float
+            Share (0 to 1) of the force correction that may turn the thrust axis
+            (:meth:`TrackingGains.axis_weight`); the collective thrust takes all of it.
         """
         wrench = self.mixer @ u_ref
         f_r, m_r = float(wrench[0]), wrench[1:]
@@ -175,7 +215,7 @@ class TrackingController:
         d_f = -self.k_x * e_x - self.k_v * (s[7:10] - ref[7:10])
         if external is not None:
             d_f = d_f - external[0]
-        axis = max(f_r, self.floor) * b3_r + d_f
+        axis = self._axis(max(f_r, self.floor), b3_r, axis_weight * d_f)
         n = float(np.linalg.norm(axis))
         r_d = _turn(b3_r, axis / n) @ r_ref if n > 1e-9 else r_ref
         f = max(0.0, float((f_r * b3_r + d_f) @ r[:, 2]))
@@ -185,6 +225,16 @@ class TrackingController:
         if external is not None:
             moment = moment - external[1]
         return allocate(self.model, f, moment)
+
+    def _axis(self, f_base: float, b3_r: np.ndarray, d_f: np.ndarray) -> np.ndarray:
+        """``f_base b3_r + d_f`` with the part of ``d_f`` across ``b3_r`` cut to the largest axis turn."""
+        along = float(d_f @ b3_r)
+        across = d_f - along * b3_r
+        size = float(np.linalg.norm(across))
+        limit = self.turn_tan * max(f_base + along, self.floor)
+        if size > limit:
+            across = across * (limit / size)
+        return (f_base + along) * b3_r + across
 
 
 def attitude_error_deg(q: np.ndarray, q_ref: np.ndarray) -> float:

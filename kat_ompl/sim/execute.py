@@ -12,14 +12,23 @@ A trial (:func:`fly_trial`):
    nominal model) gets the true state plus estimate noise and the planned
    state and thrusts at that instant (the plan re-flown through this
    package's model from its row, :func:`build_reference`), and commands rotor
-   speeds ``sqrt(f_i / k_eta)``;
+   speeds ``sqrt(f_i / k_eta)``. With path following (the default,
+   :class:`~kat_ompl.sim.controller.TrackingGains`) the planned instant is
+   re-timed each step so that the vehicle has no along-track error (at 0.5
+   to 1.5 times the clock's rate, where the plan is faster than 0.5 m/s);
+   the flight then ends when the plan's last instant is reached, up to
+   :data:`STRETCH` times the plan's duration;
 3. checks the robot's collision geometry against each obstacle of the scene
    after every step (:class:`ClearanceMonitor`), and stops at the first
-   contact: that trial failed at the window (or obstacle) it touched.
+   contact: that trial failed at the window (or obstacle) it touched. A
+   flight that touches nothing but ends farther than the scene's goal
+   tolerance from the plan's end (it lost the plan on the way) failed at
+   ``goal``.
 
-The tracking error at a step is the distance between the executed and the
-planned position [m] and the angle between the executed and the planned
-attitude [deg].
+The tracking error at a step is the distance between the executed position
+and the planned position of the instant followed [m] and the angle between
+the executed and the planned attitude [deg]; the time shift is the clock
+less that instant's planned time [s].
 """
 
 from __future__ import annotations
@@ -75,6 +84,15 @@ NEAR = 0.3
 
 SUBSTEP_TRAVEL = 0.0005
 """Largest body-point travel between the poses checked inside a step that might graze [m]."""
+
+FOLLOW_SPEED = 0.5
+"""Path following re-times the plan only where its speed is above this [m/s]."""
+
+FOLLOW_RATE = 0.5
+"""Path following moves along the plan at 1 +- this times the clock's rate."""
+
+STRETCH = 3
+"""A trial stops after this many times the plan's steps (path following can slow it down)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +159,17 @@ class Reference:
     states: np.ndarray
     controls: np.ndarray
     steps: np.ndarray
+
+    def at(self, phase: float) -> tuple[np.ndarray, float]:
+        """The planned state (13,) and time [s] at a fractional step index ``0 <= phase <= N``.
+
+        Linear between the two neighbouring steps (the quaternion renormalized; steps are 1 ms).
+        """
+        j = min(int(phase), len(self.steps) - 1)
+        a = phase - j
+        state = (1.0 - a) * self.states[j] + a * self.states[j + 1]
+        state[3:7] /= np.linalg.norm(state[3:7])
+        return state, float(self.times[j] + a * self.steps[j])
 
 
 def build_reference(traj: Trajectory, model: QuadrotorModel, step: float = STEP) -> Reference:
@@ -245,9 +274,11 @@ class TrialResult:
     ----------
     trial : int
     passed : bool
-        No contact with any obstacle over the whole flight.
+        No contact with any obstacle over the whole flight, and it ended within the scene's goal
+        tolerance of the plan's end.
     failed_at : str
-        ``""`` when passed, else ``window i`` or ``obstacle j`` (the first contact).
+        ``""`` when passed, else ``window i`` or ``obstacle j`` (the first contact), or ``goal``
+        (no contact, but the flight ended farther than the goal tolerance from the plan's end).
     contact_time : float or None
         Time of the first contact [s].
     windows_passed : tuple of bool
@@ -262,8 +293,14 @@ class TrialResult:
         Largest distance between executed and planned position [m].
     max_attitude_error_deg : float
         Largest angle between executed and planned attitude [deg].
+    max_time_shift : float
+        Largest difference between the clock and the planned time of the state followed [s]
+        (0 without path following).
+    end_error : float
+        Distance between the flight's last position and the plan's [m].
     duration : float
-        Simulated time [s] (the plan's duration unless the flight stopped at a contact).
+        Simulated time [s] (the plan's duration, stretched by path following, unless the
+        flight stopped at a contact).
     disturbance : dict
         The drawn vehicle and mean wind.
     path : (k, 3) float
@@ -280,6 +317,8 @@ class TrialResult:
     window_clearance: tuple[float, ...]
     max_position_error: float
     max_attitude_error_deg: float
+    max_time_shift: float
+    end_error: float
     duration: float
     disturbance: dict[str, Any]
     path: np.ndarray = dataclasses.field(repr=False, compare=False)
@@ -345,41 +384,82 @@ def fly_trial(
 
     s = np.array(reference.states[0], dtype=float)
     r = rp.to_rotorpy(s, np.sqrt(np.maximum(reference.controls[0], 0.0) / k_eta), wind_mean + gust.value)
+    gains = controller.gains
     every = max(1, round(PATH_PERIOD / float(np.median(reference.steps))))
-    lead = round(controller.gains.thrust_lead / float(np.median(reference.steps)))
-    last = len(reference.controls) - 1
+    lead = round(gains.thrust_lead / float(np.median(reference.steps)))
+    n = len(reference.steps)
     path = [s[0:3].copy()]
-    max_pos = max_att = 0.0
+    max_pos = max_att = max_shift = 0.0
     contact: int | None = None
-    t = 0.0
-    for i, h in enumerate(reference.steps):
+    t = t_plan = phase = 0.0
+    for k in range(1, STRETCH * n + 1):
+        if phase >= n:
+            break
+        i = min(int(phase), n - 1)
+        h = float(reference.steps[i])
+        ref, t_plan = reference.at(phase)
         noise = sigma * noise_rng.standard_normal(12)
         est = s.copy()
         est[0:3] += noise[0:3]
         est[3:7] = quat_mul(s[3:7], rotvec_quat(noise[3:6]))
         est[7:13] += noise[6:12]
-        u_ff = reference.controls[min(i + lead, last)]
+        u_ff = reference.controls[min(i + lead, n - 1)]
         external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
-        u = np.asarray(controller.thrusts(est, reference.states[i], u_ff, external))
+        weight = gains.axis_weight(t_plan, plan.passages)
+        u = np.asarray(controller.thrusts(est, ref, u_ff, external, weight))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
             r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
         r[13:16] = wind_mean + gust.step(h)
         r = rp.rk4_step(vehicle, r, speeds, h)
         s_next = rp.from_rotorpy(r)
-        t = float(reference.times[i + 1])
+        t += h
         if not np.isfinite(s_next).all():
             raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
-        ref = reference.states[i + 1]
+        phase = _advance(reference, phase + 1.0, s_next[0:3], gains.path_following)
+        ref, t_plan = reference.at(phase)
+        max_shift = max(max_shift, abs(t - t_plan))
         max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
         max_att = max(max_att, attitude_error_deg(s_next[3:7], ref[3:7]))
         contact = monitor.step(s[0:3], s[3:7], s_next[0:3], s_next[3:7])
         s = s_next
-        if (i + 1) % every == 0 or contact is not None:
+        if k % every == 0 or contact is not None:
             path.append(s[0:3].copy())
         if contact is not None:
             break
-    return _result(plan, monitor, trial, contact, t, max_pos, max_att, drawn.as_dict(), np.array(path))
+    end_error = float(np.linalg.norm(s[0:3] - reference.states[-1][0:3]))
+    arrived = phase >= n and end_error <= plan.scene.goal_tolerance
+    flight = _Flight(t, t_plan, max_pos, max_att, max_shift, end_error, arrived)
+    return _result(plan, monitor, trial, contact, flight, drawn.as_dict(), np.array(path))
+
+
+def _advance(reference: Reference, phase: float, position: np.ndarray, follow: bool) -> float:
+    """The next step index along the plan: ``phase`` itself, or with path following moved so
+    that the position has no along-track error (by at most :data:`FOLLOW_RATE` steps, where
+    the plan is faster than :data:`FOLLOW_SPEED`)."""
+    n = len(reference.steps)
+    if not follow or phase >= n:
+        return min(phase, float(n))
+    state, _ = reference.at(phase)
+    v = state[7:10]
+    vv = float(v @ v)
+    if vv <= FOLLOW_SPEED**2:
+        return phase
+    shift = float((position - state[0:3]) @ v) / vv / float(reference.steps[min(int(phase), n - 1)])
+    return min(phase + max(-FOLLOW_RATE, min(FOLLOW_RATE, shift)), float(n))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Flight:
+    """How an executed flight ended: clock and plan times [s], largest errors, the end's distance [m]."""
+
+    time: float
+    plan_time: float
+    max_position_error: float
+    max_attitude_error_deg: float
+    max_time_shift: float
+    end_error: float
+    arrived: bool
 
 
 def _aero_wrench(vehicles: tuple[Any, Any], s: np.ndarray, speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -400,9 +480,7 @@ def _result(
     monitor: ClearanceMonitor,
     trial: int,
     contact: int | None,
-    t: float,
-    max_pos: float,
-    max_att: float,
+    flight: _Flight,
     drawn: dict[str, Any],
     path: np.ndarray,
 ) -> TrialResult:
@@ -410,25 +488,28 @@ def _result(
     failed_window = monitor.window_of[contact] if contact is not None else None
     passed_windows = []
     for w in range(n_windows):
-        reached = contact is None or (w < len(plan.passages) and plan.passages[w] < t)
+        reached = contact is None or (w < len(plan.passages) and plan.passages[w] < flight.plan_time)
         passed_windows.append(bool(reached and failed_window != w))
     window_clearance = [math.inf] * n_windows
     for j, index in enumerate(monitor.window_of):
         if index is not None:
             window_clearance[index] = float(monitor.min_clearance[j])
     j_min = int(np.argmin(monitor.min_clearance)) if len(monitor.min_clearance) else -1
+    failed_at = monitor.label(contact) if contact is not None else "" if flight.arrived else "goal"
     return TrialResult(
         trial=trial,
-        passed=contact is None,
-        failed_at=monitor.label(contact) if contact is not None else "",
-        contact_time=t if contact is not None else None,
+        passed=failed_at == "",
+        failed_at=failed_at,
+        contact_time=flight.time if contact is not None else None,
         windows_passed=tuple(passed_windows),
         min_clearance=float(monitor.min_clearance[j_min]) if j_min >= 0 else math.inf,
         min_clearance_at=monitor.label(j_min) if j_min >= 0 and math.isfinite(monitor.min_clearance[j_min]) else "",
         window_clearance=tuple(window_clearance),
-        max_position_error=max_pos,
-        max_attitude_error_deg=max_att,
-        duration=t,
+        max_position_error=flight.max_position_error,
+        max_attitude_error_deg=flight.max_attitude_error_deg,
+        max_time_shift=flight.max_time_shift,
+        end_error=flight.end_error,
+        duration=flight.time,
         disturbance=drawn,
         path=path,
     )

@@ -106,6 +106,8 @@ CSV_FIELDS = [
     "min_clearance_at",
     "max_position_error",
     "max_attitude_error_deg",
+    "max_time_shift",
+    "end_error",
     "duration",
     "mass",
     "inertia",

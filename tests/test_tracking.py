@@ -1,0 +1,79 @@
+"""The tracking controller's passage hold, axis-turn limit and path following, and the planner's control headroom."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kat_ompl.dynamics.controllers import headroom_model
+from kat_ompl.dynamics.model import QuadrotorModel
+from kat_ompl.errors import DynamicsError
+from kat_ompl.sim.controller import TrackingController, TrackingGains
+from kat_ompl.sim.execute import Reference, _advance
+
+
+def test_axis_weight_holds_at_passages_and_ramps_back() -> None:
+    g = TrackingGains(passage_hold=0.1, passage_ramp=0.2)
+    passages = np.array([2.0, 5.0])
+    assert g.axis_weight(2.05, passages) == 0.0
+    assert g.axis_weight(4.9, passages) == 0.0
+    assert g.axis_weight(2.2, passages) == pytest.approx(0.5)
+    assert g.axis_weight(3.5, passages) == 1.0
+    assert TrackingGains(passage_hold=0.0).axis_weight(2.0, passages) == 1.0
+    assert g.axis_weight(2.0, np.array([])) == 1.0
+
+
+def _hover_tilt(gains: TrackingGains, error: np.ndarray, weight: float = 1.0) -> float:
+    """Angle [deg] between the commanded thrust axis and the vertical for a hover reference and a position error."""
+    model = QuadrotorModel()
+    ctrl = TrackingController(model, gains)
+    axis = ctrl._axis(float(model.mass * model.gravity), np.array([0.0, 0.0, 1.0]), weight * (-ctrl.k_x * error))
+    return math.degrees(math.acos(axis[2] / np.linalg.norm(axis)))
+
+
+def test_position_loop_turns_the_axis_at_most_the_limit() -> None:
+    big = np.array([0.5, 0.0, 0.0])  # 50 cm: unlimited, about 73 degrees (5 mm: 1.9)
+    free = _hover_tilt(TrackingGains(max_axis_turn_deg=0.0, position_filter=0.0), big)
+    capped = _hover_tilt(TrackingGains(max_axis_turn_deg=10.0, position_filter=0.0), big)
+    small = _hover_tilt(TrackingGains(max_axis_turn_deg=10.0, position_filter=0.0), 0.01 * big)
+    assert free > 15.0
+    assert capped == pytest.approx(10.0, abs=1e-6)
+    assert small == pytest.approx(_hover_tilt(TrackingGains(max_axis_turn_deg=0.0, position_filter=0.0), 0.01 * big))
+    assert _hover_tilt(TrackingGains(position_filter=0.0), big, weight=0.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def _line(speed: float, n: int = 100, h: float = 0.001) -> Reference:
+    """A straight planned flight along +x at ``speed`` [m/s], ``n`` steps of ``h``."""
+    times = h * np.arange(n + 1)
+    states = np.zeros((n + 1, 13))
+    states[:, 0] = speed * times
+    states[:, 3] = 1.0
+    states[:, 7] = speed
+    return Reference(times, states, np.zeros((n, 4)), np.full(n, h))
+
+
+def test_path_following_moves_the_reference_to_the_vehicle_along_the_track() -> None:
+    ref = _line(4.0)
+    # 2 mm behind the plan's point at step 50: half a step back, the along-track error vanishes
+    behind = np.array([4.0 * 0.050 - 0.002, 0.01, 0.0])
+    phase = _advance(ref, 50.0, behind, True)
+    assert phase == pytest.approx(49.5)
+    state, t = ref.at(phase)
+    assert state[0] == pytest.approx(behind[0]) and t == pytest.approx(0.0495)
+    # far behind: at most half a step per step; slower than FOLLOW_SPEED or off: the clock's own step
+    assert _advance(ref, 50.0, behind - [1.0, 0.0, 0.0], True) == pytest.approx(49.5)
+    assert _advance(ref, 50.0, behind, False) == 50.0
+    assert _advance(_line(0.2), 50.0, np.array([0.0, 0.0, 0.0]), True) == 50.0
+    assert _advance(ref, 99.9, np.array([1.0, 0.0, 0.0]), True) == 100.0
+
+
+def test_headroom_narrows_the_rotor_bounds_and_refuses_what_cannot_hover() -> None:
+    model = QuadrotorModel()
+    narrow = headroom_model(model, 0.1)
+    assert narrow.min_thrust == pytest.approx(0.6) and narrow.max_thrust == pytest.approx(5.4)
+    assert headroom_model(model, 0.0) is model
+    heavy = QuadrotorModel(max_thrust=1.8)  # 4 x 1.8 N lifts 0.716 kg, 4 x 1.62 N does not
+    with pytest.raises(DynamicsError, match="control_headroom 0.1"):
+        headroom_model(heavy, 0.1)
