@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -634,3 +636,87 @@ def test_box_vertices_are_trimesh_box_vertices_bit_for_bit() -> None:
         assert np.array_equal(old.vertices.view(np.int64), box.vertices.view(np.int64))
         assert np.array_equal(old.faces, box.mesh().faces) and np.array_equal(old.bounds, box.bounds)
         assert np.array_equal(old.vertices, box.mesh().vertices)
+
+
+def _same_box(a: BoxObstacle, b: BoxObstacle) -> bool:
+    """Equal fields, vertices, faces and point-test frames, bit for bit."""
+    arrays = ("size", "position", "quaternion", "vertices")
+    return (
+        all(getattr(a, k).tobytes() == getattr(b, k).tobytes() for k in arrays)
+        and all(not getattr(b, k).flags.writeable for k in arrays)
+        and np.array_equal(a._faces, b._faces)
+        and a._frame == b._frame
+        and a.describe() == b.describe()
+    )
+
+
+def test_boxes_built_in_bulk_equal_boxes_built_one_by_one() -> None:
+    rng = np.random.default_rng(5)
+    sizes = rng.uniform(0.01, 3, (500, 3))
+    positions = rng.uniform(-50, 50, (500, 3))
+    positions[::7] = rng.uniform(-1e-8, 1e-8, (len(positions[::7]), 3))  # trimesh leaves these translations out
+    positions[::11] = 0.0
+    bulk = BoxObstacle.axis_aligned(sizes, positions)
+    assert all(_same_box(BoxObstacle(size=s, position=p), b) for s, p, b in zip(sizes, positions, bulk, strict=True))
+    point = rng.uniform(-3, 3, 3)
+    assert [b.contains(*point) for b in bulk] == [
+        BoxObstacle(size=s, position=p).contains(*point) for s, p in zip(sizes, positions, strict=True)
+    ]
+    assert BoxObstacle.axis_aligned(np.zeros((0, 3)), np.zeros((0, 3))) == []
+    for bad in ([[1.0, 1.0, 0.0]], [[1.0, math.nan, 1.0]], [[1.0, 1.0]]):
+        with pytest.raises(ValueError):
+            BoxObstacle.axis_aligned(bad, [[0.0, 0.0, 0.0]])
+
+
+def test_a_scene_of_plain_boxes_reads_as_box_by_box(tmp_path) -> None:
+    """The bulk path for plain boxes gives the obstacles, in order, that reading them one by one does."""
+    from kat_ompl.world.scene import _MeshFolder, _read_obstacle
+
+    tables = [
+        'type = "box"\nsize = [0.05, 0.05, 0.05]\nposition = [8.0, 2.5, 1.0]',
+        'position = [1, 2, 3]\nsize = [1, 2, 3]\ntype = "box"',  # integers, other key order
+        'type = "box"\nsize = [0.1, 0.1, 0.1]\nposition = [3.0, 2.5, 4.0]\nrpy_deg = [0.0, 0.0, 30.0]',
+        'type = "box"\nsize = [0.2, 0.1, 0.1]\nposition = [0.0, 0.0, 0.0]',
+        'type = "box"\nsize = [0.1, 0.1, 0.1]\nposition = [9.0, -2.5, 2.0]\nquaternion = [1.0, 0.0, 0.0, 0.0]',
+    ]
+    text = scene_file("two_walls_50").read_text() + "".join(f"\n[[obstacles]]\n{t}\n" for t in tables)
+    path = tmp_path / "boxes.toml"
+    path.write_text(text)
+    scene = load_scene(path)
+    base = _MeshFolder(tmp_path, False)
+    one_by_one = [_read_obstacle(item, base) for item in tomllib.loads(text)["obstacles"]]
+    assert [type(ob) for ob in scene.obstacles] == [type(ob) for ob in one_by_one]
+    boxes = [(a, b) for a, b in zip(scene.obstacles, one_by_one, strict=True) if isinstance(a, BoxObstacle)]
+    assert len(boxes) == len(tables) and all(_same_box(a, b) for a, b in boxes)
+
+
+@pytest.mark.parametrize(
+    ("bad", "field"),
+    [
+        ("size = [0.0, 1.0, 1.0]", "obstacles[3].size[0]: must be > 0"),
+        ("size = [1.0, nan, 1.0]", "obstacles[3].size[1]: must be a finite number"),
+        ("size = [1.0, true, 1.0]", "obstacles[3].size[1]: expected a number, got true"),
+        ('size = [1.0, "1", 1.0]', "obstacles[3].size[1]: expected a number"),
+        ("size = [1.0, 1.0]", "obstacles[3].size: expected a list of 3 numbers"),
+    ],
+)
+def test_the_first_bad_box_among_plain_ones_is_named(tmp_path, bad: str, field: str) -> None:
+    box = '\n[[obstacles]]\ntype = "box"\nsize = [0.05, 0.05, 0.05]\nposition = [8.0, 2.5, 1.0]\n'
+    text = scene_file("two_walls_50").read_text() + box + box.replace("size = [0.05, 0.05, 0.05]", bad) + box
+    text += '\n[[obstacles]]\ntype = "box"\nsize = [-1.0, 1.0, 1.0]\nposition = [8.0, 2.5, 1.0]\n'
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SceneError, match=re.escape(f"{path}: {field}")):
+        load_scene(path)
+
+
+@pytest.mark.parametrize("depth", [7, 8, 9, 12])
+def test_the_level_scan_for_deep_nesting_agrees_with_the_search(depth: int) -> None:
+    from kat_ompl.world.scene import MAX_NESTING, _first_too_deep, _too_deep
+
+    value: object = 1.0
+    for level in range(depth):
+        value = [value] if level % 2 else {"k": value}
+    data = {"a": [[], {}], "b": value}
+    assert _too_deep(data) == _first_too_deep(data)
+    assert (_too_deep(data) is None) == (depth < MAX_NESTING)

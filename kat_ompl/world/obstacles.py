@@ -37,6 +37,34 @@ _BOX_CORNERS = np.array(_BOX_TEMPLATE.vertices)
 """(8, 3) float: the corners of trimesh's unit box centred on the origin, in its order."""
 _BOX_FACES = np.array(_BOX_TEMPLATE.faces, dtype=np.int64)
 _BOX_FACES.flags.writeable = False
+_IDENTITY_ARRAY = np.array(_IDENTITY)
+_IDENTITY_ARRAY.flags.writeable = False
+_AXES = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+"""The rotation part of an axis-aligned box's ``_frame``."""
+
+
+def _axis_aligned_geometry(sizes: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, list[tuple[float, ...]]]:
+    """Vertices and point-test frames of ``n`` axis-aligned boxes.
+
+    Parameters
+    ----------
+    sizes, positions : (n, 3) float
+        Full sizes and centres [m].
+
+    Returns
+    -------
+    vertices : (n, 8, 3) float, read-only
+        The corners ``trimesh.creation.box(extents=size, transform=transform)`` has, bit for bit (tested) [m].
+    frames : list of tuple
+        ``BoxObstacle._frame`` of each box: centre, rotation rows, half sizes.
+    """
+    corners = _BOX_CORNERS * sizes[:, None, :]
+    # trimesh leaves out a translation within 1e-8 of zero (transform_points' identity test)
+    at_origin = np.abs(positions).max(axis=1) < 1e-8
+    np.add(corners, positions[:, None, :], out=corners, where=~at_origin[:, None, None])
+    corners.flags.writeable = False
+    rows = np.hstack([positions, np.broadcast_to(_AXES, (len(sizes), 9)), sizes / 2]).tolist()
+    return corners, list(map(tuple, rows))
 
 
 class _Solid:
@@ -107,22 +135,60 @@ class BoxObstacle(_Solid):
         _set(self, "size", _vector("size", self.size, 3, positive=True))
         _set(self, "position", _vector("position", self.position, 3))
         _set(self, "quaternion", _unit_quaternion("quaternion", self.quaternion))
-        # the vertices trimesh.creation.box(extents=size, transform=transform) has, bit for bit (tested)
-        corners = _BOX_CORNERS * self.size
-        px, py, pz = self.position.tolist()
-        hx, hy, hz = (self.size / 2).tolist()
         if self.quaternion.tolist() == [1.0, 0.0, 0.0, 0.0]:  # axis-aligned, the common case: no matrix product
-            # trimesh leaves out a translation within 1e-8 of zero (transform_points' identity test)
-            vertices = corners if max(abs(px), abs(py), abs(pz)) < 1e-8 else corners + self.position
-            frame = (px, py, pz, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, hx, hy, hz)
+            vertices, frames = _axis_aligned_geometry(self.size[None], self.position[None])
+            _set(self, "_vertices", vertices[0])
+            _set(self, "_frame", frames[0])
         else:
+            # the vertices trimesh.creation.box(extents=size, transform=transform) has, bit for bit (tested)
             transform = _transform(self.quaternion, self.position)
-            vertices = trimesh.transformations.transform_points(corners, transform)
-            frame = (px, py, pz, *transform[:3, :3].T.ravel().tolist(), hx, hy, hz)
-        vertices.flags.writeable = False
-        _set(self, "_vertices", vertices)
+            vertices = trimesh.transformations.transform_points(_BOX_CORNERS * self.size, transform)
+            vertices.flags.writeable = False
+            frame = (*self.position.tolist(), *transform[:3, :3].T.ravel().tolist(), *(self.size / 2).tolist())
+            _set(self, "_vertices", vertices)
+            _set(self, "_frame", frame)
         _set(self, "_faces", _BOX_FACES)
-        _set(self, "_frame", frame)
+
+    @classmethod
+    def axis_aligned(cls, sizes: np.ndarray, positions: np.ndarray) -> list[BoxObstacle]:
+        """Axis-aligned boxes built in bulk: equal to ``BoxObstacle(size, position)`` row by row, only faster.
+
+        For scenes of many boxes: a few microseconds a box instead of about 15.
+
+        Parameters
+        ----------
+        sizes : (n, 3) float
+            Full sizes, finite and > 0 [m].
+        positions : (n, 3) float
+            Centres, finite [m].
+
+        Raises
+        ------
+        ValueError
+            The shapes differ or are not ``(n, 3)``, a value is not finite, or a size is not > 0.
+        """
+        sizes = np.array(sizes, dtype=float)
+        positions = np.array(positions, dtype=float)
+        if sizes.ndim != 2 or sizes.shape[1:] != (3,) or positions.shape != sizes.shape:
+            raise ValueError(f"expected sizes and positions of shape (n, 3), got {sizes.shape} and {positions.shape}")
+        if not (np.isfinite(sizes).all() and np.isfinite(positions).all() and (sizes > 0).all()):
+            raise ValueError("sizes and positions must be finite and sizes > 0")
+        for array in (sizes, positions):
+            array.flags.writeable = False
+        vertices, frames = _axis_aligned_geometry(sizes, positions)
+        boxes = []
+        for size, position, corners, frame in zip(sizes, positions, vertices, frames, strict=True):
+            box = object.__new__(cls)
+            box.__dict__.update(
+                size=size,
+                position=position,
+                quaternion=_IDENTITY_ARRAY,
+                _vertices=corners,
+                _faces=_BOX_FACES,
+                _frame=frame,
+            )
+            boxes.append(box)
+        return boxes
 
     def _trimesh(self) -> trimesh.Trimesh:
         mesh: trimesh.Trimesh | None = self.__dict__.get("_mesh_cache")

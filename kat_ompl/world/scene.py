@@ -22,9 +22,11 @@ hand (trimesh boolean operations would need ``manifold3d``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -261,6 +263,12 @@ def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
         raise SceneError(f"{path}: cannot read scene file: {exc.strerror or exc}") from None
     if len(raw) > MAX_SCENE_BYTES:
         raise SceneError(f"{path}: scene file larger than {MAX_SCENE_BYTES} bytes; meshes belong in their own files")
+    with _cycle_collection_paused():
+        return _parse(raw, path, allow_outside_mesh)
+
+
+def _parse(raw: bytes, path: str | Path, allow_outside_mesh: bool) -> Scene:
+    """The scene in the bytes ``raw`` of the file ``path`` (:func:`load_scene` after reading the file)."""
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -273,8 +281,44 @@ def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
     return Scene.from_dict(data, path, allow_outside_mesh=allow_outside_mesh)
 
 
+@contextlib.contextmanager
+def _cycle_collection_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector (``gc``) off inside the block, back on after it if it was on.
+
+    Reading a scene of 10^5 boxes makes about a million containers (the parsed tables, then the
+    obstacles) and no garbage cycles, and every full collection on the way walks all that is alive:
+    eleven of them took 1.2 s of the 7.6 s that loading took in ``kat plan`` before.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _too_deep(data: Mapping[str, Any]) -> str | None:
     """The first field nested deeper than :data:`MAX_NESTING`, or ``None`` (iterative: no recursion limit).
+
+    ``data`` is as ``tomllib`` returns it (tables are dicts, arrays lists). A first pass only walks
+    down level by level, over every table and array at once: nothing is too deep when no non-empty
+    one is left :data:`MAX_NESTING` levels down. Only otherwise does :func:`_first_too_deep` look
+    for the field to name.
+    """
+    level: list[Any] = [data]
+    for _ in range(MAX_NESTING):
+        level = [
+            child
+            for value in level
+            for child in (value.values() if type(value) is dict else value)
+            if type(child) is dict or type(child) is list
+        ]
+    return _first_too_deep(data) if any(level) else None
+
+
+def _first_too_deep(data: Mapping[str, Any]) -> str | None:
+    """The first field nested deeper than :data:`MAX_NESTING` in depth-first order, or ``None``.
 
     Only tables and arrays go on the stack (a value's depth is checked from its container), each with
     the chain of keys that leads to it, so the cost grows with the number of containers and a field
@@ -322,12 +366,7 @@ def _build(data: Mapping[str, Any], file: Path | None, allow_outside_mesh: bool)
     raw = top.get("obstacles", [])
     if not isinstance(raw, list):
         raise _FieldError("obstacles", f"expected an array of tables ([[obstacles]]), got {_show(raw)}")
-    obstacles = []
-    for i, item in enumerate(raw):
-        try:
-            obstacles.append(_read_obstacle(item, base))
-        except _FieldError as exc:
-            raise exc.within(f"obstacles[{i}]") from None
+    obstacles = _read_obstacles(raw, base)
     return Scene(
         name=name,
         bounds_low=bounds["low"],
@@ -384,6 +423,49 @@ def _read_orientation(table: dict[str, Any]) -> Any:
     if "rpy_deg" in table:
         return quaternion_from_rpy_deg(*_vector("rpy_deg", table["rpy_deg"], 3))
     return table.get("quaternion", _IDENTITY)
+
+
+_PLAIN_BOX_KEYS = {"type", "size", "position"}
+
+
+def _read_obstacles(items: list[Any], base: _MeshFolder) -> list[Obstacle]:
+    """The obstacles of the ``obstacles`` array, in order; the first bad one raises, named ``obstacles[i]``.
+
+    Plain boxes (a ``type = "box"`` table with only ``size`` and ``position``, three numbers each, all
+    finite and the sizes > 0) are checked as one array and built by :meth:`BoxObstacle.axis_aligned`,
+    which makes the same objects as :func:`_read_obstacle` does; every other item goes through
+    :func:`_read_obstacle`, which also gives the message of a bad one.
+    """
+    rows = [
+        (i, item["size"] + item["position"])
+        for i, item in enumerate(items)
+        if type(item) is dict
+        and item.keys() == _PLAIN_BOX_KEYS
+        and item["type"] == "box"
+        and type(item["size"]) is list
+        and len(item["size"]) == 3
+        and type(item["position"]) is list
+        and len(item["position"]) == 3
+    ]
+    if not {type(v) for _, row in rows for v in row} <= {float, int}:  # a boolean or a string: not those boxes
+        rows = [(i, row) for i, row in rows if all(type(v) in (float, int) for v in row)]
+    try:
+        values = np.array([row for _, row in rows], dtype=float).reshape(-1, 2, 3)
+    except OverflowError:  # an integer too large for a float: all boxes go through _read_obstacle
+        rows, values = [], np.zeros((0, 2, 3))
+    good = np.isfinite(values).all(axis=(1, 2)) & (values[:, 0] > 0).all(axis=1)
+    boxes = BoxObstacle.axis_aligned(values[good, 0], values[good, 1])
+    built = dict(zip(np.array([i for i, _ in rows], dtype=int)[good].tolist(), boxes, strict=True))
+    obstacles: list[Obstacle] = []
+    for i, item in enumerate(items):
+        ob = built.get(i)
+        if ob is None:
+            try:
+                ob = _read_obstacle(item, base)
+            except _FieldError as exc:
+                raise exc.within(f"obstacles[{i}]") from None
+        obstacles.append(ob)
+    return obstacles
 
 
 def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
