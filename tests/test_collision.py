@@ -287,9 +287,11 @@ def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
         PointClearance(obstacles, broad_phase=True),
         PointClearance(obstacles, broad_phase=False),
     )
+    shared = broad.point_clearance()  # the checker's tree and FCL objects, queried in turn with the checker's
     inside = 0
-    for p, _ in random_poses(rng, obstacles, 600):
-        assert broad_points(*p) == loop_points(*p)
+    for p, q in random_poses(rng, obstacles, 600):
+        assert broad_points(*p) == loop_points(*p) == shared(*p)
+        assert broad.check(p, q) == loop.check(p, q)
         inside += loop_points(*p) == 0.0
     assert 10 < inside < 500
 

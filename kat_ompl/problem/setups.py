@@ -147,9 +147,8 @@ def control_setup(
     ss = oc.SimpleSetup(make_control_space(space, scene.model))
     si = ss.getSpaceInformation()
     attach(si, QuadrotorPropagator(scene.model, integration_step))
-    ss.setStateValidityChecker(
-        SceneValidityChecker(si, scene.collision_checker(), True, PointClearance(scene.obstacles))
-    )
+    checker = scene.collision_checker()
+    ss.setStateValidityChecker(SceneValidityChecker(si, checker, True, checker.point_clearance()))
     si.setPropagationStepSize(propagation_step)
     si.setMinMaxControlDuration(1, max_control_steps)
     start = si.allocState()

@@ -69,6 +69,8 @@ __all__ = ["BROAD_PHASE_MIN", "CollisionChecker", "CollisionResult", "PointClear
 
 BROAD_PHASE_MIN = 16
 """Fewest obstacles for which the queries go through the broad phase (:class:`_BroadPhase`) instead of a loop."""
+_Box = tuple[float, float, float, float, float, float]
+"""``(lx, ly, lz, hx, hy, hz)`` [m]."""
 _GROW = 1e-6
 """Margin [m] by which the broad phase's boxes exceed the bounding boxes, so that rounding never drops a candidate."""
 
@@ -113,70 +115,75 @@ class _BroadPhase:
     answers are those of a loop over every box. Each box is registered as an ``fcl.Box`` proxy
     grown by :data:`_GROW` and found again in the callbacks by its centre (python-fcl hands the
     callbacks new wrapper objects, not the registered ones); boxes with the same centre share one
-    proxy that holds them all.
+    proxy that holds them all. A query moves a probe of the caller's to the query point: a sphere
+    whose axis-aligned box is the reach around the point (a point for :class:`PointClearance`,
+    the robot's bounding sphere for :class:`CollisionChecker`), so that one tree serves both.
 
     Parameters
     ----------
-    boxes : sequence of (6,) float
+    boxes : (n, 6) float
         ``(lx, ly, lz, hx, hy, hz)`` of every box [m]; ``visit`` receives indices into it.
     """
 
-    def __init__(self, boxes: Sequence[Sequence[float]]) -> None:
-        array = np.array(boxes, dtype=float).reshape(-1, 6)
-        centre_array = (array[:, :3] + array[:, 3:]) / 2
-        half_array = np.maximum(centre_array - array[:, :3], array[:, 3:] - centre_array)
-        groups: dict[tuple[float, ...], list[int]] = {}
-        for i, centre in enumerate(map(tuple, centre_array.tolist())):
-            groups.setdefault(centre, []).append(i)
-        sizes = (2.0 * (half_array + _GROW)).tolist()
+    def __init__(self, boxes: np.ndarray) -> None:
+        centres = (boxes[:, :3] + boxes[:, 3:]) / 2
+        halves = np.maximum(centres - boxes[:, :3], boxes[:, 3:] - centres)
+        # grouped by the bytes of the centre, which are those of the proxy's translation in the callbacks
+        groups: dict[bytes, list[int]] = {}
+        for i, key in enumerate(map(np.ndarray.tobytes, centres)):
+            groups.setdefault(key, []).append(i)
+        sizes = (2.0 * (halves + _GROW)).tolist()
         self._groups: dict[bytes, tuple[int, ...]] = {}
         proxies = []
-        for centre, members in groups.items():
-            size = (
-                sizes[members[0]] if len(members) == 1 else (2.0 * (half_array[members].max(axis=0) + _GROW)).tolist()
-            )
-            proxy = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(np.array(centre)))
-            self._groups[proxy.getTranslation().tobytes()] = tuple(members)
+        for key, members in groups.items():
+            size = sizes[members[0]] if len(members) == 1 else (2.0 * (halves[members].max(axis=0) + _GROW)).tolist()
+            proxy = fcl.CollisionObject(fcl.Box(*size))
+            proxy.setTranslation(centres[members[0]])  # cheaper than an fcl.Transform
+            self._groups[key] = tuple(members)
             proxies.append(proxy)
         self._proxies = proxies  # the manager keeps raw pointers: hold the Python objects
         self._manager = fcl.DynamicAABBTreeCollisionManager()
         self._manager.registerObjects(proxies)
         self._manager.setup()
-        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
         self._t = np.zeros(3)
         self._contains: Callable[[int], bool] = _never
         self._closer: Callable[[int, float], float] = _keep
         self._found = False
         self._best = math.inf
 
-    def _move(self, x: float, y: float, z: float) -> None:
+    def _move(self, probe: fcl.CollisionObject, x: float, y: float, z: float) -> None:
         t = self._t
         t[0], t[1], t[2] = x, y, z
-        self._point.setTranslation(t)
+        probe.setTranslation(t)
 
-    def any_containing(self, x: float, y: float, z: float, contains: Callable[[int], bool]) -> bool:
-        """Whether ``contains(i)`` is true for some box ``i`` holding the point ``(x, y, z)`` [m].
+    def any_containing(
+        self, probe: fcl.CollisionObject, x: float, y: float, z: float, contains: Callable[[int], bool]
+    ) -> bool:
+        """Whether ``contains(i)`` is true for some box ``i`` within the probe's reach of ``(x, y, z)`` [m].
 
-        ``contains`` is called only for boxes that hold the point (to within :data:`_GROW`),
-        until it first returns True.
+        ``probe`` is moved to the point; ``contains`` is called only for boxes its axis-aligned box
+        overlaps (to within :data:`_GROW`), until it first returns True.
         """
-        self._move(x, y, z)
+        self._move(probe, x, y, z)
         self._contains = contains
         self._found = False
-        self._manager.collide(self._point, None, self._on_overlap)
+        self._manager.collide(probe, None, self._on_overlap)
         return self._found
 
-    def nearest(self, x: float, y: float, z: float, closer: Callable[[int, float], float]) -> float:
+    def nearest(
+        self, probe: fcl.CollisionObject, x: float, y: float, z: float, closer: Callable[[int, float], float]
+    ) -> float:
         """The smallest value ``closer`` reaches, visiting the boxes nearest ``(x, y, z)`` first.
 
-        ``closer(i, best)`` returns ``min(best, d_i)`` for a value ``d_i`` no smaller than the
-        distance from the point to box ``i``; boxes farther than the best value so far are not
-        visited, and the search stops at 0. Returns ``inf`` when no box is visited.
+        ``probe`` is moved to the point. ``closer(i, best)`` returns ``min(best, d_i)`` for a value
+        ``d_i`` no smaller than the distance from the probe's axis-aligned box to box ``i``; boxes
+        farther than the best value so far are not visited, and the search stops at 0. Returns
+        ``inf`` when no box is visited.
         """
-        self._move(x, y, z)
+        self._move(probe, x, y, z)
         self._closer = closer
         self._best = math.inf
-        self._manager.distance(self._point, None, self._on_near)
+        self._manager.distance(probe, None, self._on_near)
         return self._best
 
     def _on_overlap(self, o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: object) -> bool:
@@ -218,16 +225,52 @@ class _Objects:
         return obj
 
 
-def _bounds(obstacles: Sequence[Obstacle]) -> list[tuple[float, float, float, float, float, float]]:
-    """``(lx, ly, lz, hx, hy, hz)`` of every obstacle's bounding box [m] (``bounds``, computed in one pass)."""
-    if not obstacles:
-        return []
-    vertices = [ob.vertices for ob in obstacles]
-    starts = np.cumsum([0] + [len(v) for v in vertices[:-1]])
-    stacked = np.concatenate(vertices)
-    low = np.minimum.reduceat(stacked, starts, axis=0)
-    high = np.maximum.reduceat(stacked, starts, axis=0)
-    return [tuple(row) for row in np.hstack([low, high]).tolist()]
+class _Index:
+    """What the queries over one tuple of obstacles share, built once: boxes, point tests, FCL objects, broad phase.
+
+    A :class:`CollisionChecker` and the :class:`PointClearance` of its
+    :meth:`~CollisionChecker.point_clearance` use the same one.
+
+    Parameters
+    ----------
+    obstacles : tuple of Obstacle
+    broad_phase : bool or None
+        As for :class:`CollisionChecker`.
+
+    Attributes
+    ----------
+    obstacles : tuple of Obstacle
+    array : (n, 6) float
+        ``(lx, ly, lz, hx, hy, hz)`` of every obstacle's bounding box [m] (its ``bounds``, in one pass).
+    boxes : list of tuple
+        The rows of ``array`` as tuples of floats, for the loops.
+    first_vertices : (n, 3) float
+        The first of each obstacle's ``vertices`` [m].
+    contains : list of callable
+        Each obstacle's ``contains(x, y, z)``.
+    broad : _BroadPhase or None
+        The tree over ``array``, or None for the loop.
+    objects : _Objects
+        The FCL objects: built on first use with the broad phase, at once without.
+    """
+
+    def __init__(self, obstacles: tuple[Obstacle, ...], broad_phase: bool | None) -> None:
+        self.obstacles = obstacles
+        if obstacles:
+            vertices = [ob.vertices for ob in obstacles]
+            starts = np.cumsum([0] + [len(v) for v in vertices[:-1]])
+            stacked = np.concatenate(vertices)
+            low = np.minimum.reduceat(stacked, starts, axis=0)
+            high = np.maximum.reduceat(stacked, starts, axis=0)
+            self.array = np.hstack([low, high])
+            self.first_vertices = stacked[starts]
+        else:
+            self.array, self.first_vertices = np.zeros((0, 6)), np.zeros((0, 3))
+        self.boxes: list[_Box] = list(map(tuple, self.array.tolist()))
+        self.contains = [ob.contains for ob in obstacles]
+        use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
+        self.broad = _BroadPhase(self.array) if use_broad and obstacles else None
+        self.objects = _Objects(obstacles, eager=self.broad is None)
 
 
 class CollisionChecker:
@@ -266,24 +309,31 @@ class CollisionChecker:
         else:
             x, y, z = (float(v) for v in robot.mesh().vertices[0])
             self._body_point = (x, y, z)
-        self._boxes = _bounds(self.obstacles)
+        index = self._index = _Index(self.obstacles, broad_phase)
+        self._boxes = index.boxes
         self._indices = range(len(self._boxes))
         # each bounding box grown by the robot's radius: the robot centre must be inside for a collision
-        self._grown = [
-            (lx - radius, ly - radius, lz - radius, hx + radius, hy + radius, hz + radius)
-            for lx, ly, lz, hx, hy, hz in self._boxes
-        ]
-        self._grown_indexed = [(*box, i) for i, box in enumerate(self._grown)]  # the loop's, without enumerate
-        self._tests: list[tuple[Callable[[float, float, float], bool], tuple[float, ...] | None]] = []
-        for ob, (lx, ly, lz, hx, hy, hz) in zip(self.obstacles, self._boxes, strict=True):
-            fits_in_robot = robot.is_solid and max(hx - lx, hy - ly, hz - lz) <= 2.0 * radius
-            vertex = tuple(float(v) for v in ob.vertices[0]) if fits_in_robot else None
-            self._tests.append((ob.contains, vertex))
-        use_broad = len(self.obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
-        self._broad = _BroadPhase(self._grown) if use_broad and self.obstacles else None
-        self._objects = _Objects(self.obstacles, eager=self._broad is None)
+        grown = index.array + np.array([-radius] * 3 + [radius] * 3)
+        self._grown: list[_Box] = list(map(tuple, grown.tolist()))
+        # an obstacle small enough to fit in the robot may be inside it, and then so is its first vertex
+        fits = robot.is_solid & ((index.array[:, 3:] - index.array[:, :3]).max(axis=1) <= 2.0 * radius)
+        vertices = [tuple(v) if f else None for v, f in zip(index.first_vertices.tolist(), fits.tolist(), strict=True)]
+        self._tests: list[tuple[Callable[[float, float, float], bool], tuple[float, ...] | None]] = list(
+            zip(index.contains, vertices, strict=True)
+        )
+        self._broad = index.broad
+        # the loop's boxes with their indices, without enumerate
+        self._grown_indexed: list[tuple[float, float, float, float, float, float, int]] = (
+            [(*box, i) for i, box in enumerate(self._grown)] if self._broad is None else []
+        )
+        self._probe = fcl.CollisionObject(fcl.Sphere(radius))  # the broad phase's: the robot's bounding sphere
+        self._objects = index.objects
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
+
+    def point_clearance(self) -> PointClearance:
+        """The :class:`PointClearance` of the same obstacles, sharing this checker's boxes, FCL objects, broad phase."""
+        return PointClearance._of(self._index)
 
     def _place(self, x: float, y: float, z: float, quaternion: Vector) -> None:
         t = self._translation
@@ -307,7 +357,7 @@ class CollisionChecker:
         if self._broad is not None:
             self._pose = (x, y, z, quaternion)
             self._placed = False
-            return self._broad.any_containing(x, y, z, self._hits)
+            return self._broad.any_containing(self._probe, x, y, z, self._hits)
         near = False
         for lx, ly, lz, hx, hy, hz, i in self._grown_indexed:
             if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
@@ -369,7 +419,7 @@ class CollisionChecker:
         self._place(x, y, z, quaternion)
         self._pose = (x, y, z, quaternion)
         if self._broad is not None:
-            return max(self._broad.nearest(x, y, z, self._closer), 0.0)
+            return max(self._broad.nearest(self._probe, x, y, z, self._closer), 0.0)
         best = math.inf
         closer = self._closer
         for i in self._indices:
@@ -401,14 +451,22 @@ class PointClearance:
     """
 
     def __init__(self, obstacles: Iterable[Obstacle], broad_phase: bool | None = None) -> None:
-        obstacles = tuple(obstacles)
-        self._boxes = _bounds(obstacles)
+        self._use(_Index(tuple(obstacles), broad_phase))
+
+    @classmethod
+    def _of(cls, index: _Index) -> PointClearance:
+        """The query over an existing :class:`_Index` (:meth:`CollisionChecker.point_clearance`)."""
+        query = cls.__new__(cls)
+        query._use(index)
+        return query
+
+    def _use(self, index: _Index) -> None:
+        self._boxes = index.boxes
         self._indices = range(len(self._boxes))
-        self._contains = [ob.contains for ob in obstacles]
-        use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
-        self._broad = _BroadPhase(self._boxes) if use_broad and obstacles else None
-        self._objects = _Objects(obstacles, eager=self._broad is None)
-        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))
+        self._contains = index.contains
+        self._broad = index.broad
+        self._objects = index.objects
+        self._point = fcl.CollisionObject(fcl.Sphere(1e-9))  # also the broad phase's probe
         self._request = fcl.DistanceRequest()
         # one result for every query, set so that python-fcl never copies nearest points into it
         self._result = fcl.DistanceResult()
@@ -417,12 +475,12 @@ class PointClearance:
         self._xyz = (0.0, 0.0, 0.0)
 
     def __call__(self, x: float, y: float, z: float) -> float:
+        self._xyz = (x, y, z)
+        if self._broad is not None:  # it moves the point
+            return max(self._broad.nearest(self._point, x, y, z, self._closer), 0.0)
         t = self._t
         t[0], t[1], t[2] = x, y, z
         self._point.setTranslation(t)
-        self._xyz = (x, y, z)
-        if self._broad is not None:
-            return max(self._broad.nearest(x, y, z, self._closer), 0.0)
         best = math.inf
         closer = self._closer
         for i in self._indices:
