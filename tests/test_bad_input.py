@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from kat_ompl.cli import main
+from kat_ompl.errors import SceneError
 from kat_ompl.world.scene import MAX_SCENE_BYTES
 
 from .conftest import SCENES
@@ -176,6 +177,23 @@ def test_a_bad_scene_is_one_line_and_exit_2(corpus: Path, name: str, capsys: pyt
     out, err = capsys.readouterr()
     assert out == ""
     assert str(path) in one_error_line(err)
+
+
+@pytest.mark.parametrize("name", sorted(SCENE_CORPUS))
+def test_a_bad_scene_has_the_same_message_with_the_fast_toml_reader_and_without(
+    corpus: Path, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("pytomlpp")
+    from kat_ompl.world import scene
+
+    messages = []
+    for fast in (True, False):
+        if not fast:
+            monkeypatch.setattr(scene, "_fast_toml", lambda text: None)
+        with pytest.raises(SceneError) as info:
+            scene.load_scene(corpus / f"{name}.toml")
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
 
 
 @pytest.mark.parametrize("argv", [["scene"], ["scene", "missing.toml"], ["scene", "."]])

@@ -720,3 +720,72 @@ def test_the_level_scan_for_deep_nesting_agrees_with_the_search(depth: int) -> N
     data = {"a": [[], {}], "b": value}
     assert _too_deep(data) == _first_too_deep(data)
     assert (_too_deep(data) is None) == (depth < MAX_NESTING)
+
+
+FAST_TOML_CASES = {
+    # read alike
+    "numbers": "a = 1_000.5e-3\nb = -0.0\nc = 5e-324\nd = 0x10\ne = +inf\nf = 9007199254740993.0"
+    "\ng = -9223372036854775808\nh = 0.1000000000000000055511151231257827021181583404541015625",
+    "strings": 'a = "\\u00e9\\t"\nb = \'C:\\\\x\'\nc = """\nab\\\n  c"""\n"" = 1',
+    "tables": "a.b = 1\n[c]\nd = [[1], [2.0], []]\n[[e]]\nf = {g = true}\n[[e]]",
+    "dates": "a = 1979-05-27T07:32:00-08:00\nb = 1979-05-27\nc = 07:32:00.5",
+    # refused by the fast reader, left to tomllib (which reads them)
+    "large_integer": "a = 9223372036854775808",
+    "large_float": "a = 1e400",
+    "nested_300": "a = " + "[" * 300 + "]" * 300,
+    # TOML 1.1, refused by both
+    "inline_table_newline": "a = {b = 1,\n c = 2}",
+    "escape_e": 'a = "\\e"',
+    "time_without_seconds": "a = 07:32",
+}
+
+
+@pytest.mark.parametrize("name", sorted(FAST_TOML_CASES))
+def test_the_fast_toml_reader_gives_tomllib_data_or_nothing(name: str) -> None:
+    pytest.importorskip("pytomlpp")
+    from kat_ompl.world.scene import _fast_toml
+
+    text = FAST_TOML_CASES[name]
+    try:
+        expected = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        expected = None
+    got = _fast_toml(text)
+    if name.startswith(("large", "nested")):
+        assert got is None and expected is not None
+    else:
+        assert got == expected  # equal dicts; the keys of a table may come in another order
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_the_fast_toml_reader_reads_the_bundled_scenes_as_tomllib(name: str) -> None:
+    pytest.importorskip("pytomlpp")
+    from kat_ompl.world.scene import _fast_toml
+
+    text = scene_file(name).read_text()
+    assert _fast_toml(text) == tomllib.loads(text)
+
+
+def test_a_scene_of_many_boxes_is_the_same_with_the_fast_toml_reader_and_without(tmp_path, monkeypatch) -> None:
+    pytest.importorskip("pytomlpp")
+    from kat_ompl.world import scene as scene_module
+
+    rng = np.random.default_rng(7)
+    boxes = "".join(
+        f'\n[[obstacles]]\ntype = "box"\nsize = [{s[0]:.4f}, {s[1]:.4f}, {s[2]:.4f}]\n'
+        f"position = [{p[0]!r}, {p[1]!r}, {p[2]!r}]\n"
+        for s, p in zip(
+            rng.uniform(0.01, 0.2, (300, 3)).tolist(),
+            rng.uniform([-1, 2, 0.1], [17, 2.9, 4.9], (300, 3)).tolist(),
+            strict=True,
+        )
+    )
+    path = tmp_path / "boxes.toml"
+    path.write_text(scene_file("two_walls_50").read_text() + boxes)
+    assert scene_module._fast_toml(path.read_text()) == tomllib.loads(path.read_text())
+    fast = scene_module.load_scene(path)
+    monkeypatch.setattr(scene_module, "_fast_toml", lambda text: None)
+    slow = scene_module.load_scene(path)
+    assert len(fast.obstacles) == len(slow.obstacles) == len(load_scene(scene_file("two_walls_50")).obstacles) + 300
+    for a, b in zip(fast.obstacles, slow.obstacles, strict=True):
+        assert a.describe() == b.describe() and a.vertices.tobytes() == b.vertices.tobytes()

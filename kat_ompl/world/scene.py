@@ -237,8 +237,11 @@ class Scene:
             raise SceneError(f"{label}: {exc}") from None
 
 
-def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
+def load_scene(path: str | Path, allow_outside_mesh: bool = False, *, freeze: bool = False) -> Scene:
     """Read and validate a TOML scene file.
+
+    Python's cyclic garbage collector is paused while the file is read (a scene of 10^5 boxes is
+    about a million objects, and none of them garbage).
 
     Parameters
     ----------
@@ -247,6 +250,10 @@ def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
         Let mesh paths leave the scene's folder (``../x.stl``, absolute paths);
         refused by default, so a scene file from elsewhere opens only files
         beside it (``kat ... --allow-outside-mesh``).
+    freeze : bool
+        Then move everything alive into the collector's permanent generation (``gc.freeze()``),
+        so that no collection walks the scene again: for a command that keeps the scene to its
+        end and calls ``gc.unfreeze()`` there (``kat plan``, ``kat scene``).
 
     Raises
     ------
@@ -263,18 +270,56 @@ def load_scene(path: str | Path, allow_outside_mesh: bool = False) -> Scene:
         raise SceneError(f"{path}: cannot read scene file: {exc.strerror or exc}") from None
     if len(raw) > MAX_SCENE_BYTES:
         raise SceneError(f"{path}: scene file larger than {MAX_SCENE_BYTES} bytes; meshes belong in their own files")
-    with _cycle_collection_paused():
+    with _cycle_collection_paused(freeze):
         return _parse(raw, path, allow_outside_mesh)
 
 
 def _parse(raw: bytes, path: str | Path, allow_outside_mesh: bool) -> Scene:
-    """The scene in the bytes ``raw`` of the file ``path`` (:func:`load_scene` after reading the file)."""
+    """The scene in the bytes ``raw`` of the file ``path`` (:func:`load_scene` after reading the file).
+
+    Through :func:`_fast_toml` when it reads the text and the scene is good; otherwise, and for
+    every message, through ``tomllib`` as always.
+    """
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: invalid TOML: {_one_line(exc)}") from None
+    data = _fast_toml(text)
+    if data is not None:
+        try:
+            return _from_data(data, path, allow_outside_mesh)
+        except SceneError:
+            pass  # a bad scene: its message comes from tomllib's reading, below
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: invalid TOML: {_one_line(exc)}") from None
     except RecursionError:
         raise SceneError(f"{path}: invalid scene: arrays or tables nested deeper than {MAX_NESTING}") from None
+    return _from_data(data, path, allow_outside_mesh)
+
+
+def _fast_toml(text: str) -> dict[str, Any] | None:
+    """``text`` read by ``pytomlpp`` (toml++, the optional extra ``fast``), or None without it or when it refuses.
+
+    About three times as fast as ``tomllib`` (0.8 s instead of 2.5 s for 10^5 boxes, 9 MB), and as
+    strict: TOML 1.0 and nothing more, the same data (``docs/dependencies.md``, tested). What it
+    refuses, which is also integers beyond 64 bits, floats beyond the doubles and nesting deeper
+    than 256, goes to ``tomllib``.
+    """
+    try:
+        import pytomlpp
+    except ImportError:
+        return None
+    try:
+        data: dict[str, Any] = pytomlpp.loads(text)
+    except Exception:  # noqa: BLE001 - whatever it refuses, tomllib decides
+        return None
+    return data
+
+
+def _from_data(data: dict[str, Any], path: str | Path, allow_outside_mesh: bool) -> Scene:
+    """The scene of the parsed file ``path``: the nesting check, then :meth:`Scene.from_dict`."""
     where = _too_deep(data)
     if where is not None:
         raise SceneError(f"{path}: {where}: arrays or tables nested deeper than {MAX_NESTING}")
@@ -282,18 +327,22 @@ def _parse(raw: bytes, path: str | Path, allow_outside_mesh: bool) -> Scene:
 
 
 @contextlib.contextmanager
-def _cycle_collection_paused() -> Iterator[None]:
+def _cycle_collection_paused(freeze: bool) -> Iterator[None]:
     """Python's cyclic garbage collector (``gc``) off inside the block, back on after it if it was on.
 
     Reading a scene of 10^5 boxes makes about a million containers (the parsed tables, then the
     obstacles) and no garbage cycles, and every full collection on the way walks all that is alive:
-    eleven of them took 1.2 s of the 7.6 s that loading took in ``kat plan`` before.
+    eleven of them took 1.2 s of the 7.6 s that loading took in ``kat plan`` before. Then the first
+    collection after the block still walks what the block made (0.2 to 0.3 s), unless ``freeze``
+    (``gc.freeze()`` at the end of the block) takes it out of the collector's sight.
     """
     enabled = gc.isenabled()
     gc.disable()
     try:
         yield
     finally:
+        if freeze:
+            gc.freeze()
         if enabled:
             gc.enable()
 
