@@ -105,3 +105,25 @@ def test_argparse_errors_exit_2(argv, capsys):
 def test_help_exits_0(capsys):
     assert main(["scene", "--help"]) == 0
     assert "--export" in capsys.readouterr().out
+
+
+def test_the_collector_pauses_while_loading_and_nothing_stays_frozen(tmp_path, capsys):
+    """``load_scene`` pauses the cyclic collector and gives it back on; ``kat scene`` unfreezes what it froze."""
+    import gc
+
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    load_scene(scene_file("two_walls_50"), freeze=True)
+    assert gc.isenabled() and gc.get_freeze_count() > 0
+    gc.unfreeze()
+    gc.disable()
+    try:
+        load_scene(scene_file("two_walls_50"))
+        assert not gc.isenabled()  # left as it was
+    finally:
+        gc.enable()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    for path in (scene_file("two_walls_50"), bad):
+        main(["scene", str(path)])
+        assert gc.isenabled() and gc.get_freeze_count() == 0
+    capsys.readouterr()

@@ -22,6 +22,7 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -135,7 +136,7 @@ def run_scene(args: argparse.Namespace) -> int:
 
     if args.export is not None:
         check_target(args.export, "--export", EXPORT_TYPES, "mesh")
-    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh)
+    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh, freeze=True)
     for line in scene_summary(scene):
         print(line)
     from ..world.passability import impassable_windows
@@ -190,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("kat: terminated", file=sys.stderr)
         return EXIT_TERMINATED
+    finally:
+        gc.unfreeze()  # what kat plan and kat scene froze with their scene (load_scene(freeze=True))
 
 
 def _error(exc: KATError) -> int:

@@ -98,7 +98,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from ..problem import control_setup
     from ..world.scene import load_scene
 
-    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh)
+    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh, freeze=True)
     ou.setLogLevel(ou.LOG_INFO if args.verbose else ou.LOG_WARN)
     ou.RNG.setSeed(args.seed)
     ss = control_setup(scene)
