@@ -312,19 +312,17 @@ class CollisionChecker:
         index = self._index = _Index(self.obstacles, broad_phase)
         self._boxes = index.boxes
         self._indices = range(len(self._boxes))
-        # each bounding box grown by the robot's radius: the robot centre must be inside for a collision
-        grown = index.array + np.array([-radius] * 3 + [radius] * 3)
-        self._grown: list[_Box] = list(map(tuple, grown.tolist()))
+        self._contains = index.contains
         # an obstacle small enough to fit in the robot may be inside it, and then so is its first vertex
         fits = robot.is_solid & ((index.array[:, 3:] - index.array[:, :3]).max(axis=1) <= 2.0 * radius)
-        vertices = [tuple(v) if f else None for v, f in zip(index.first_vertices.tolist(), fits.tolist(), strict=True)]
-        self._tests: list[tuple[Callable[[float, float, float], bool], tuple[float, ...] | None]] = list(
-            zip(index.contains, vertices, strict=True)
-        )
+        self._fits: list[bool] = fits.tolist()
+        self._first_vertices = index.first_vertices
         self._broad = index.broad
-        # the loop's boxes with their indices, without enumerate
+        # the loop's bounding boxes grown by the robot's radius (the robot centre must be inside for a
+        # collision), with their indices; the broad phase grows them in _hits
+        grown = index.array + np.array([-radius] * 3 + [radius] * 3)
         self._grown_indexed: list[tuple[float, float, float, float, float, float, int]] = (
-            [(*box, i) for i, box in enumerate(self._grown)] if self._broad is None else []
+            [(*box, i) for i, box in enumerate(grown.tolist())] if self._broad is None else []
         )
         self._probe = fcl.CollisionObject(fcl.Sphere(radius))  # the broad phase's: the robot's bounding sphere
         self._objects = index.objects
@@ -373,8 +371,9 @@ class CollisionChecker:
     def _hits(self, i: int) -> bool:
         """The loop's test of obstacle ``i`` at the current pose: grown bounding box, then :meth:`_touches`."""
         x, y, z, _ = self._pose
-        lx, ly, lz, hx, hy, hz = self._grown[i]
-        if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
+        lx, ly, lz, hx, hy, hz = self._boxes[i]
+        r = self._radius  # the loop's grown boxes, bit for bit: lx - r is lx + (-r)
+        if x < lx - r or x > hx + r or y < ly - r or y > hy + r or z < lz - r or z > hz + r:
             return False
         return self._touches(i)
 
@@ -386,7 +385,7 @@ class CollisionChecker:
             self._placed = True
         if fcl.collide(self._object, self._objects[i], self._request):
             return True
-        contains, vertex = self._tests[i]
+        contains = self._contains[i]
         point = self._body_point
         if point is None:
             if contains(x, y, z):
@@ -395,9 +394,10 @@ class CollisionChecker:
             px, py, pz = _rotate(quaternion, *point)
             if contains(x + px, y + py, z + pz):
                 return True
-        return vertex is not None and self.robot.contains(
-            *_rotate(quaternion, vertex[0] - x, vertex[1] - y, vertex[2] - z, inverse=True)
-        )
+        if not self._fits[i]:
+            return False
+        vx, vy, vz = self._first_vertices[i].tolist()
+        return self.robot.contains(*_rotate(quaternion, vx - x, vy - y, vz - z, inverse=True))
 
     def clearance(self, position: Vector, quaternion: Vector) -> float:
         """Minimum distance [m] between the robot and the obstacles.

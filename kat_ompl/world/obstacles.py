@@ -39,8 +39,6 @@ _BOX_FACES = np.array(_BOX_TEMPLATE.faces, dtype=np.int64)
 _BOX_FACES.flags.writeable = False
 _IDENTITY_ARRAY = np.array(_IDENTITY)
 _IDENTITY_ARRAY.flags.writeable = False
-_AXES = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
-"""The rotation part of an axis-aligned box's ``_frame``."""
 
 
 def _axis_aligned_geometry(sizes: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, list[tuple[float, ...]]]:
@@ -63,8 +61,8 @@ def _axis_aligned_geometry(sizes: np.ndarray, positions: np.ndarray) -> tuple[np
     at_origin = np.abs(positions).max(axis=1) < 1e-8
     np.add(corners, positions[:, None, :], out=corners, where=~at_origin[:, None, None])
     corners.flags.writeable = False
-    rows = np.hstack([positions, np.broadcast_to(_AXES, (len(sizes), 9)), sizes / 2]).tolist()
-    return corners, list(map(tuple, rows))
+    axes = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # shared by every frame: 9 floats fewer a box
+    return corners, [(*p, *axes, *h) for p, h in zip(positions.tolist(), (sizes / 2).tolist(), strict=True)]
 
 
 class _Solid:
