@@ -226,7 +226,7 @@ class _Objects:
 
 
 class _Index:
-    """What the queries over one tuple of obstacles share, built once: boxes, point tests, FCL objects, broad phase.
+    """What the queries over one tuple of obstacles share, built once: boxes, FCL objects, broad phase.
 
     A :class:`CollisionChecker` and the :class:`PointClearance` of its
     :meth:`~CollisionChecker.point_clearance` use the same one.
@@ -246,8 +246,6 @@ class _Index:
         The rows of ``array`` as tuples of floats, for the loops.
     first_vertices : (n, 3) float
         The first of each obstacle's ``vertices`` [m].
-    contains : list of callable
-        Each obstacle's ``contains(x, y, z)``.
     broad : _BroadPhase or None
         The tree over ``array``, or None for the loop.
     objects : _Objects
@@ -267,7 +265,6 @@ class _Index:
         else:
             self.array, self.first_vertices = np.zeros((0, 6)), np.zeros((0, 3))
         self.boxes: list[_Box] = list(map(tuple, self.array.tolist()))
-        self.contains = [ob.contains for ob in obstacles]
         use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
         self.broad = _BroadPhase(self.array) if use_broad and obstacles else None
         self.objects = _Objects(obstacles, eager=self.broad is None)
@@ -312,7 +309,6 @@ class CollisionChecker:
         index = self._index = _Index(self.obstacles, broad_phase)
         self._boxes = index.boxes
         self._indices = range(len(self._boxes))
-        self._contains = index.contains
         # an obstacle small enough to fit in the robot may be inside it, and then so is its first vertex
         fits = robot.is_solid & ((index.array[:, 3:] - index.array[:, :3]).max(axis=1) <= 2.0 * radius)
         self._fits: list[bool] = fits.tolist()
@@ -385,7 +381,7 @@ class CollisionChecker:
             self._placed = True
         if fcl.collide(self._object, self._objects[i], self._request):
             return True
-        contains = self._contains[i]
+        contains = self.obstacles[i].contains
         point = self._body_point
         if point is None:
             if contains(x, y, z):
@@ -463,7 +459,7 @@ class PointClearance:
     def _use(self, index: _Index) -> None:
         self._boxes = index.boxes
         self._indices = range(len(self._boxes))
-        self._contains = index.contains
+        self._obstacles = index.obstacles
         self._broad = index.broad
         self._objects = index.objects
         self._point = fcl.CollisionObject(fcl.Sphere(1e-9))  # also the broad phase's probe
@@ -498,7 +494,7 @@ class PointClearance:
         dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
         if math.sqrt(dx * dx + dy * dy + dz * dz) >= best:
             return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
-        if self._contains[i](x, y, z):
+        if self._obstacles[i].contains(x, y, z):
             return 0.0
         d: float = fcl.distance(self._point, self._objects[i], self._request, self._result)
         return d if d < best else best
