@@ -52,7 +52,8 @@ def test_verified_kat_runs_are_flown_and_recorded(flown: dict) -> None:
         fly = r["fly"]
         seed = r["spec"]["seed"] + r["spec"]["run"]
         assert fly["trials"] == 2 and fly["disturbance"] == "indoor" and fly["seed"] == seed
-        assert fly["window1_attempted"] == 2 and 0 <= fly["passed"] == fly["window1_passed"] <= 2
+        # a trial that passed the window can still fail at the goal (it ended away from the plan's end)
+        assert fly["window1_attempted"] == 2 and 0 <= fly["passed"] <= fly["window1_passed"] <= 2
         assert fly["low"] <= fly["rate"] <= fly["high"] and fly["rate"] == fly["passed"] / 2
         assert r["spec"]["fly"] == 2 and r["spec"]["disturbance"] == "indoor"
     assert all("fly" not in r and "fly" not in r["spec"] for name, r in results.items() if "/rrt/" in name)

@@ -270,7 +270,7 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and all(result.windows_passed)
     assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
-    assert result.end_error < 0.01 and result.max_time_shift < 1e-6
+    assert result.end_error < 0.01 and result.max_time_shift < 1e-3  # path following: micrometres, microseconds
     # the planner's controllers left the headroom free at both rotor bounds
     narrow = headroom_model(plan.model, KATOptions().control_headroom)
     assert narrow.min_thrust > plan.model.min_thrust
@@ -329,5 +329,7 @@ def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> No
     assert plain.max_position_error > 0.005  # the drag is felt
     assert compensated.max_position_error < 0.4 * plain.max_position_error
     # without aerodynamics in the simulator the compensation is a model error of its own; small on this slow flight
-    nominal = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(aero_compensation=True))
+    nominal = fly_trial(
+        plan, reference, NAMED["nominal"], 1, 0, TrackingGains(path_following=False, aero_compensation=True)
+    )
     assert nominal.max_position_error < 0.01 and nominal.max_attitude_error_deg < 1.0
