@@ -51,9 +51,11 @@ controller keep the planned attitude where it counts:
   planned window passage the thrust axis is the plan's and position errors
   act through the collective thrust only; over the next 0.1 s the position
   loop's turn of the axis fades back in;
-* an axis-turn limit (``max_axis_turn_deg``, 10 degrees), so that a
+* an axis-turn limit (``max_axis_turn_deg``, 15 degrees), so that a
   correction never tilts the vehicle into a fall during the plan's
-  saturated attitude manoeuvres;
+  saturated attitude manoeuvres (10 degrees passed 45 of 60 indoor trials
+  of ten plans, 15 degrees 50, 20 degrees 14 of 24, 30 degrees 6 of 24:
+  a probe on the plans of ``docs/benchmarks.md``, 6 trials a plan);
 
 and ``position_filter`` (0.02 s, a first-order low-pass on the estimated
 position error, not on the position itself, which moves at metres per second
@@ -119,7 +121,7 @@ class TrackingGains(Options):
         0.1, "over this time on each side of the hold the position loop's turn of the thrust axis fades [s]", 0.0, 1.0
     )
     max_axis_turn_deg: float = option(
-        10.0, "largest turn of the thrust axis from the planned one by the position loop [deg] (0: no limit)", 0.0, 90.0
+        15.0, "largest turn of the thrust axis from the planned one by the position loop [deg] (0: no limit)", 0.0, 90.0
     )
 
     def axis_weight(self, t: float, passages: np.ndarray) -> float:
