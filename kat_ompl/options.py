@@ -98,7 +98,10 @@ class Options:
             raise OptionsError(f"{name}: expected a number, got {value!r}")
         if kind is int and not isinstance(value, int):
             raise OptionsError(f"{name}: expected a whole number, got {value!r}")
-        ok = math.isfinite(value)
+        try:
+            ok = math.isfinite(value)
+        except OverflowError:  # an integer beyond the float range
+            ok = False
         low, high = meta["low"], meta["high"]
         if ok and low is not None:
             ok = value > low if meta["low_open"] else value >= low

@@ -58,6 +58,10 @@ SCENE_CORPUS: dict[str, str | bytes] = {
     "deep_arrays": replace("low = [-1.0, -3.0, 0.0]", "low = " + "[" * DEEP + "]" * DEEP),
     "deep_inline_tables": replace("[robot]\n", "[robot]\nx = " + "{a=" * DEEP + "1" + "}" * DEEP + "\n"),
     "nested_twenty": replace("low = [-1.0, -3.0, 0.0]", "low = " + "[" * 20 + "1" + "]" * 20),
+    # TOML integers of any length: beyond the float range they are not finite numbers
+    "huge_integer_bound": replace("low = [-1.0, -3.0, 0.0]", "low = [-1.0, -3.0, " + "9" * 400 + "]"),
+    "huge_integer_box": extra_obstacle('type = "box"\nsize = [0.1, 0.1, 0.1]\nposition = [' + "9" * 400 + ", 0, 1]"),
+    "huge_integer_model": BASE + "\n[model]\nmass = " + "9" * 400 + "\n",
     # TOML syntax
     "no_value": replace('name = "one_wall_0"', "name ="),
     "unterminated_string": replace('name = "one_wall_0"', 'name = "one_wall_0'),

@@ -176,6 +176,7 @@ def test_cli_workers_and_scheduler_exclusive(short_plan: Path, capsys) -> None:
         ("gust_std = 1.0\n", "disturbance.aerodynamics: wind_speed or gust_std is set but wind needs aerodynamics"),
         ("gust_std = [1, 2]\n", "disturbance.gust_std: expected a single value"),
         ("gust_std = \n", "not valid TOML"),
+        ('base = "indoor"\ngust_std = ' + "9" * 400 + "\n", "disturbance.gust_std: got 999"),
     ],
 )
 def test_bad_disturbance_file_is_one_line_naming_file_and_field(tmp_path: Path, text: str, expected: str) -> None:

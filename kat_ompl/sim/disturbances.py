@@ -145,7 +145,12 @@ def _plain(path: Path, data: dict[str, Any]) -> dict[str, Any]:
         if isinstance(value, (dict, list)):
             raise SimulationError(f"{path}: disturbance.{key}: expected a single value, got {value!r}")
         default = NAMED["nominal"].get(key)
-        out[key] = float(value) if isinstance(default, float) and type(value) is int else value
+        if isinstance(default, float) and type(value) is int:
+            try:
+                value = float(value)
+            except OverflowError:
+                pass  # left an integer beyond the float range: the option's range check refuses it
+        out[key] = value
     return out
 
 

@@ -54,16 +54,24 @@ def _one_line(text: object) -> str:
 def _number(field: str, value: Any, *, positive: bool = False) -> float:
     """A finite float (``> 0`` when ``positive``); booleans and strings are rejected."""
     kind = type(value)
-    if (kind is float or kind is int) and math.isfinite(value) and (not positive or value > 0):
+    if (kind is float or kind is int) and _finite(value) and (not positive or value > 0):
         return float(value)  # the common case, without the slower checks below
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _FieldError(field, f"expected a number, got {_show(value)}")
-    x = float(value)
+    x = float(value) if _finite(value) else math.inf
     if not math.isfinite(x):
         raise _FieldError(field, f"must be a finite number, got {_show(value)}")
     if positive and x <= 0.0:
         raise _FieldError(field, f"must be > 0, got {_show(value)}")
     return x
+
+
+def _finite(value: Any) -> bool:
+    """Whether a real number is finite as a float (an integer beyond the float range is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _vector(field: str, value: Any, n: int, *, positive: bool = False) -> np.ndarray:
