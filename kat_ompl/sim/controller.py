@@ -37,7 +37,8 @@ and ``w_att`` 30 rad/s; with 4 and 25 rad/s RotorPy's rotor drag alone gave
 45 mm of tracking error on the same passage, with 8 and 30 rad/s 17 mm.
 
 Passages. Measured with RotorPy's aerodynamics on (``docs/benchmarks.md``),
-rotor drag slows a fast flight by about 1 m/s^2 along its track; a position
+rotor drag slows a fast flight by about 1 m/s^2 along its track (``k_d`` times
+the rotor speeds and 4 m/s: about 0.7 N); a position
 loop that makes this up by turning the thrust axis rolls and pitches the
 vehicle 10 to 15 degrees away from the planned attitude, which at a window
 matters more than centimetres of position. Three parts of the default
@@ -53,15 +54,16 @@ controller keep the planned attitude where it counts:
   loop's turn of the axis fades back in;
 * an axis-turn limit (``max_axis_turn_deg``, 15 degrees), so that a
   correction never tilts the vehicle into a fall during the plan's
-  saturated attitude manoeuvres (10 degrees passed 45 of 60 indoor trials
-  of ten plans, 15 degrees 50, 20 degrees 14 of 24, 30 degrees 6 of 24:
-  a probe on the plans of ``docs/benchmarks.md``, 6 trials a plan);
+  saturated attitude manoeuvres (a probe on the ten plans of
+  ``docs/benchmarks.md``, 6 ``indoor`` trials a plan: 10 degrees passed 45 of
+  60 trials, 15 degrees 50; on four of the plans 10, 15, 20 and 30 degrees
+  passed 16, 21, 14 and 6 of 24);
 
 and ``position_filter`` (0.02 s, a first-order low-pass on the estimated
 position error, not on the position itself, which moves at metres per second
 through a window) keeps the ``indoor`` model's white 1 kHz estimate noise from
 asking for thrust steps (5 mm of noise alone: 0 of 10 passed window 1 without
-it). With no error at all the command is still exactly ``u_r``.
+it).
 
 ``aero_compensation`` (off by default): the wrench RotorPy's aerodynamic model
 adds at the estimated state in still air (with the Hummingbird coefficients,

@@ -391,13 +391,13 @@ def fly_trial(
     path = [s[0:3].copy()]
     max_pos = max_att = max_shift = 0.0
     contact: int | None = None
-    t = t_plan = phase = 0.0
+    t = phase = 0.0
+    ref, t_plan = reference.at(phase)  # the planned instant followed, updated after each step
     for k in range(1, STRETCH * n + 1):
         if phase >= n:
             break
         i = min(int(phase), n - 1)
         h = float(reference.steps[i])
-        ref, t_plan = reference.at(phase)
         noise = sigma * noise_rng.standard_normal(12)
         est = s.copy()
         est[0:3] += noise[0:3]
