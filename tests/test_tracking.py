@@ -1,4 +1,4 @@
-"""The tracking controller's passage hold, axis-turn limit and path following, and the planner's control headroom."""
+"""The tracking controller (passage hold, axis-turn limit, axial gain, path following) and the control headroom."""
 
 from __future__ import annotations
 
@@ -42,6 +42,27 @@ def test_position_loop_turns_the_axis_at_most_the_limit() -> None:
     assert capped == pytest.approx(10.0, abs=1e-6)
     assert small == pytest.approx(_hover_tilt(TrackingGains(max_axis_turn_deg=0.0, position_filter=0.0), 0.01 * big))
     assert _hover_tilt(TrackingGains(position_filter=0.0), big, weight=0.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_axial_gain_acts_on_the_collective_thrust_along_the_planned_axis_only() -> None:
+    model = QuadrotorModel()
+    hover = np.zeros(13)
+    hover[3] = 1.0
+    u_hover = np.full(4, model.mass * model.gravity / 4.0)
+
+    def collective(gains: TrackingGains, error: np.ndarray) -> float:
+        s = hover.copy()
+        s[0:3] += error
+        return float(sum(TrackingController(model, gains).thrusts(s, hover, u_hover)))
+
+    weight = model.mass * model.gravity
+    below = np.array([0.0, 0.0, -0.01])  # 1 cm below a hover point: along the planned thrust axis
+    beside = np.array([0.01, 0.0, 0.0])
+    for w_a, w in ((16.0, 16.0), (0.0, 8.0), (8.0, 8.0)):
+        g = TrackingGains(position_filter=0.0, position_frequency=8.0, axial_frequency=w_a)
+        assert collective(g, below) - weight == pytest.approx(model.mass * w**2 * 0.01, rel=1e-9)
+        assert collective(g, beside) == pytest.approx(weight, rel=1e-9)  # the axis turns; the level thrust does not
+    assert collective(TrackingGains(position_filter=0.0), np.zeros(3)) == pytest.approx(weight, rel=1e-12)
 
 
 def _line(speed: float, n: int = 100, h: float = 0.001) -> Reference:

@@ -14,7 +14,11 @@ With the planned state ``(p_r, R_r, v_r, W_r)`` and thrusts ``u_r`` (wrench
   ``R_r e3`` cut so that the turn is at most ``max_axis_turn_deg``;
   ``R_d`` is ``R_r`` turned by the smallest rotation taking ``R_r e3`` to
   ``b3_d``;
-* collective thrust ``f = (f_r R_r e3 + dF) . R e3`` (at least 0);
+* collective thrust ``f = (f_r R_r e3 + dF + dF_a) . R e3`` (at least 0), where
+  ``dF_a`` stiffens the loop along the planned thrust axis ``b3_r = R_r e3``:
+  ``dF_a = -(((k_xa - k_x) e_x + (k_va - k_v) e_v) . b3_r) b3_r``, with
+  ``k_xa = m w_a^2`` and ``k_va = 2 zeta_pos m w_a`` for ``w_a`` =
+  ``axial_frequency`` (the axis itself is turned by ``dF`` alone);
 * moment ``M = M_r - k_R e_R - k_W (W - R^T R_d W_r)``,
   ``e_R = vee(R_d^T R - R^T R_d) / 2``;
 * rotor thrusts by :func:`kat_ompl.dynamics.controllers.allocate`
@@ -58,6 +62,17 @@ controller keep the planned attitude where it counts:
   ``docs/benchmarks.md``, 6 ``indoor`` trials a plan: 10 degrees passed 45 of
   60 trials, 15 degrees 50; on four of the plans 10, 15, 20 and 30 degrees
   passed 16, 21, 14 and 6 of 24);
+
+an axial gain (``axial_frequency``, 16 rad/s against the position loop's 8):
+the collective thrust answers an error along the planned thrust axis twice as
+fast as the axis turns. The thrust is the fast channel (the motors' lag, 0.02
+s under ``indoor``, against the attitude loop's turn), and through an 85-degree
+window it is the only one: there the planned axis lies almost along the
+window's short side, the direction with the least room, and the passage hold
+keeps the axis fixed. Measured on the 85-degree plans of ``docs/benchmarks.md``
+(8 ``indoor`` trials on each of two plans): 8 of 16 passed both windows with
+8 rad/s, 15 with 16 rad/s, 14 with 24 rad/s; stiffening only within the
+passage hold passed 12 of 16, as the error along the axis builds up before it;
 
 and ``position_filter`` (0.02 s, a first-order low-pass on the estimated
 position error, not on the position itself, which moves at metres per second
@@ -122,6 +137,13 @@ class TrackingGains(Options):
     passage_ramp: float = option(
         0.1, "over this time on each side of the hold the position loop's turn of the thrust axis fades [s]", 0.0, 1.0
     )
+    axial_frequency: float = option(
+        16.0,
+        "natural frequency of the collective thrust's answer to an error along the planned thrust axis [rad/s] "
+        "(0: position_frequency)",
+        0.0,
+        100.0,
+    )
     max_axis_turn_deg: float = option(
         15.0, "largest turn of the thrust axis from the planned one by the position loop [deg] (0: no limit)", 0.0, 90.0
     )
@@ -178,6 +200,9 @@ class TrackingController:
         j = np.array(model.inertia)
         self.k_x = model.mass * g.position_frequency**2
         self.k_v = 2.0 * g.position_damping * g.position_frequency * model.mass
+        w_axial = g.axial_frequency or g.position_frequency
+        self.dk_xa = model.mass * w_axial**2 - self.k_x  # k_xa - k_x
+        self.dk_va = 2.0 * g.position_damping * w_axial * model.mass - self.k_v  # k_va - k_v
         self.k_r = j * g.attitude_frequency**2
         self.k_w = 2.0 * g.attitude_damping * g.attitude_frequency * j
         self.floor = g.thrust_floor * model.mass * model.gravity
@@ -216,13 +241,15 @@ class TrackingController:
         if self._e_x is not None:
             e_x = self._keep * self._e_x + (1.0 - self._keep) * e_x
         self._e_x = e_x
-        d_f = -self.k_x * e_x - self.k_v * (s[7:10] - ref[7:10])
+        e_v = s[7:10] - ref[7:10]
+        d_f = -self.k_x * e_x - self.k_v * e_v
         if external is not None:
             d_f = d_f - external[0]
         axis = self._axis(max(f_r, self.floor), b3_r, axis_weight * d_f)
         n = float(np.linalg.norm(axis))
         r_d = _turn(b3_r, axis / n) @ r_ref if n > 1e-9 else r_ref
-        f = max(0.0, float((f_r * b3_r + d_f) @ r[:, 2]))
+        d_f_axial = -float((self.dk_xa * e_x + self.dk_va * e_v) @ b3_r) * b3_r
+        f = max(0.0, float((f_r * b3_r + d_f + d_f_axial) @ r[:, 2]))
         e_r = _half_vee(r_d.T @ r - r.T @ r_d)
         e_w = s[10:13] - r.T @ r_d @ ref[10:13]
         moment = m_r - self.k_r * e_r - self.k_w * e_w
