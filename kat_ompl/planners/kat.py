@@ -173,7 +173,7 @@ class KATOptions(Options):
         0.005, "clearance the local paths keep beyond safety_margin, for the flight's tracking error [m]", 0.0, 1.0
     )
     control_headroom: float = option(
-        0.08,
+        0.15,
         "share of each rotor's thrust range the flight's controllers leave free at both bounds, for feedback "
         "on the vehicle",
         0.0,
