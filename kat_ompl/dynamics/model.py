@@ -213,19 +213,92 @@ def rk4_step(model: QuadrotorModel, s: Vector, u: Vector, h: float) -> list[floa
 
 
 def _rk4(s: Vector, c: _Constants, h: float) -> list[float]:
-    """:func:`rk4_step` given :func:`_constants` (the same arithmetic in the same order: the same numbers)."""
-    k1 = _rates(s, *c)
-    k2 = _rates([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], *c)
-    k3 = _rates([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], *c)
-    k4 = _rates([a + h * b for a, b in zip(s, k3, strict=True)], *c)
+    """:func:`rk4_step` given :func:`_constants`.
+
+    :func:`_rates` written out for the four stages, in scalars: the same arithmetic in the same
+    order, so the same numbers, without a list per stage (the positions of the intermediate
+    stages are not formed: the rates do not depend on them).
+    """
+    a, m1, m2, m3, jx, jy, jz, g = c
+    x, y, z, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = s
+    jzy, jxz, jyx = jz - jy, jx - jz, jy - jx
+    hh = 0.5 * h
+    # k1 = rates(s)
+    q1w = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    q1x = 0.5 * (qw * wx + qy * wz - qz * wy)
+    q1y = 0.5 * (qw * wy + qz * wx - qx * wz)
+    q1z = 0.5 * (qw * wz + qx * wy - qy * wx)
+    v1x = a * (2.0 * (qx * qz + qw * qy))
+    v1y = a * (2.0 * (qy * qz - qw * qx))
+    v1z = a * (1.0 - 2.0 * (qx * qx + qy * qy)) - g
+    w1x = (m1 - jzy * wy * wz) / jx
+    w1y = (m2 - jxz * wz * wx) / jy
+    w1z = (m3 - jyx * wx * wy) / jz
+    # k2 = rates(s + h/2 k1)
+    pw, px, py, pz = qw + hh * q1w, qx + hh * q1x, qy + hh * q1y, qz + hh * q1z
+    ux, uy, uz = vx + hh * v1x, vy + hh * v1y, vz + hh * v1z
+    ox, oy, oz = wx + hh * w1x, wy + hh * w1y, wz + hh * w1z
+    q2w = 0.5 * (-px * ox - py * oy - pz * oz)
+    q2x = 0.5 * (pw * ox + py * oz - pz * oy)
+    q2y = 0.5 * (pw * oy + pz * ox - px * oz)
+    q2z = 0.5 * (pw * oz + px * oy - py * ox)
+    v2x = a * (2.0 * (px * pz + pw * py))
+    v2y = a * (2.0 * (py * pz - pw * px))
+    v2z = a * (1.0 - 2.0 * (px * px + py * py)) - g
+    w2x = (m1 - jzy * oy * oz) / jx
+    w2y = (m2 - jxz * oz * ox) / jy
+    w2z = (m3 - jyx * ox * oy) / jz
+    p2x, p2y, p2z = ux, uy, uz
+    # k3 = rates(s + h/2 k2)
+    pw, px, py, pz = qw + hh * q2w, qx + hh * q2x, qy + hh * q2y, qz + hh * q2z
+    ux, uy, uz = vx + hh * v2x, vy + hh * v2y, vz + hh * v2z
+    ox, oy, oz = wx + hh * w2x, wy + hh * w2y, wz + hh * w2z
+    q3w = 0.5 * (-px * ox - py * oy - pz * oz)
+    q3x = 0.5 * (pw * ox + py * oz - pz * oy)
+    q3y = 0.5 * (pw * oy + pz * ox - px * oz)
+    q3z = 0.5 * (pw * oz + px * oy - py * ox)
+    v3x = a * (2.0 * (px * pz + pw * py))
+    v3y = a * (2.0 * (py * pz - pw * px))
+    v3z = a * (1.0 - 2.0 * (px * px + py * py)) - g
+    w3x = (m1 - jzy * oy * oz) / jx
+    w3y = (m2 - jxz * oz * ox) / jy
+    w3z = (m3 - jyx * ox * oy) / jz
+    p3x, p3y, p3z = ux, uy, uz
+    # k4 = rates(s + h k3)
+    pw, px, py, pz = qw + h * q3w, qx + h * q3x, qy + h * q3y, qz + h * q3z
+    ux, uy, uz = vx + h * v3x, vy + h * v3y, vz + h * v3z
+    ox, oy, oz = wx + h * w3x, wy + h * w3y, wz + h * w3z
+    q4w = 0.5 * (-px * ox - py * oy - pz * oz)
+    q4x = 0.5 * (pw * ox + py * oz - pz * oy)
+    q4y = 0.5 * (pw * oy + pz * ox - px * oz)
+    q4z = 0.5 * (pw * oz + px * oy - py * ox)
+    v4x = a * (2.0 * (px * pz + pw * py))
+    v4y = a * (2.0 * (py * pz - pw * px))
+    v4z = a * (1.0 - 2.0 * (px * px + py * py)) - g
+    w4x = (m1 - jzy * oy * oz) / jx
+    w4y = (m2 - jxz * oz * ox) / jy
+    w4z = (m3 - jyx * ox * oy) / jz
     h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)]
-    n = math.sqrt(out[3] ** 2 + out[4] ** 2 + out[5] ** 2 + out[6] ** 2)
-    out[3] /= n
-    out[4] /= n
-    out[5] /= n
-    out[6] /= n
-    return out
+    rw = qw + h6 * (q1w + 2.0 * q2w + 2.0 * q3w + q4w)
+    rx = qx + h6 * (q1x + 2.0 * q2x + 2.0 * q3x + q4x)
+    ry = qy + h6 * (q1y + 2.0 * q2y + 2.0 * q3y + q4y)
+    rz = qz + h6 * (q1z + 2.0 * q2z + 2.0 * q3z + q4z)
+    n = math.sqrt(rw**2 + rx**2 + ry**2 + rz**2)
+    return [
+        x + h6 * (vx + 2.0 * p2x + 2.0 * p3x + ux),
+        y + h6 * (vy + 2.0 * p2y + 2.0 * p3y + uy),
+        z + h6 * (vz + 2.0 * p2z + 2.0 * p3z + uz),
+        rw / n,
+        rx / n,
+        ry / n,
+        rz / n,
+        vx + h6 * (v1x + 2.0 * v2x + 2.0 * v3x + v4x),
+        vy + h6 * (v1y + 2.0 * v2y + 2.0 * v3y + v4y),
+        vz + h6 * (v1z + 2.0 * v2z + 2.0 * v3z + v4z),
+        wx + h6 * (w1x + 2.0 * w2x + 2.0 * w3x + w4x),
+        wy + h6 * (w1y + 2.0 * w2y + 2.0 * w3y + w4y),
+        wz + h6 * (w1z + 2.0 * w2z + 2.0 * w3z + w4z),
+    ]
 
 
 def integrate(model: QuadrotorModel, s: Vector, u: Vector, duration: float, step: float) -> list[float]:
