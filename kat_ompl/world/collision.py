@@ -42,8 +42,10 @@ the two point tests)
     bounding radius, is tested in Python first, and the robot's
     ``fcl.CollisionObject`` is moved (``setTranslation`` and
     ``setQuatRotation``, 0.8 us; building an ``fcl.Transform`` costs 1.9 us)
-    only when some obstacle is that close. ``clearance`` skips obstacles whose
-    bounding box is farther than the best distance so far. Its cost is FCL's
+    only when some obstacle is that close. ``clearance`` visits the obstacles
+    nearest bounding box first and skips those whose bounding box is farther
+    than the best distance so far (between two walls, the far one costs no FCL
+    call; the minimum is the same in any order). Its cost is FCL's
     BVH distance itself, about 10 to 20 us against a wall mesh (32 triangles):
     the flat faces parallel to the robot's leave FCL's traversal little to
     prune. ``numpy`` arrays as arguments cost about 1 us more than lists.
@@ -106,6 +108,15 @@ def _rotate(q: Vector, x: float, y: float, z: float, inverse: bool = False) -> t
         y + w * ty + (c * tx - a * tz),
         z + w * tz + (a * ty - b * tx),
     )
+
+
+def _gap(box: _Box, x: float, y: float, z: float) -> float:
+    """Distance [m] from the point ``(x, y, z)`` to the axis-aligned box (0 inside it)."""
+    lx, ly, lz, hx, hy, hz = box
+    dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
+    dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
+    dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 class _BroadPhase:
@@ -308,7 +319,6 @@ class CollisionChecker:
             self._body_point = (x, y, z)
         index = self._index = _Index(self.obstacles, broad_phase)
         self._boxes = index.boxes
-        self._indices = range(len(self._boxes))
         # an obstacle small enough to fit in the robot may be inside it, and then so is its first vertex
         fits = robot.is_solid & ((index.array[:, 3:] - index.array[:, :3]).max(axis=1) <= 2.0 * radius)
         self._fits: list[bool] = fits.tolist()
@@ -416,20 +426,21 @@ class CollisionChecker:
         self._pose = (x, y, z, quaternion)
         if self._broad is not None:
             return max(self._broad.nearest(self._probe, x, y, z, self._closer), 0.0)
+        # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
         best = math.inf
-        closer = self._closer
-        for i in self._indices:
-            best = closer(i, best)
+        radius = self._radius
+        for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
+            if gap - radius >= best:
+                break
+            d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
+            if d < best:
+                best = d
         return max(best, 0.0)
 
     def _closer(self, i: int, best: float) -> float:
         """``min(best, distance to obstacle i)``; no FCL call when even the bounding sphere is farther."""
         x, y, z, _ = self._pose
-        lx, ly, lz, hx, hy, hz = self._boxes[i]
-        dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
-        dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
-        dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
-        if math.sqrt(dx * dx + dy * dy + dz * dz) - self._radius >= best:
+        if _gap(self._boxes[i], x, y, z) - self._radius >= best:
             return best
         d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
         return d if d < best else best
@@ -458,7 +469,6 @@ class PointClearance:
 
     def _use(self, index: _Index) -> None:
         self._boxes = index.boxes
-        self._indices = range(len(self._boxes))
         self._obstacles = index.obstacles
         self._broad = index.broad
         self._objects = index.objects
@@ -477,22 +487,22 @@ class PointClearance:
         t = self._t
         t[0], t[1], t[2] = x, y, z
         self._point.setTranslation(t)
+        # nearest bounding box first, so that the obstacles beyond the nearest distance cost no query
         best = math.inf
-        closer = self._closer
-        for i in self._indices:
-            best = closer(i, best)
-            if best <= 0.0:
-                break
+        for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
+            if gap >= best:
+                break  # this box and the ones after it are farther than the nearest obstacle so far
+            if self._obstacles[i].contains(x, y, z):
+                return 0.0
+            d: float = fcl.distance(self._point, self._objects[i], self._request, self._result)
+            if d < best:
+                best = d
         return max(best, 0.0)
 
     def _closer(self, i: int, best: float) -> float:
         """``min(best, distance to obstacle i)``: 0 inside it; no FCL call when its bounding box is farther."""
         x, y, z = self._xyz
-        lx, ly, lz, hx, hy, hz = self._boxes[i]
-        dx = lx - x if x < lx else (x - hx if x > hx else 0.0)
-        dy = ly - y if y < ly else (y - hy if y > hy else 0.0)
-        dz = lz - z if z < lz else (z - hz if z > hz else 0.0)
-        if math.sqrt(dx * dx + dy * dy + dz * dz) >= best:
+        if _gap(self._boxes[i], x, y, z) >= best:
             return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
         if self._obstacles[i].contains(x, y, z):
             return 0.0
