@@ -108,15 +108,19 @@ class ProblemView:
         quaternion's norm within 1e-9 of 1), so the answers are those of the OMPL route, without
         writing an OMPL state and calling back into Python through ``si.isValid``.
         """
-        x, y, z, qw, qx, qy, qz = (float(v) for v in s[:7])
+        rates: Sequence[float]
+        if len(s) == 13:
+            x, y, z, qw, qx, qy, qz, *rates = map(float, s)
+        else:
+            x, y, z, qw, qx, qy, qz = map(float, s[:7])
+            rates = ZERO_RATES
         n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
         if not (0.0 < n < math.inf):
             return None
         q = (qw / n, qx / n, qy / n, qz / n)
         if not _unit(q):
             return None
-        values = (x, y, z, *(float(v) for v in s[7:13])) if len(s) == 13 else (x, y, z, *ZERO_RATES)
-        for v, lo, hi in zip(values, self._low, self._high, strict=True):
+        for v, lo, hi in zip((x, y, z, *rates), self._low, self._high, strict=True):
             if v - _EPS > hi or v + _EPS < lo:
                 return None
         return (x, y, z), q
@@ -176,7 +180,7 @@ class ProblemView:
         """The validity checker's clearance of a state, or of a pose at rest [m] (0 where it provides none)."""
         self._count()
         if self._direct is not None:
-            x, y, z, qw, qx, qy, qz = (float(v) for v in pose[:7])
+            x, y, z, qw, qx, qy, qz = map(float, pose[:7])
             n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
             return float(self._direct.clearance((x, y, z), (qw / n, qx / n, qy / n, qz / n)))
         self._write(pose)
