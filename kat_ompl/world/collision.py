@@ -334,6 +334,9 @@ class CollisionChecker:
         self._objects = index.objects
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
+        # the last pose (x, y, z, qw, qx, qy, qz) the exact tests found free: a clearance query of it,
+        # which usually follows its validity check, needs only the distance
+        self._free: tuple[float, ...] = ()
 
     def point_clearance(self) -> PointClearance:
         """The :class:`PointClearance` of the same obstacles, sharing this checker's boxes, FCL objects, broad phase."""
@@ -361,7 +364,10 @@ class CollisionChecker:
         if self._broad is not None:
             self._pose = (x, y, z, quaternion)
             self._placed = False
-            return self._broad.any_containing(self._probe, x, y, z, self._hits)
+            if self._broad.any_containing(self._probe, x, y, z, self._hits):
+                return True
+            self._free = (x, y, z, *quaternion)
+            return False
         near = False
         for lx, ly, lz, hx, hy, hz, i in self._grown_indexed:
             if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
@@ -372,6 +378,8 @@ class CollisionChecker:
                 near = True
             if self._touches(i):
                 return True
+        if near:
+            self._free = (x, y, z, *quaternion)
         return False
 
     def _hits(self, i: int) -> bool:
@@ -410,15 +418,20 @@ class CollisionChecker:
 
         ``0.0`` in collision (never negative), ``inf`` without obstacles.
         """
-        if self.in_collision(position, quaternion):
+        if self._collides(position, quaternion):
             return 0.0
         return self._distance(position, quaternion)
 
     def check(self, position: Vector, quaternion: Vector) -> CollisionResult:
         """Collision and clearance together (see :meth:`in_collision` and :meth:`clearance`)."""
-        if self.in_collision(position, quaternion):
+        if self._collides(position, quaternion):
             return CollisionResult(True, 0.0)
         return CollisionResult(False, self._distance(position, quaternion))
+
+    def _collides(self, position: Vector, quaternion: Vector) -> bool:
+        """:meth:`in_collision`, answered without the tests for the last pose they found free."""
+        x, y, z = position
+        return (x, y, z, *quaternion) != self._free and self.in_collision(position, quaternion)
 
     def _distance(self, position: Vector, quaternion: Vector) -> float:
         x, y, z = position
