@@ -175,8 +175,8 @@ _Constants = tuple[float, float, float, float, float, float, float, float]
 
 
 def _constants(model: QuadrotorModel, u: Vector) -> _Constants:
-    """What :func:`_rates` needs of the model and the thrusts: ``(f/m, M1, M2, M3, Jx, Jy, Jz, g)``."""
-    f, m1, m2, m3 = model.wrench(u)
+    """What :func:`_rates` needs, as Python floats: ``(f/m, M1, M2, M3, Jx, Jy, Jz, g)`` of the model and thrusts."""
+    f, m1, m2, m3 = model.wrench([float(v) for v in u])
     jx, jy, jz = model.inertia
     return f / model.mass, m1, m2, m3, jx, jy, jz, model.gravity
 
@@ -305,13 +305,15 @@ def integrate(model: QuadrotorModel, s: Vector, u: Vector, duration: float, step
     """Integrate for ``duration`` seconds (negative: backward in time) with constant thrusts.
 
     The interval is split into ``ceil(|duration| / step)`` equal RK4 steps, so
-    the result does not depend on how the caller chunks whole steps.
+    the result does not depend on how the caller chunks whole steps. The state
+    is taken as Python floats (the same numbers as numpy's, whose scalar
+    arithmetic costs three times as much), and so is the result.
     """
     if not (math.isfinite(duration) and math.isfinite(step) and step > 0):
         raise DynamicsError(f"integrate: need a finite duration and a step > 0, got {duration!r}, {step!r}")
     n = max(1, math.ceil(abs(duration) / step - 1e-9))
-    h = duration / n
-    out = list(s)
+    h = float(duration) / n
+    out = [float(v) for v in s]
     c = _constants(model, u)
     for _ in range(n):
         out = _rk4(out, c, h)
