@@ -45,7 +45,8 @@ the two point tests)
     only when some obstacle is that close. ``clearance`` visits the obstacles
     nearest bounding box first and skips those whose bounding box is farther
     than the best distance so far (between two walls, the far one costs no FCL
-    call; the minimum is the same in any order). Its cost is FCL's
+    call; the minimum is the same in any order), and remembers the distances of up
+    to :data:`DISTANCE_MEMO` free poses it measured. Its cost is FCL's
     BVH distance itself, about 10 to 20 us against a wall mesh (32 triangles):
     the flat faces parallel to the robot's leave FCL's traversal little to
     prune. ``numpy`` arrays as arguments cost about 1 us more than lists.
@@ -67,7 +68,7 @@ if TYPE_CHECKING:
     from .geometry import RobotGeometry
     from .obstacles import Obstacle
 
-__all__ = ["BROAD_PHASE_MIN", "CollisionChecker", "CollisionResult", "PointClearance"]
+__all__ = ["BROAD_PHASE_MIN", "DISTANCE_MEMO", "CollisionChecker", "CollisionResult", "PointClearance"]
 
 BROAD_PHASE_MIN = 16
 """Fewest obstacles for which the queries go through the broad phase (:class:`_BroadPhase`) instead of a loop."""
@@ -75,6 +76,8 @@ _Box = tuple[float, float, float, float, float, float]
 """``(lx, ly, lz, hx, hy, hz)`` [m]."""
 _GROW = 1e-6
 """Margin [m] by which the broad phase's boxes exceed the bounding boxes, so that rounding never drops a candidate."""
+DISTANCE_MEMO = 4096
+"""Free poses whose distance :class:`CollisionChecker` remembers (stages query some states again); cleared when full."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -337,6 +340,7 @@ class CollisionChecker:
         # the last pose (x, y, z, qw, qx, qy, qz) the exact tests found free: a clearance query of it,
         # which usually follows its validity check, needs only the distance
         self._free: tuple[float, ...] = ()
+        self._distances: dict[tuple[float, ...], float] = {}  # (x, y, z, qw, qx, qy, qz) -> distance
 
     def point_clearance(self) -> PointClearance:
         """The :class:`PointClearance` of the same obstacles, sharing this checker's boxes, FCL objects, broad phase."""
@@ -434,7 +438,19 @@ class CollisionChecker:
         return (x, y, z, *quaternion) != self._free and self.in_collision(position, quaternion)
 
     def _distance(self, position: Vector, quaternion: Vector) -> float:
+        """Distance of a free pose: remembered (:data:`DISTANCE_MEMO`), else :meth:`_measure`."""
         x, y, z = position
+        key = (x, y, z, *quaternion)
+        d = self._distances.get(key)
+        if d is None:
+            d = self._measure(x, y, z, quaternion)
+            if len(self._distances) >= DISTANCE_MEMO:
+                self._distances.clear()
+            self._distances[key] = d
+        return d
+
+    def _measure(self, x: float, y: float, z: float, quaternion: Vector) -> float:
+        """Distance of a free pose from FCL."""
         self._place(x, y, z, quaternion)
         self._pose = (x, y, z, quaternion)
         if self._broad is not None:
