@@ -79,10 +79,11 @@ def allocate(model: QuadrotorModel, f: float, moment: Vector) -> tuple[float, fl
 
     Priority: roll and pitch moments (scaled down if they alone exceed the
     thrust range), then the collective thrust (moved into the feasible
-    interval), then the yaw moment (clipped to the headroom left).
+    interval), then the yaw moment (clipped to the headroom left). The moment is
+    taken as Python floats (the same numbers as numpy's, in cheaper arithmetic).
     """
     lo, hi = model.min_thrust, model.max_thrust
-    m1, m2, m3 = moment
+    m1, m2, m3 = map(float, moment)
     r = model.rotor_thrusts(0.0, m1, m2, 0.0)
     span = max(r) - min(r)
     if span > hi - lo:
@@ -136,7 +137,7 @@ class GeometricController:
         self.model = model
         self.gains = gains or ControllerGains()
         g = self.gains
-        j = np.array(model.inertia)
+        j = self._inertia = np.array(model.inertia)
         self.k_r = j * g.attitude_frequency**2
         self.k_w = 2.0 * g.attitude_damping * g.attitude_frequency * j
         self.k_v_stab = model.mass / g.velocity_time_constant
@@ -165,7 +166,7 @@ class GeometricController:
         w = np.array(s[10:13])
         e = r_d.T @ r - r.T @ r_d
         e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
-        j = np.array(self.model.inertia)
+        j = self._inertia
         e_w = w if w_d is None else w - r.T @ r_d @ w_d
         moment = -self.k_r * e_r - self.k_w * e_w + cross(w, j * w)
         f = max(0.0, float(f_world @ r[:, 2]))
