@@ -460,10 +460,8 @@ class CollisionChecker:
         radius = self._radius
         for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
             if gap - radius >= best:
-                break
-            d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
-            if d < best:
-                best = d
+                break  # this box and the ones after it are farther than the nearest obstacle so far
+            best = self._closer(i, best)
         return max(best, 0.0)
 
     def _closer(self, i: int, best: float) -> float:
@@ -521,11 +519,9 @@ class PointClearance:
         for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
             if gap >= best:
                 break  # this box and the ones after it are farther than the nearest obstacle so far
-            if self._obstacles[i].contains(x, y, z):
-                return 0.0
-            d: float = fcl.distance(self._point, self._objects[i], self._request, self._result)
-            if d < best:
-                best = d
+            best = self._closer(i, best)
+            if best <= 0.0:
+                break
         return max(best, 0.0)
 
     def _closer(self, i: int, best: float) -> float:
