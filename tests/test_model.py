@@ -94,6 +94,25 @@ def test_rk4_is_fourth_order() -> None:
     assert 10 < err[0] / err[1] < 24  # ~16 for a 4th-order method
 
 
+def test_rk4_step_is_classical_rk4_of_the_derivative_to_the_last_bit() -> None:
+    """The scalar RK4 (written out per stage for speed) against RK4 composed from ``derivative``."""
+    model = QuadrotorModel(inertia=(0.006, 0.008, 0.012))  # unequal, so every gyroscopic term counts
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        s = [float(v) for v in random_aggressive_state(rng)]
+        u = [float(v) for v in rng.uniform(model.min_thrust, model.max_thrust, 4)]
+        h = float(rng.choice([0.005, -0.005, 0.0013]))
+        k1 = derivative(model, s, u)
+        k2 = derivative(model, [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], u)
+        k3 = derivative(model, [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], u)
+        k4 = derivative(model, [a + h * b for a, b in zip(s, k3, strict=True)], u)
+        h6 = h / 6.0
+        out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)]
+        n = math.sqrt(out[3] ** 2 + out[4] ** 2 + out[5] ** 2 + out[6] ** 2)
+        out[3:7] = [v / n for v in out[3:7]]
+        assert rk4_step(model, s, u, h) == out
+
+
 def test_integrate_splits_duration_into_equal_steps() -> None:
     s0 = random_aggressive_state(np.random.default_rng(3))
     u = [1.0, 2.0, 3.0, 2.0]
