@@ -8,16 +8,25 @@ its own process; its wall time and peak resident memory come from ``os.wait4``.
     python benchmarks/large_worlds.py --out docs/large_worlds.md [--counts 0,1,2,3,4,5] [--seeds 3]
         [--time 5] [--deadline 1]
     python benchmarks/large_worlds.py --tables queries --counts 0,1,2,3,4 --out queries.md
+    python benchmarks/large_worlds.py --tables versions --counts 5 --seeds 5 --baseline 9ebdf82 --out v.md
 
 Columns: `kat scene` (load, validate, summary); `kat plan --time T` (default 5 s: whether it solved,
 the median planning time, that is the time of ``ss.solve(T)`` as `kat plan` prints it, the median
 wall time of the whole process with the scene loading, the largest peak memory); `kat plan --time D`
 (default 1 s, which no seed meets): the largest overshoot of the planning time over ``D``.
+
+Every command is the ``kat`` program as a user runs it (``python -m kat_ompl``, which is what the
+console script runs). ``--tables versions --baseline COMMIT`` checks the old version out with ``git
+worktree`` into a temporary folder and runs its ``kat scene`` and ``kat plan --time T`` (through
+``PYTHONPATH``, in the same virtual environment) in turn with this version's, seed by seed, so that
+both meet the same machine: the median wall time of each whole command, the median planning time,
+the largest peak memory.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -32,7 +41,7 @@ import trimesh
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = ROOT / "scenes" / "two_walls_50.toml"
-KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
+KAT = [sys.executable, "-m", "kat_ompl"]
 
 
 def box_scene(count: int, folder: Path) -> Path:
@@ -61,11 +70,15 @@ def mesh_scene(folder: Path) -> Path:
     return path
 
 
-def run(args: list[str], cwd: Path) -> tuple[int, str, float, float]:
-    """One command: (exit status, stdout, wall time [s], peak resident memory [MB])."""
+def run(args: list[str], cwd: Path, pythonpath: Path | None = None) -> tuple[int, str, float, float]:
+    """One command (of the version in ``pythonpath``, default this one): (exit status, stdout, wall time [s], peak
+    resident memory [MB])."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # buffered output, as for a user
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
     t0 = time.perf_counter()
     with tempfile.TemporaryFile("w+") as out:
-        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.DEVNULL, cwd=cwd)
+        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.DEVNULL, cwd=cwd, env=env)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
@@ -106,6 +119,42 @@ def measure(scene: Path, label: str, seeds: int, limit: float, deadline: float, 
         f"{statistics.median(plan_t):.2f} | {max(plan_t):.2f} | {statistics.median(plan_wall):.1f} | "
         f"{max(rss):.0f} | {max(over):+.3f} |"
     )
+
+
+def versions(scenes: list[tuple[Path, str]], baseline: str, seeds: int, limit: float, work: Path) -> list[str]:
+    """Rows of ``--tables versions``: the version at ``baseline`` and this one, in turn on each seed."""
+    old = work / "baseline"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), baseline],
+                   check=True, capture_output=True)  # fmt: skip
+    rows = []
+    try:
+        for scene, label in scenes:
+            result: dict[str, dict[str, list[float]]] = {
+                v: {"scene": [], "solved": [], "plan": [], "wall": [], "rss": []} for v in (baseline, "this version")
+            }
+            for seed in range(1, seeds + 1):
+                for version, path in ((baseline, old), ("this version", None)):
+                    r = result[version]
+                    status, _, wall, peak = run([*KAT, "scene", str(scene)], work, path)
+                    r["scene"].append(wall if status == 0 else math.nan)
+                    r["rss"].append(peak)
+                    out = work / f"{scene.stem}_{seed}.csv"
+                    cmd = [*KAT, "plan", str(scene), "--seed", str(seed), "--time", str(limit), "--out", str(out)]
+                    status, text, wall, peak = run(cmd, work, path)
+                    r["solved"].append(status == 0)
+                    r["plan"].append(planning_time(text))
+                    r["wall"].append(wall)
+                    r["rss"].append(peak)
+            for version, r in result.items():
+                rows.append(
+                    f"| {label} | {version} | {statistics.median(r['scene']):.2f} | {sum(r['solved']):.0f}/{seeds} | "
+                    f"{statistics.median(r['plan']):.2f} | {statistics.median(r['wall']):.2f} | "
+                    f"{max(r['wall']):.2f} | {max(r['rss']):.0f} |"
+                )
+                print(rows[-1], flush=True)
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+    return rows
 
 
 def query_costs(counts: list[int], repeats: int = 2000) -> list[str]:
@@ -158,9 +207,17 @@ def main() -> int:
     ap.add_argument("--time", type=float, default=5.0, help="planning time limit of the main runs [s]")
     ap.add_argument("--deadline", type=float, default=1.0, help="time limit of the overshoot runs [s]")
     ap.add_argument("--no-mesh", action="store_true", help="leave out the floor-mesh scene")
-    ap.add_argument("--tables", default="commands", help="commands (the table above) or queries (per-query costs)")
+    ap.add_argument(
+        "--tables",
+        default="commands",
+        choices=("commands", "queries", "versions"),
+        help="commands (the table above), queries (per-query costs) or versions (against --baseline)",
+    )
+    ap.add_argument("--baseline", default="", help="the old commit of --tables versions")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
+    if a.tables == "versions" and not a.baseline:
+        ap.error("--tables versions needs --baseline COMMIT")
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     if a.tables == "queries":
         counts = [0] + [10 ** int(p) for p in a.counts.split(",")]
@@ -168,6 +225,25 @@ def main() -> int:
         head = f"Machine: {platform.machine()}, {os.cpu_count()} cores; load average at the start {load}."
         command = f"Command: `python benchmarks/large_worlds.py --tables queries --counts {a.counts} --out {a.out}`"
         a.out.write_text("\n".join([head, command, "", *rows]) + "\n")
+        return 0
+    if a.tables == "versions":
+        with tempfile.TemporaryDirectory() as tmp:
+            work = Path(tmp)
+            scenes = [(box_scene(10 ** int(p), work), f"{10 ** int(p):,} boxes") for p in a.counts.split(",")]
+            rows = versions(scenes, a.baseline, a.seeds, a.time, work)
+        lines = [
+            f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+            f"load average at the start {load}.",
+            f"Command: `python benchmarks/large_worlds.py --tables versions --counts {a.counts} --seeds {a.seeds} "
+            f"--time {a.time:g} --baseline {a.baseline} --out {a.out}`",
+            "",
+            f"| extra obstacles | version | median kat scene [s] | solved in {a.time:g} s | median planning time [s] "
+            f"| median kat plan wall time [s] | largest kat plan wall time [s] | largest peak memory [MB] |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            *rows,
+        ]
+        a.out.write_text("\n".join(lines) + "\n")
+        print(f"wrote {a.out}")
         return 0
     lines = [
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "

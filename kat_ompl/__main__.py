@@ -1,7 +1,5 @@
 """``python -m kat_ompl``: the ``kat`` command line."""
 
-import sys
+from .cli import run
 
-from .cli import main
-
-sys.exit(main())
+run()

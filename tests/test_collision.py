@@ -266,6 +266,41 @@ def random_poses(rng: np.random.Generator, obstacles: list, count: int) -> list:
     return poses
 
 
+OFFSET_ROBOT = RobotGeometry(
+    source_mesh=trimesh.creation.box(
+        extents=(0.6, 0.1, 0.08), transform=trimesh.transformations.translation_matrix((0.2, 0.05, -0.03))
+    )
+)
+"""A mesh robot whose body origin is off the middle of its mesh (a long arm to one side)."""
+
+
+@pytest.mark.parametrize("robot", [ROBOT, OFFSET_ROBOT], ids=["box", "offset-mesh"])
+def test_broad_phase_probe_holds_the_robot_and_no_more_than_its_sphere(robot: RobotGeometry) -> None:
+    """The probe's box holds every robot vertex at random poses (turned by scipy), within the sphere's box.
+
+    A transposed rotation or a lost body offset would leave vertices outside for some pose.
+    """
+    checker = CollisionChecker([], robot)
+    rng = np.random.default_rng(4)
+    vertices = robot.mesh().vertices
+    radius = robot.bounding_radius
+    tighter = 0
+    for _ in range(500):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        p = rng.uniform(-3, 3, 3)
+        world = Rotation.from_quat(q, scalar_first=True).apply(vertices) + p
+        lx, ly, lz, hx, hy, hz = checker._reach(*p.tolist(), tuple(q.tolist()))
+        low, high = np.array([lx, ly, lz]), np.array([hx, hy, hz])
+        assert np.all(world >= low - 1e-12) and np.all(world <= high + 1e-12)
+        assert np.all(low >= p - radius - 1e-15) and np.all(high <= p + radius + 1e-15)
+        tighter += float(np.prod(high - low)) < 0.5 * (2 * radius) ** 3
+    assert tighter > 250  # often less than half the sphere's box, which is the point of it
+    level = checker._reach(0.0, 0.0, 0.0, LEVEL)
+    box_low, box_high = vertices.min(axis=0), vertices.max(axis=0)
+    assert np.allclose(level, [*box_low, *box_high], atol=1e-15)  # level: the robot's own box
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
     """Collision, clearance and point clearance through FCL's AABB tree equal the loop over every obstacle, exactly."""
@@ -273,7 +308,7 @@ def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
 
     rng = np.random.default_rng(seed)
     obstacles = random_world(rng, 120)
-    robots = [ROBOT, RobotGeometry(box_size=(0.05, 0.05, 0.05))]  # the small one is inside many boxes
+    robots = [ROBOT, RobotGeometry(box_size=(0.05, 0.05, 0.05)), OFFSET_ROBOT]  # the small one is inside many boxes
     collided = 0
     for robot in robots:
         broad = CollisionChecker(obstacles, robot, broad_phase=True)
@@ -282,7 +317,7 @@ def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
             assert broad.in_collision(p, q) == loop.in_collision(p, q)
             assert broad.check(p, q) == loop.check(p, q)
             collided += loop.in_collision(p, q)
-    assert 100 < collided < 700  # both outcomes are well represented
+    assert 150 < collided < 1050  # both outcomes are well represented
     broad_points, loop_points = (
         PointClearance(obstacles, broad_phase=True),
         PointClearance(obstacles, broad_phase=False),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import signal
 import subprocess
@@ -368,3 +369,53 @@ def test_trajectory_files_are_written_as_a_pair_or_not_at_all(tmp_path: Path) ->
     assert list(tmp_path.iterdir()) == []
     write_files(tmp_path / "t.csv", traj, {"scene": "s.toml"})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.json"]
+
+
+# ---------------------------------------------------------------------------- the kat program (cli.run)
+
+
+def program(*args: str, cwd: Path = ROOT, **kwargs) -> subprocess.CompletedProcess:
+    """``python -m kat_ompl ARGS``: what the ``kat`` console script runs (``kat_ompl.cli.run``).
+
+    With the output buffered, as for a user (``PYTHONUNBUFFERED`` removed from the environment).
+    """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    return subprocess.run([sys.executable, "-m", "kat_ompl", *args], cwd=cwd, env=env, timeout=300, **kwargs)
+
+
+def test_the_console_script_is_run() -> None:
+    from importlib.metadata import entry_points
+
+    (script,) = entry_points(group="console_scripts", name="kat")
+    assert script.value == "kat_ompl.cli:run"
+
+
+def test_the_program_gives_main_s_status_and_all_of_its_output_through_a_pipe(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """It ends with os._exit: nothing printed may be lost in the buffers, and no leak report may appear."""
+    scene = str(SCENES / "two_walls_50.toml")
+    assert main(["scene", scene]) == 0
+    expected = capsys.readouterr().out
+    run = program("scene", scene, capture_output=True, text=True)
+    assert (run.returncode, run.stdout, run.stderr) == (0, expected, "")
+    run = program("plan", str(SCENES / "one_wall_0.toml"), "--time", "5", "--out", "t.csv", cwd=tmp_path,
+                  capture_output=True, text=True)  # fmt: skip
+    assert run.returncode == 0 and run.stderr == ""
+    assert run.stdout.splitlines()[-1].startswith("wrote ")  # the last line printed is there
+    assert (tmp_path / "t.csv").is_file() and (tmp_path / "t.json").is_file()
+    run = program("scene", "missing.toml", capture_output=True, text=True)
+    assert run.returncode == 2
+    assert run.stderr.count("\n") == 1 and run.stderr.startswith("kat: error: missing.toml")
+
+
+def test_a_reader_gone_away_is_exit_141_without_a_traceback() -> None:
+    """``kat scene x | head -0``: the output cannot be written; no traceback, no 'Exception ignored'."""
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        run = program("scene", str(SCENES / "two_walls_50.toml"), stdout=write, stderr=subprocess.PIPE, text=True)
+    finally:
+        os.close(write)
+    assert run.returncode == 141
+    assert run.stderr == ""

@@ -1,5 +1,5 @@
-"""The ``kat`` command line: ``main`` dispatches to one module per subcommand."""
+"""The ``kat`` command line: ``main`` dispatches to one module per subcommand; ``run`` is the program."""
 
-from .main import main
+from .main import main, run
 
-__all__ = ["main"]
+__all__ = ["main", "run"]

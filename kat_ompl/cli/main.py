@@ -8,9 +8,9 @@ needs when it runs.
 
 Exit statuses (``docs/usage.md``): 0 done (``kat plan``: solved), 1 not solved
 (``kat plan``) or some runs without a result (``kat bench``), 2 bad input, 130
-interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM). Every error, argparse's
-included, is one line ``kat: error: <message>`` on stderr; an interruption is
-one line ``kat: interrupted``.
+interrupted (SIGINT, Ctrl-C), 141 output closed (the reader of a pipe went away), 143
+terminated (SIGTERM). Every error, argparse's included, is one line ``kat: error:
+<message>`` on stderr; an interruption is one line ``kat: interrupted``.
 
 Subcommands:
 
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -37,12 +38,14 @@ from .view import add_view_parser
 
 __all__ = [
     "EXIT_BAD_INPUT",
+    "EXIT_BROKEN_PIPE",
     "EXIT_INTERRUPTED",
     "EXIT_TERMINATED",
     "Parser",
     "UsageError",
     "build_parser",
     "main",
+    "run",
     "run_scene",
     "scene_summary",
 ]
@@ -54,6 +57,8 @@ if TYPE_CHECKING:
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+EXIT_BROKEN_PIPE = 141
+"""The output could not be written: its reader went away (``kat plan | head -1``), as a shell reports SIGPIPE."""
 
 
 class UsageError(KATError):
@@ -191,8 +196,29 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("kat: terminated", file=sys.stderr)
         return EXIT_TERMINATED
+    except BrokenPipeError:  # the reader went away: nothing more to say to it
+        return EXIT_BROKEN_PIPE
     finally:
         gc.unfreeze()  # what kat plan and kat scene froze with their scene (load_scene(freeze=True))
+
+
+def run() -> NoReturn:
+    """The ``kat`` program (its console script and ``python -m kat_ompl``): :func:`main`, then exit at once.
+
+    Once :func:`main` has returned, every file is written and closed, runs and Dask clients are
+    stopped, and the output is flushed here; what the interpreter would still do is a last full
+    garbage collection and freeing every object one by one, 0.4 s after a scene of 10^5 boxes.
+    So the process ends with ``os._exit`` instead. :func:`main` itself returns normally, for
+    callers in Python. A flush that fails (the reader of a pipe went away) exits
+    :data:`EXIT_BROKEN_PIPE`.
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed pipe, or a stream closed by the caller
+        code = EXIT_BROKEN_PIPE
+    os._exit(code)
 
 
 def _error(exc: KATError) -> int:

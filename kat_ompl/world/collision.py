@@ -129,9 +129,10 @@ class _BroadPhase:
     answers are those of a loop over every box. Each box is registered as an ``fcl.Box`` proxy
     grown by :data:`_GROW` and found again in the callbacks by its centre (python-fcl hands the
     callbacks new wrapper objects, not the registered ones); boxes with the same centre share one
-    proxy that holds them all. A query moves a probe of the caller's to the query point: a sphere
-    whose axis-aligned box is the reach around the point (a point for :class:`PointClearance`,
-    the robot's bounding sphere for :class:`CollisionChecker`), so that one tree serves both.
+    proxy that holds them all. A query moves a probe of the caller's to the query point: an FCL
+    object whose axis-aligned box is the reach around the point (a tiny sphere for
+    :class:`PointClearance`, a box that holds the robot at its pose for :class:`CollisionChecker`),
+    so that one tree serves both.
 
     Parameters
     ----------
@@ -333,7 +334,10 @@ class CollisionChecker:
         self._grown_indexed: list[tuple[float, float, float, float, float, float, int]] = (
             [(*box, i) for i, box in enumerate(grown.tolist())] if self._broad is None else []
         )
-        self._probe = fcl.CollisionObject(fcl.Sphere(radius))  # the broad phase's: the robot's bounding sphere
+        # the robot's own axis-aligned box in the body frame, (cx, cy, cz, hx, hy, hz): the broad phase's probes
+        body = robot.mesh().vertices
+        low, high = body.min(axis=0), body.max(axis=0)
+        self._body_box: tuple[float, ...] = (*((low + high) / 2).tolist(), *((high - low) / 2).tolist())
         self._objects = index.objects
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
@@ -368,7 +372,7 @@ class CollisionChecker:
         if self._broad is not None:
             self._pose = (x, y, z, quaternion)
             self._placed = False
-            if self._broad.any_containing(self._probe, x, y, z, self._hits):
+            if self._broad.any_containing(*self._probe(x, y, z, quaternion), self._hits):
                 return True
             self._free = (x, y, z, *quaternion)
             return False
@@ -385,6 +389,38 @@ class CollisionChecker:
         if near:
             self._free = (x, y, z, *quaternion)
         return False
+
+    def _probe(
+        self, x: float, y: float, z: float, quaternion: Vector
+    ) -> tuple[fcl.CollisionObject, float, float, float]:
+        """The broad phase's probe for the robot at this pose: an ``fcl.Box`` of :meth:`_reach`, and its centre [m]."""
+        lx, ly, lz, hx, hy, hz = self._reach(x, y, z, quaternion)
+        return fcl.CollisionObject(fcl.Box(hx - lx, hy - ly, hz - lz)), (lx + hx) / 2, (ly + hy) / 2, (lz + hz) / 2
+
+    def _reach(self, x: float, y: float, z: float, quaternion: Vector) -> _Box:
+        """An axis-aligned box [m] that holds the robot at this pose, as the broad phase's probe.
+
+        The robot's body-frame box turned into the world, cut to its bounding sphere's box: tighter
+        than the sphere alone (a level robot is 0.12 m tall, not 0.72 m), so FCL's tree hands fewer
+        boxes to the callbacks. The answers do not depend on it (the proxies are grown by
+        :data:`_GROW`), only how many boxes are visited.
+        """
+        w, a, b, c = quaternion
+        cx, cy, cz, ex, ey, ez = self._body_box
+        r = self._radius
+        # rows of the rotation matrix, body to world
+        rows = (
+            (1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b - w * c), 2.0 * (a * c + w * b)),
+            (2.0 * (a * b + w * c), 1.0 - 2.0 * (a * a + c * c), 2.0 * (b * c - w * a)),
+            (2.0 * (a * c - w * b), 2.0 * (b * c + w * a), 1.0 - 2.0 * (a * a + b * b)),
+        )
+        low, high = [], []
+        for p, (s0, s1, s2) in zip((x, y, z), rows, strict=True):
+            mid = p + s0 * cx + s1 * cy + s2 * cz
+            half = abs(s0) * ex + abs(s1) * ey + abs(s2) * ez
+            low.append(max(mid - half, p - r))
+            high.append(min(mid + half, p + r))
+        return (low[0], low[1], low[2], high[0], high[1], high[2])
 
     def _hits(self, i: int) -> bool:
         """The loop's test of obstacle ``i`` at the current pose: grown bounding box, then :meth:`_touches`."""
@@ -454,7 +490,7 @@ class CollisionChecker:
         self._place(x, y, z, quaternion)
         self._pose = (x, y, z, quaternion)
         if self._broad is not None:
-            return max(self._broad.nearest(self._probe, x, y, z, self._closer), 0.0)
+            return max(self._broad.nearest(*self._probe(x, y, z, quaternion), self._closer), 0.0)
         # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
         best = math.inf
         radius = self._radius
