@@ -19,6 +19,7 @@ from .fields import (
     _unit_quaternion,
     _vector,
 )
+from .inside import SolidTest
 
 __all__ = ["Pose", "RobotGeometry", "quaternion_from_rpy_deg"]
 
@@ -40,21 +41,6 @@ def _transform(quaternion: np.ndarray, position: np.ndarray) -> np.ndarray:
     out[:3, :3] = quat_to_matrix(quaternion)
     out[:3, 3] = position
     return out
-
-
-def _winding_number(triangles: np.ndarray, point: Iterable[float]) -> float:
-    """Generalized winding number of a closed triangle soup (n, 3, 3) about ``point``.
-
-    About 1 inside and 0 outside a closed, consistently oriented mesh (Van
-    Oosterom and Strackee's solid angle of each triangle, summed).
-    """
-    d = triangles - np.asarray(point, dtype=float)
-    a, b, c = d[:, 0], d[:, 1], d[:, 2]
-    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
-    ab, bc, ca = (np.einsum("ij,ij->i", p, q) for p, q in ((a, b), (b, c), (c, a)))
-    den = la * lb * lc + ab * lc + bc * la + ca * lb
-    return float(np.arctan2(det, den).sum() / (2.0 * math.pi))
 
 
 def _bvh(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
@@ -127,7 +113,7 @@ class RobotGeometry:
     scale: float = 1.0
     mesh_file: Path | None = None
     _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
-    _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
+    _inside: SolidTest | None = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if (self.box_size is None) == (self.source_mesh is None):
@@ -144,12 +130,12 @@ class RobotGeometry:
             mesh.apply_scale(scale)
         _set(self, "_mesh", mesh)
         solid_mesh = self.box_size is None and mesh.is_watertight
-        _set(self, "_triangles", np.array(mesh.triangles) if solid_mesh else None)
+        _set(self, "_inside", SolidTest(np.array(mesh.triangles), mesh.is_winding_consistent) if solid_mesh else None)
 
     @property
     def is_solid(self) -> bool:
         """True for a box or a closed (watertight) mesh; an open mesh is only a surface."""
-        return self.box_size is not None or self._triangles is not None
+        return self.box_size is not None or self._inside is not None
 
     @property
     def bounding_radius(self) -> float:
@@ -176,7 +162,7 @@ class RobotGeometry:
         if self.box_size is not None:
             lx, ly, lz = self.box_size
             return abs(x) <= lx / 2 and abs(y) <= ly / 2 and abs(z) <= lz / 2
-        return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
+        return self._inside is not None and self._inside(x, y, z)
 
     def describe(self) -> str:
         """One-line summary, e.g. ``box 0.5 x 0.5 x 0.12 m``."""

@@ -27,8 +27,8 @@ from .geometry import (
     _IDENTITY,
     _bvh,
     _transform,
-    _winding_number,
 )
+from .inside import SolidTest
 
 __all__ = ["BoxObstacle", "MeshObstacle", "WallObstacle", "Window"]
 
@@ -240,7 +240,7 @@ class MeshObstacle(_Solid):
     file: Path | None = None
     _vertices: np.ndarray = dataclasses.field(init=False, repr=False)
     _faces: np.ndarray = dataclasses.field(init=False, repr=False)
-    _triangles: np.ndarray | None = dataclasses.field(init=False, repr=False)
+    _inside: SolidTest | None = dataclasses.field(init=False, repr=False)
     _box: tuple[float, ...] = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -253,20 +253,25 @@ class MeshObstacle(_Solid):
         mesh.apply_scale(self.scale)
         mesh.apply_transform(_transform(self.quaternion, self.position))
         self._keep_mesh(mesh)
-        _set(self, "_triangles", np.array(mesh.triangles) if mesh.is_watertight else None)
+        inside = SolidTest(np.array(mesh.triangles), mesh.is_winding_consistent) if mesh.is_watertight else None
+        _set(self, "_inside", inside)
         _set(self, "_box", tuple(self.bounds.ravel().tolist()))
 
     @property
     def is_solid(self) -> bool:
         """True when the mesh is watertight, so that it encloses a volume."""
-        return self._triangles is not None
+        return self._inside is not None
 
     def contains(self, x: float, y: float, z: float) -> bool:
-        """Whether the world point is inside the mesh (winding number; always False for an open mesh)."""
+        """Whether the world point is inside the mesh (its winding number above 0.5; always False for an open mesh).
+
+        Answered by :class:`~kat_ompl.world.inside.SolidTest`: the crossings of a vertical ray, the
+        winding number itself only for a point on or next to the surface.
+        """
         lx, ly, lz, hx, hy, hz = self._box
         if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
-            return False  # outside the bounding box: no need for the winding number, which costs O(triangles)
-        return self._triangles is not None and _winding_number(self._triangles, (x, y, z)) > 0.5
+            return False  # outside the bounding box
+        return self._inside is not None and self._inside(x, y, z)
 
     def describe(self) -> str:
         """One-line summary."""
