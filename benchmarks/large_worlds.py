@@ -146,10 +146,11 @@ def versions(scenes: list[tuple[Path, str]], baseline: str, seeds: int, limit: f
                     r["wall"].append(wall)
                     r["rss"].append(peak)
             for version, r in result.items():
+                solved_walls = [w for w, ok in zip(r["wall"], r["solved"], strict=True) if ok]
                 rows.append(
                     f"| {label} | {version} | {statistics.median(r['scene']):.2f} | {sum(r['solved']):.0f}/{seeds} | "
-                    f"{statistics.median(r['plan']):.2f} | {statistics.median(r['wall']):.2f} | "
-                    f"{max(r['wall']):.2f} | {max(r['rss']):.0f} |"
+                    f"{statistics.median(r['plan']):.2f} | {max(r['plan']):.2f} | {statistics.median(r['wall']):.2f} | "
+                    f"{max(solved_walls, default=math.nan):.2f} | {max(r['wall']):.2f} | {max(r['rss']):.0f} |"
                 )
                 print(rows[-1], flush=True)
     finally:
@@ -238,8 +239,9 @@ def main() -> int:
             f"--time {a.time:g} --baseline {a.baseline} --out {a.out}`",
             "",
             f"| extra obstacles | version | median kat scene [s] | solved in {a.time:g} s | median planning time [s] "
-            f"| median kat plan wall time [s] | largest kat plan wall time [s] | largest peak memory [MB] |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            f"| largest planning time [s] | median kat plan wall time [s] | largest wall time of a solved run [s] "
+            f"| largest kat plan wall time [s] | largest peak memory [MB] |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ]
         a.out.write_text("\n".join(lines) + "\n")

@@ -33,6 +33,15 @@ def python(code: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 KAT = "import sys; from kat_ompl.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
+def as_in_a_terminal() -> None:
+    """In the child before it starts: Ctrl-C at its default, as in a terminal.
+
+    A shell starts a background job (``pytest ... &``) with SIGINT ignored, and Python keeps an
+    ignored SIGINT ignored; then the Ctrl-C tests would test nothing but the shell.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def kat(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", KAT, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
@@ -226,6 +235,7 @@ def test_ctrl_c_during_kat_plan_is_one_line_and_exit_130(tmp_path: Path) -> None
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_in_a_terminal,
     )
     time.sleep(3.0)
     proc.send_signal(signal.SIGINT)
@@ -259,6 +269,7 @@ def start_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_in_a_terminal,
     )
     deadline = time.monotonic() + 120
     while not (kids := run_processes_of(proc.pid)) and time.monotonic() < deadline:
