@@ -106,3 +106,12 @@ def test_a_small_mesh_is_summed_and_a_large_one_counted() -> None:
         test = SolidTest(triangles, consistent=True)
         assert test(0.1, 0.2, 0.3) and not test(0.1, 0.2, 0.7)
         assert (test._grid is None) == (len(triangles) < GRID_MIN)
+
+
+def test_a_point_not_finite_is_answered_as_the_sum_answers_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(inside, "GRID_MIN", 0)
+    triangles = np.array(trimesh.creation.box().triangles)
+    test = SolidTest(triangles, consistent=True)
+    with np.errstate(invalid="ignore"):  # the sum over inf - inf
+        for point in ((float("nan"), 0.0, 0.0), (0.0, float("inf"), 0.0), (0.0, 0.0, -float("inf"))):
+            assert test(*point) == (winding_number(triangles, point) > 0.5)

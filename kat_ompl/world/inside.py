@@ -81,15 +81,16 @@ class _Grid:
     """The triangles' x-y bounding boxes over a uniform grid, and what a crossing test needs of each triangle."""
 
     def __init__(self, triangles: np.ndarray) -> None:
-        t = np.asarray(triangles, dtype=float)
+        t = np.asarray(triangles, dtype=float)  # (n, 3, 3), n >= 1
         n = len(t)
-        extent = float(np.ptp(t.reshape(-1, 3), axis=0).max()) if n else 0.0
+        extent = float(np.ptp(t.reshape(-1, 3), axis=0).max())
         self.tol = ON_SURFACE * max(1.0, extent)
         low = t[:, :, :2].min(axis=1) - 2.0 * self.tol
         high = t[:, :, :2].max(axis=1) + 2.0 * self.tol
-        self.origin = low.min(axis=0) if n else np.zeros(2)
-        span = (high.max(axis=0) - self.origin) if n else np.ones(2)
-        cell = max(2.0 * math.sqrt(float(span[0] * span[1]) / max(n, 1)), float(span.max()) / (4.0 * max(n, 1)), 1e-300)
+        self.origin = low.min(axis=0)
+        span = high.max(axis=0) - self.origin  # > 0: the boxes are grown
+        # cells of about two triangles' area; never finer than 4 n cells along the longer side
+        cell = max(2.0 * math.sqrt(float(span[0] * span[1]) / n), float(span.max()) / (4.0 * n))
         while True:  # coarser until the triangles' boxes make at most a few entries each
             first = np.floor((low - self.origin) / cell).astype(np.int64)
             last = np.floor((high - self.origin) / cell).astype(np.int64)
@@ -98,7 +99,7 @@ class _Grid:
                 break
             cell *= 2.0
         self.cell = cell
-        self.shape = (int(last[:, 0].max()) + 1, int(last[:, 1].max()) + 1) if n else (1, 1)
+        self.shape = (int(last[:, 0].max()) + 1, int(last[:, 1].max()) + 1)
         # every (triangle, cell) pair of the boxes, by cell: cell k holds ids[starts[k]:starts[k + 1]]
         owner = np.repeat(np.arange(n), counts)
         rank = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
@@ -131,6 +132,8 @@ class _Grid:
         ``None`` when the ray comes within :attr:`tol` of an edge or the point of a triangle's plane
         where the ray meets it: then the caller asks the winding number.
         """
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            return None  # no cell to look in; the sum answers as it always did
         i = math.floor((x - self.origin[0]) / self.cell)
         j = math.floor((y - self.origin[1]) / self.cell)
         if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
