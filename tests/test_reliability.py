@@ -410,7 +410,7 @@ def test_the_program_gives_main_s_status_and_all_of_its_output_through_a_pipe(
     expected = capsys.readouterr().out
     run = program("scene", scene, capture_output=True, text=True)
     assert (run.returncode, run.stdout, run.stderr) == (0, expected, "")
-    run = program("plan", str(SCENES / "one_wall_0.toml"), "--time", "5", "--out", "t.csv", cwd=tmp_path,
+    run = program("plan", str(SCENES / "one_wall_0.toml"), "--time", "60", "--out", "t.csv", cwd=tmp_path,
                   capture_output=True, text=True)  # fmt: skip
     assert run.returncode == 0 and run.stderr == ""
     assert run.stdout.splitlines()[-1].startswith("wrote ")  # the last line printed is there
