@@ -129,8 +129,7 @@ class RobotGeometry:
             mesh = self.source_mesh.copy()
             mesh.apply_scale(scale)
         _set(self, "_mesh", mesh)
-        solid_mesh = self.box_size is None and mesh.is_watertight
-        _set(self, "_inside", SolidTest(np.array(mesh.triangles), mesh.is_winding_consistent) if solid_mesh else None)
+        _set(self, "_inside", SolidTest.of(mesh) if self.box_size is None else None)  # a box: contains says it
 
     @property
     def is_solid(self) -> bool:

@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = ["GRID_MIN", "ON_SURFACE", "SolidTest", "winding_number"]
 
@@ -25,7 +29,7 @@ ON_SURFACE = 1e-9
 :class:`SolidTest` leaves a point to :func:`winding_number`."""
 GRID_MIN = 64
 """Fewest triangles for which :class:`SolidTest` counts crossings; below, the sum over every triangle is as cheap
-(about 50 us either way at 48 triangles, 85 against 42 us at 192)."""
+(about 50 us either way at 48 triangles; at 192 the sum 85 us, the count 42 us)."""
 _ENTRIES_PER_TRIANGLE = 3
 """Most grid entries a triangle has on average; larger triangles make the grid coarser."""
 
@@ -57,14 +61,19 @@ class SolidTest:
         not, the winding number need not be a whole number, and every point goes to
         :func:`winding_number`; so it does for a mesh of fewer than :data:`GRID_MIN` triangles.
 
-    The grid is built on the first call (about 0.1 s for 2 x 10^5 triangles); then a call costs tens
-    of microseconds.
+    The grid is built on the first call (about 0.2 s for 2 x 10^5 triangles); then a call costs tens
+    of microseconds (about 80 us on those).
     """
 
     def __init__(self, triangles: np.ndarray, consistent: bool) -> None:
         self.triangles = triangles
         self._consistent = consistent
         self._grid: _Grid | None = None
+
+    @classmethod
+    def of(cls, mesh: trimesh.Trimesh) -> SolidTest | None:
+        """The test of a watertight mesh; ``None`` for an open one, which encloses nothing."""
+        return cls(np.array(mesh.triangles), mesh.is_winding_consistent) if mesh.is_watertight else None
 
     def __call__(self, x: float, y: float, z: float) -> bool:
         """Whether the point ``(x, y, z)`` [m] is inside (a winding number above 0.5)."""
@@ -165,7 +174,7 @@ class _Grid:
         if np.any(np.abs(distance) <= tol + self.spread[ids] * np.linalg.norm(offset, axis=1)):
             return None  # on a triangle's plane where the ray meets it
         # the ray meets the triangles above the point, that is behind their normal's up side (or ahead of a down one)
-        up = self.orientation[ids]
+        up = orientation[over]
         above = distance * up < 0.0
         return float(up[above].sum())
 

@@ -253,8 +253,7 @@ class MeshObstacle(_Solid):
         mesh.apply_scale(self.scale)
         mesh.apply_transform(_transform(self.quaternion, self.position))
         self._keep_mesh(mesh)
-        inside = SolidTest(np.array(mesh.triangles), mesh.is_winding_consistent) if mesh.is_watertight else None
-        _set(self, "_inside", inside)
+        _set(self, "_inside", SolidTest.of(mesh))
         _set(self, "_box", tuple(self.bounds.ravel().tolist()))
 
     @property
