@@ -10,7 +10,7 @@ import trimesh
 from scipy.optimize import lsq_linear
 from scipy.spatial.transform import Rotation
 
-from kat_ompl.world.collision import CollisionChecker, CollisionResult
+from kat_ompl.world.collision import BROAD_PHASE_MIN, CollisionChecker, CollisionResult
 from kat_ompl.world.scene import BoxObstacle, MeshObstacle, RobotGeometry
 
 ROBOT = RobotGeometry(box_size=(0.50, 0.50, 0.12))
@@ -301,6 +301,21 @@ def test_broad_phase_probe_holds_the_robot_and_no_more_than_its_sphere(robot: Ro
     assert np.allclose(level, [*box_low, *box_high], atol=1e-15)  # level: the robot's own box
 
 
+def test_broad_phase_probe_follows_the_attitude_at_one_position() -> None:
+    """A box 0.15 m over the robot: level (0.12 m tall) it is free, rolled 90 degrees (0.5 m tall) it is not.
+
+    Asked in turn at one position, the checker must not reuse the level pose's probe for the rolled one.
+    """
+    over = BoxObstacle(size=(0.2, 0.2, 0.1), position=(0.0, 0.0, 0.2))
+    far = [BoxObstacle(size=(0.1, 0.1, 0.1), position=(5.0 + i, 5.0, 5.0)) for i in range(BROAD_PHASE_MIN)]
+    rolled = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
+    checker = CollisionChecker([over, *far], ROBOT, broad_phase=True)
+    for q, collides in ((LEVEL, False), (rolled, True), (LEVEL, False)):
+        assert checker.in_collision((0.0, 0.0, 0.0), q) is collides
+        fresh = CollisionChecker([over, *far], ROBOT, broad_phase=True)
+        assert checker.check((0.0, 0.0, 0.0), q) == fresh.check((0.0, 0.0, 0.0), q)
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
     """Collision, clearance and point clearance through FCL's AABB tree equal the loop over every obstacle, exactly."""
@@ -333,7 +348,7 @@ def test_broad_phase_answers_equal_the_loop_on_random_worlds(seed: int) -> None:
 
 def test_broad_phase_is_used_from_the_threshold_on_and_agrees_with_single_obstacles() -> None:
     """Chosen by count; a broad-phase checker of one obstacle and an empty one behave like the loop."""
-    from kat_ompl.world.collision import BROAD_PHASE_MIN, PointClearance
+    from kat_ompl.world.collision import PointClearance
 
     rng = np.random.default_rng(4)
     many = random_world(rng, BROAD_PHASE_MIN)

@@ -338,6 +338,9 @@ class CollisionChecker:
         body = robot.mesh().vertices
         low, high = body.min(axis=0), body.max(axis=0)
         self._body_box: tuple[float, ...] = (*((low + high) / 2).tolist(), *((high - low) / 2).tolist())
+        # the last pose's probe: (pose, (probe, centre)); the empty pose matches none
+        self._probed: tuple[tuple[float, ...], tuple[fcl.CollisionObject, float, float, float]]
+        self._probed = ((), (self._object, 0.0, 0.0, 0.0))
         self._objects = index.objects
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
@@ -393,9 +396,16 @@ class CollisionChecker:
     def _probe(
         self, x: float, y: float, z: float, quaternion: Vector
     ) -> tuple[fcl.CollisionObject, float, float, float]:
-        """The broad phase's probe for the robot at this pose: an ``fcl.Box`` of :meth:`_reach`, and its centre [m]."""
-        lx, ly, lz, hx, hy, hz = self._reach(x, y, z, quaternion)
-        return fcl.CollisionObject(fcl.Box(hx - lx, hy - ly, hz - lz)), (lx + hx) / 2, (ly + hy) / 2, (lz + hz) / 2
+        """The broad phase's probe for the robot at this pose: an ``fcl.Box`` of :meth:`_reach`, and its centre [m].
+
+        Kept for the last pose, which a distance query usually repeats right after its collision test.
+        """
+        key = (x, y, z, *quaternion)
+        if key != self._probed[0]:
+            lx, ly, lz, hx, hy, hz = self._reach(x, y, z, quaternion)
+            box = fcl.CollisionObject(fcl.Box(hx - lx, hy - ly, hz - lz))
+            self._probed = (key, (box, (lx + hx) / 2, (ly + hy) / 2, (lz + hz) / 2))
+        return self._probed[1]
 
     def _reach(self, x: float, y: float, z: float, quaternion: Vector) -> _Box:
         """An axis-aligned box [m] that holds the robot at this pose, as the broad phase's probe.
