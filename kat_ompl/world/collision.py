@@ -332,7 +332,9 @@ class CollisionChecker:
         # collision), with their indices; the broad phase grows them in _hits
         grown = index.array + np.array([-radius] * 3 + [radius] * 3)
         self._grown_indexed: list[tuple[float, float, float, float, float, float, int]] = (
-            [(*box, i) for i, box in enumerate(grown.tolist())] if self._broad is None else []
+            [(x0, y0, z0, x1, y1, z1, i) for i, (x0, y0, z0, x1, y1, z1) in enumerate(grown.tolist())]
+            if self._broad is None
+            else []
         )
         # the robot's own axis-aligned box in the body frame, (cx, cy, cz, hx, hy, hz): the broad phase's probes
         body = robot.mesh().vertices

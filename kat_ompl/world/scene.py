@@ -507,13 +507,14 @@ def _read_obstacles(items: list[Any], base: _MeshFolder) -> list[Obstacle]:
     built = dict(zip(np.array([i for i, _ in rows], dtype=int)[good].tolist(), boxes, strict=True))
     obstacles: list[Obstacle] = []
     for i, item in enumerate(items):
-        ob = built.get(i)
-        if ob is None:
-            try:
-                ob = _read_obstacle(item, base)
-            except _FieldError as exc:
-                raise exc.within(f"obstacles[{i}]") from None
-        obstacles.append(ob)
+        box = built.get(i)
+        if box is not None:
+            obstacles.append(box)
+            continue
+        try:
+            obstacles.append(_read_obstacle(item, base))
+        except _FieldError as exc:
+            raise exc.within(f"obstacles[{i}]") from None
     return obstacles
 
 
