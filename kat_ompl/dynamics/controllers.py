@@ -216,6 +216,18 @@ class GeometricController:
         m, g = self.model.mass, self.model.gravity
         return self._attitude(mirror(s) if backward else s, r_ref, m * g * E3)
 
+    def level_out(self, s: Vector, backward: bool = False) -> tuple[float, float, float, float]:
+        """Turn to the hover attitude (heading kept) with thrust balancing gravity along ``b3``; no velocity feedback.
+
+        After a passage this keeps the speed it was crossed at instead of braking to hover as
+        :meth:`forward` does; ``backward`` mirrors the state for reverse-time integration.
+        """
+        m, g = self.model.mass, self.model.gravity
+        x = mirror(s) if backward else s
+        r = quat_to_matrix(x[3:7])
+        heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
+        return self._attitude(x, self._desired_rotation(E3, heading), m * g * E3)
+
     def track(
         self,
         s: Vector,

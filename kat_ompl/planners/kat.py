@@ -22,10 +22,12 @@ a path that fails it is never returned.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import math
 import time
+from collections.abc import Iterator
 from typing import Any, ClassVar
 
 import numpy as np
@@ -60,7 +62,7 @@ from ..stages.holonomic import (
     solve_path,
 )
 from ..stages.max_margin import max_margin_pose
-from ..stages.narrow_points import cluster, find_narrow_points
+from ..stages.narrow_points import NarrowPassage, cluster, find_narrow_points
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS
 
@@ -91,7 +93,8 @@ class KATOptions(Options):
         ),
         "stage 5, local paths": (
             "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
-            "speed_candidates", "tracking_allowance", "control_headroom", "w_v", "w_omega", "w_r", "epsilon",
+            "exit_level", "speed_candidates", "tracking_allowance", "control_headroom", "w_v", "w_omega", "w_r",
+            "epsilon",
         ),
         "stage 6, flight": (
             "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
@@ -163,6 +166,13 @@ class KATOptions(Options):
     exit_clearance: float = option(
         0.15, "clearance from the obstacles where a local path may end, with S_holo* [m, x length_scale]", 0.0, None
     )
+    exit_level: float = option(
+        0.15,
+        "attitude part of the S_holo* measure below which a local path ends at speed, once exit_clearance clear "
+        "(0: brake into S_holo*, the paper)",
+        0.0,
+        None,
+    )
     speed_candidates: int = option(
         4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
     )
@@ -188,7 +198,7 @@ class KATOptions(Options):
     yaw_rate: float = option(4.0, "largest reference yaw rate of the connections [rad/s]", 0.0, None, low_open=True)
     hold_time: float = option(5.0, "longest hold at the goal until the goal test holds [s]", 0.0, None, low_open=True)
     goal_hover: float = option(
-        0.05, "S_holo* measure below which the flight counts as hovering at the goal", 0.0, None, low_open=True
+        0.25, "S_holo* measure below which the flight counts as hovering at the goal", 0.0, None, low_open=True
     )
     resolution: float = option(
         0.02, "largest distance between checked poses along geometric motions [m]", 0.0, 1.0, low_open=True
@@ -519,6 +529,15 @@ class KAT(ob.Planner):
         except KATError as exc:
             ou.OMPL_ERROR(str(exc))
             return ob.PlannerStatus(ob.PlannerStatus.ABORT)
+        closed = env.closed_end()
+        if closed is not None:  # every attempt would fail the same way: say it once
+            label, why = closed
+            self.report.failure = why
+            self.report.stage_times["total"] = time.perf_counter() - t_start
+            ou.OMPL_ERROR(f"KAT: {why}")
+            return ob.PlannerStatus(
+                ob.PlannerStatus.INVALID_START if label == "start" else ob.PlannerStatus.INVALID_GOAL
+            )
         path, check = None, None
         try:
             while not ptc() and path is None:
@@ -530,6 +549,7 @@ class KAT(ob.Planner):
                     ou.OMPL_INFORM(f"KAT: attempt {self.report.attempts} failed: {exc}")
                     continue
                 t0 = time.perf_counter()
+                env.current = "verify"
                 candidate = self._path_control(states, controls, durations)
                 check = check_path(
                     self._csi,
@@ -542,6 +562,7 @@ class KAT(ob.Planner):
                     should_stop=lambda: bool(ptc()),
                 )
                 env._timed("verify", t0)
+                env.current = "the next attempt"
                 if check.ok:
                     path = candidate
                     self.report.failure = ""
@@ -549,8 +570,15 @@ class KAT(ob.Planner):
                     self.report.failure = f"path check: {check.reason}"
                     ou.OMPL_WARN(f"KAT: attempt {self.report.attempts}: the path failed its check: {check.reason}")
         except PlanningInterrupted:
-            pass
-        self.report.stage_times["total"] = time.perf_counter() - t_start
+            self.report.failure = f"the time ran out in {env.current}" + (
+                f" (the attempt before failed: {self.report.failure})" if self.report.failure else ""
+            )
+        spent = self.report.stage_times
+        total = time.perf_counter() - t_start
+        spent["other"] = max(0.0, total - sum(spent.values()))  # setup, the path's OMPL copy, the report
+        spent["total"] = total
+        if path is None and not self.report.failure:
+            self.report.failure = "the time ran out before the first attempt ended"
         if path is None or check is None:
             # a path that failed its check is never offered, not even as an approximate solution
             ou.OMPL_INFORM(f"KAT: no verified solution after {self.report.attempts} attempt(s)")
@@ -653,6 +681,8 @@ class _Attempt:
         )
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []
+        self.current = "setup"
+        """The stage running now (for the failure of an interrupted attempt)."""
 
     def window_clearances(self, motion_clearances: Vector) -> list[float]:
         """Smallest clearance along each local path of the last flight and the motions either side [m]."""
@@ -664,66 +694,117 @@ class _Attempt:
     def _timed(self, name: str, t0: float) -> None:
         self.report.stage_times[name] = self.report.stage_times.get(name, 0.0) + time.perf_counter() - t0
 
+    @contextlib.contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the block under ``name`` in the report's stage times, also when it is interrupted."""
+        t0, self.current = time.perf_counter(), name
+        try:
+            yield
+        finally:
+            self._timed(name, t0)
+
+    def closed_end(self) -> tuple[str, str] | None:
+        """``("start" | "goal", reason)`` when the lead-path problem of stage 1 rejects its start or goal, else None.
+
+        The full checker has accepted both poses; a point query that disagrees would make every
+        attempt fail in the same way, so KAT says so once instead of retrying.
+        """
+        if not self.lifted:
+            return None
+        for label, p in (("start", self.start[:3]), ("goal", self.goal_pose[:3])):
+            if not self.open_point(float(p[0]), float(p[1]), float(p[2])):
+                where = ", ".join(f"{v:.3f}" for v in p)
+                if self.point_clearance is not None:
+                    c = self.point_clearance(float(p[0]), float(p[1]), float(p[2]))
+                    why = (
+                        f"point_clearance {c:.3f} m is not above core_radius {self.o.core_radius:.3g} m, while the "
+                        "robot's hover pose there is valid (the checker's point and robot queries disagree)"
+                    )
+                else:
+                    why = "the robot fits there in none of the probe attitudes"
+                return label, f"stage 1: the {label} ({where}) is closed to the lead path: {why}"
+        return None
+
     def run(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        o, view, r = self.o, self.view, self.report
+        dense = self._holonomic()
+        with self.stage("narrow"):
+            o, view = self.o, self.view
+            passages = cluster(dense, find_narrow_points(dense, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
+        self.report.passages = len(passages)
+        ou.OMPL_INFORM(f"KAT: {len(passages)} narrow passage(s)")
+        locals_ = [self._local_path(i, passage) for i, passage in enumerate(passages)]
+        self.planner.local_paths = locals_
+        self.report.escape_speeds = [lp.speed for lp in locals_]
+        with self.stage("connection"):
+            flight = self._fly(locals_)
+        if flight.failure:
+            raise _Failed(flight.failure)
+        self.local_starts = flight.local_starts
+        self.local_lengths = [len(lp.rollout.controls) for lp in locals_]
+        self.report.narrow_times = [
+            (k0 + lp.narrow_index) * self.period for k0, lp in zip(flight.local_starts, locals_, strict=True)
+        ]
+        ro = flight.rollout
+        return ro.states, ro.controls, ro.durations
+
+    def _holonomic(self) -> np.ndarray:
+        """Stage 1: the dense SE(3) holonomic path (lead path and lift, or directly in SE(3))."""
+        o, view = self.o, self.view
         t0 = time.perf_counter()
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
-            ss = lead_setup(
-                self.open_point,
-                resolution=o.core_radius / 2,
-                low=self.low,
-                high=self.high,
-                start=self.start[:3],
-                goal=self.goal_pose[:3],
-                tolerance=tol,
-            )
-            lead, planner = solve_path(
-                ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-            )
-            if lead is None:
-                self._timed("holonomic", t0)
-                raise _Failed("stage 1: no lead path found")
-            try:
-                dense = lift(
-                    view,
-                    lead,
-                    self.start[3:7],
-                    self.goal_pose[3:7],
-                    self.rng,
-                    spacing=o.path_spacing,
-                    lead_in=o.lead_in,
-                    offset_radius=o.lift_offset,
-                    tries=o.lift_tries,
-                    point_clearance=self.point_clearance,
+            with self.stage("lead"):
+                ss = lead_setup(
+                    self.open_point,
+                    resolution=o.core_radius / 2,
+                    low=self.low,
+                    high=self.high,
+                    start=self.start[:3],
+                    goal=self.goal_pose[:3],
+                    tolerance=tol,
                 )
-            except LiftFailed as exc:
-                self._timed("holonomic", t0)
-                raise _Failed(str(exc)) from None
+                lead, planner = solve_path(
+                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
+                )
+            if lead is None:
+                raise _Failed("stage 1: no lead path found")
+            with self.stage("lift"):
+                try:
+                    dense = lift(
+                        view,
+                        lead,
+                        self.start[3:7],
+                        self.goal_pose[3:7],
+                        self.rng,
+                        spacing=o.path_spacing,
+                        lead_in=o.lead_in,
+                        offset_radius=o.lift_offset,
+                        tries=o.lift_tries,
+                        point_clearance=self.point_clearance,
+                    )
+                except LiftFailed as exc:
+                    raise _Failed(str(exc)) from None
+            if dense is None:
+                raise _Failed("stage 1: the lead path could not be lifted to SE(3)")
         else:
-            ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
-            path, planner = solve_path(
-                ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-            )
-            dense = None if path is None else densify(path, o.path_spacing)
-        r.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
-        self._timed("holonomic", t0)
-        if dense is None:
-            raise _Failed("stage 1: no holonomic path found in SE(3)")
+            with self.stage("holonomic"):
+                ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
+                path, planner = solve_path(
+                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
+                )
+                dense = None if path is None else densify(path, o.path_spacing)
+            if dense is None:
+                raise _Failed("stage 1: no holonomic path found in SE(3)")
+        self.report.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
         self.planner.holonomic_path = dense
         ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
+        return dense
 
-        t0 = time.perf_counter()
-        passages = cluster(dense, find_narrow_points(dense, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
-        self._timed("narrow", t0)
-        r.passages = len(passages)
-        ou.OMPL_INFORM(f"KAT: {len(passages)} narrow passage(s)")
-
-        locals_: list[LocalPath] = []
-        speeds = np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step)
-        for i, passage in enumerate(passages):
-            t0 = time.perf_counter()
+    def _local_path(self, i: int, passage: NarrowPassage) -> LocalPath:
+        """Stages 3 to 5 for passage ``i``: maximum-margin pose, escape direction, local path."""
+        o, view = self.o, self.view
+        with self.stage("margin"):
             margin = max_margin_pose(
                 view,
                 passage,
@@ -735,10 +816,9 @@ class _Attempt:
                 refine=o.margin_refine,
                 heading=yaw_of(self.start[3:7]),
             )
-            self._timed("margin", t0)
-            if margin is None:
-                raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
-            t0 = time.perf_counter()
+        if margin is None:
+            raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
+        with self.stage("escape"):
             esc = escape_direction(
                 view,
                 margin.pose,
@@ -748,11 +828,10 @@ class _Attempt:
                 mu=o.mu_nar,
                 sigma=o.sigma_nar,
             )
-            self._timed("escape", t0)
-            t0 = time.perf_counter()
-            directions = [esc.direction]
-            if esc.direction @ passage.tangent < math.cos(math.radians(2.0)):
-                directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
+        directions = [esc.direction]
+        if esc.direction @ passage.tangent < math.cos(math.radians(2.0)):
+            directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
+        with self.stage("dual"):
             local = plan_forward_backward(
                 view,
                 self.ctrl,
@@ -760,7 +839,7 @@ class _Attempt:
                 self.local_certifier,
                 margin.pose,
                 directions,
-                speeds,
+                np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step),
                 hold=o.hold,
                 release_margin=o.release_margin,
                 control_period=self.period,
@@ -769,36 +848,21 @@ class _Attempt:
                 exit_clearance=o.exit_clearance,
                 candidates=o.speed_candidates,
                 should_stop=lambda: bool(self.ptc()),
+                exit_level=o.exit_level or None,
             )
-            self._timed("dual", t0)
-            ou.OMPL_DEBUG(
-                f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
-                f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
-                f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
-            )
-            if local is None:
-                keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
-                raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
-            ou.OMPL_INFORM(
-                f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
-                f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"
-            )
-            locals_.append(local)
-        self.planner.local_paths = locals_
-        r.escape_speeds = [lp.speed for lp in locals_]
-
-        t0 = time.perf_counter()
-        flight = self._fly(locals_)
-        self._timed("connection", t0)
-        if flight.failure:
-            raise _Failed(flight.failure)
-        self.local_starts = flight.local_starts
-        self.local_lengths = [len(lp.rollout.controls) for lp in locals_]
-        ro = flight.rollout
-        r.narrow_times = [
-            (k0 + lp.narrow_index) * self.period for k0, lp in zip(flight.local_starts, locals_, strict=True)
-        ]
-        return ro.states, ro.controls, ro.durations
+        ou.OMPL_DEBUG(
+            f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
+            f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
+            f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
+        )
+        if local is None:
+            keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
+            raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
+        ou.OMPL_INFORM(
+            f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
+            f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"
+        )
+        return local
 
     def _fly(self, locals_: list[LocalPath]) -> Flight:
         """Stage 6: one forward flight from the start through the local paths to the goal."""

@@ -43,7 +43,7 @@ from ..planning.view import ProblemView
 from ..typed import Vector
 from .holonomic import simplify
 
-__all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "timed_quintic", "waypoints"]
+__all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "through", "timed_quintic", "waypoints"]
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -128,17 +128,30 @@ class Quintic:
 
 
 def _within(q: Quintic, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
-    f_max = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
-    cos_tilt = math.cos(limits.max_tilt)
+    """Whether the reference stays inside ``limits``, or inside what its own ends already ask for.
+
+    A boundary flown at speed (a local path's end) may be faster, more tilted or thrust harder than
+    the limits; the reference may then reach its ends' values but not go beyond them.
+    """
+    ends = [q(0.0), q(q.duration)]
+    speed = max([limits.max_speed] + [math.hypot(*v[:3]) for _, v, _ in ends])
+    yaw_rate = max([limits.yaw_rate] + [abs(v[3]) for _, v, _ in ends])
+    thrusts = [a[:3] + model.gravity * E3 for _, _, a in ends]
+    f_max = max([limits.thrust_fraction * 4.0 * model.max_thrust / model.mass] + [_norm(f) for f in thrusts])
+    cos_tilt = min([math.cos(limits.max_tilt)] + [f[2] / _norm(f) for f in thrusts])
     for k in range(samples + 1):
         _, v, a = q(q.duration * k / samples)
-        if math.hypot(v[0], v[1], v[2]) > limits.max_speed or abs(v[3]) > limits.yaw_rate:
+        if math.hypot(v[0], v[1], v[2]) > speed * (1 + 1e-9) or abs(v[3]) > yaw_rate * (1 + 1e-9):
             return False
         thrust = a[:3] + model.gravity * E3
-        n = float(np.linalg.norm(thrust))
-        if n > f_max or thrust[2] < cos_tilt * n:
+        n = _norm(thrust)
+        if n > f_max * (1 + 1e-9) or thrust[2] < cos_tilt * n - 1e-9:
             return False
     return True
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.hypot(float(v[0]), float(v[1]), float(v[2]))
 
 
 MAX_CONNECTION_TIME = 60.0
@@ -161,7 +174,15 @@ def timed_quintic(
     """
     length = float(np.linalg.norm(end[0][:3] - start[0][:3]))
     a_max = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
-    t = max(period, 2.0 * math.sqrt(length / a_max), abs(end[0][3] - start[0][3]) / limits.yaw_rate)
+    v_max = max(limits.max_speed, _norm(start[1]), _norm(end[1]))
+    # a lower bound on the duration; with moving ends longer is not always easier (a quintic of fixed end
+    # velocities loops back when given too long), so the search climbs from below
+    at_rest = _norm(start[1]) < 1e-9 and _norm(end[1]) < 1e-9
+    t = max(
+        period,
+        2.0 * math.sqrt(length / a_max) if at_rest else length / v_max,
+        abs(end[0][3] - start[0][3]) / limits.yaw_rate,
+    )
     while not _within(Quintic(start, end, t), model, limits):
         t *= 1.05
         if t > MAX_CONNECTION_TIME:
@@ -330,16 +351,22 @@ def fly_path(
             entry[1],
             entry[2],
         )
-        legs = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
-        if legs is None:
+        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
+        if found is None:
             return fail(f"no connection {where} (blocked, or not flyable within the flight limits)")
+        legs, route = found
         mark = rec.mark()
         room = (
             [] if piece.local is None else [certifier.state_clearance(s) - certifier.margin for s in piece.local.states]
         )
         for attempt in range(retries + 1):
-            if attempt:  # fly the connection again, slower: a smaller tracking error into the local path
-                slower = [timed_quintic(q(0.0), q(q.duration), model, limits, period, 1.5**attempt) for q in legs]
+            if attempt and route is not None:  # a routed connection again, slower at its waypoints
+                again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
+                legs = legs if again is None else again
+            elif attempt:  # fly the connection again, slower: a smaller tracking error into the local path
+                slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
+                if all(a is b for a, b in zip(slower, legs, strict=True)):
+                    continue  # nothing to slow down: the same flight would fail the same way
                 if all(q is not None for q in slower):  # (slower legs stay inside the limits)
                     legs = [q for q in slower if q is not None]
             if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
@@ -361,6 +388,10 @@ def fly_path(
     return fail("" if arrived(rec.states[-1]) else "the flight did not settle at the goal")
 
 
+ROUTE_SCALES = (1.0, 0.5, 0.25, 0.0)
+"""Share of the cornering speed at a route's waypoints, per flight attempt of a routed connection (0: stop)."""
+
+
 def _legs(
     view: ProblemView,
     origin: Boundary,
@@ -372,20 +403,86 @@ def _legs(
     high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
-) -> list[Quintic] | None:
-    """The reference legs of one connection: one quintic when its poses are free, else stops at waypoints."""
+) -> tuple[list[Quintic], np.ndarray | None] | None:
+    """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
+
+    One quintic when its poses are free; else the legs through OMPL RRTConnect waypoints
+    (:func:`through`), or None when neither exists.
+    """
     direct = timed_quintic(origin, entry, model, limits, period)
     if direct is None:
         return None
     if _reference_clear(view, direct, model):
-        return [direct]
+        return [direct], None
     pts = waypoints(view, origin[0], entry[0], low, high, ptc, simplify_time)
     if pts is None:
         return None
+    legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
+    return None if legs is None else (legs, pts)
+
+
+def through(
+    view: ProblemView,
+    pts: np.ndarray,
+    origin: Boundary,
+    entry: Boundary,
+    model: QuadrotorModel,
+    limits: FlightLimits,
+    period: float,
+    scale: float,
+) -> list[Quintic] | None:
+    """Quintic legs through the waypoints ``pts`` ``(n, 4)``, flown through at speed (no stop), or None.
+
+    At an interior waypoint the reference's velocity points along the bisector of the route's
+    two directions there; its speed is ``scale`` times ``sqrt(a L) cos(turn / 2)`` (``a`` the
+    limits' horizontal acceleration, ``L`` the shorter of the two route segments, ``turn`` the
+    angle between them), at most ``max_speed``. Where a leg's reference poses are not free
+    (it cuts a corner), the speeds at its two ends are halved, up to four times, then set to zero:
+    a leg between two stops is the straight route segment.
+    """
+    n = len(pts)
+    speeds = np.zeros(n)
+    dirs = np.zeros((n, 3))
+    g = model.gravity
+    a_max = min(g * math.tan(limits.max_tilt), limits.thrust_fraction * 4.0 * model.max_thrust / model.mass)
+    for k in range(1, n - 1):
+        d_in, d_out = pts[k, :3] - pts[k - 1, :3], pts[k + 1, :3] - pts[k, :3]
+        l_in, l_out = _norm(d_in), _norm(d_out)
+        if l_in < 1e-9 or l_out < 1e-9:
+            continue
+        u_in, u_out = d_in / l_in, d_out / l_out
+        bisector = u_in + u_out
+        if _norm(bisector) < 1e-9:
+            continue
+        dirs[k] = bisector / _norm(bisector)
+        cos_half = math.sqrt(max(0.0, (1.0 + float(u_in @ u_out)) / 2.0))
+        speeds[k] = scale * min(limits.max_speed, math.sqrt(a_max * min(l_in, l_out)) * cos_half)
     zero = np.zeros(4)
-    ends = [origin] + [(p, zero, zero) for p in pts[1:-1]] + [entry]
-    legs = [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
-    return None if any(q is None for q in legs) else [q for q in legs if q is not None]
+    for halving in range(5):
+        ends = [origin] + [(pts[k], np.array([*(speeds[k] * dirs[k]), 0.0]), zero) for k in range(1, n - 1)] + [entry]
+        legs = [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+        if any(q is None for q in legs):
+            return None
+        blocked = [k for k, q in enumerate(legs) if q is not None and not _reference_clear(view, q, model)]
+        if not blocked:
+            break
+        for k in blocked:
+            for w in (k, k + 1):
+                if 0 < w < n - 1:
+                    speeds[w] = 0.0 if halving == 3 else speeds[w] / 2.0
+    return [q for q in legs if q is not None]
+
+
+def _slower(q: Quintic, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Quintic | None:
+    """The leg flown ``factor`` times longer when it starts and ends at rest, else the same leg.
+
+    A quintic between moving ends is not slowed by stretching its duration (with its end velocities
+    fixed it would loop back), so such a leg is flown again as it is.
+    """
+    start, end = q(0.0), q(q.duration)
+    if _norm(start[1]) > 1e-9 or _norm(end[1]) > 1e-9:
+        return q
+    return timed_quintic(start, end, model, limits, period, factor)
 
 
 def _fly_legs(

@@ -78,7 +78,11 @@ class LocalPath:
 
 
 class _HoldThenStabilize:
-    """Policy: hold the narrow attitude until ``release(state)``, then ``C_f`` (or ``C_b`` backward)."""
+    """Policy: hold the narrow attitude until ``release(state)``, then ``C_f`` (or ``C_b`` backward).
+
+    With ``level_out`` the release turns the body level and keeps its speed instead
+    (:meth:`~kat_ompl.dynamics.controllers.GeometricController.level_out`).
+    """
 
     def __init__(
         self,
@@ -86,8 +90,9 @@ class _HoldThenStabilize:
         pose: np.ndarray,
         release: Callable[[Vector], bool] | None,
         backward: bool,
+        level_out: bool = False,
     ) -> None:
-        self.ctrl, self.backward = ctrl, backward
+        self.ctrl, self.backward, self.level_out = ctrl, backward, level_out
         self.r_ref = quat_to_matrix(pose[3:7])
         self.release = release
         self.released = release is None
@@ -97,13 +102,22 @@ class _HoldThenStabilize:
             self.released = True
         if not self.released:
             return self.ctrl.hold(s, self.r_ref, backward=self.backward)
+        if self.level_out:
+            return self.ctrl.level_out(s, backward=self.backward)
         return self.ctrl.backward(s) if self.backward else self.ctrl.forward(s)
 
 
 def free_to_level(
-    view: ProblemView, ctrl: GeometricController, look_ahead: float, clearance: float, backward: bool
+    view: ProblemView,
+    ctrl: GeometricController,
+    look_ahead: float,
+    clearance: float,
+    backward: bool,
+    level_out: bool = False,
 ) -> Callable[[Vector], bool]:
     """Release test: the hover attitude, half-way to it and the attitude the stabilizer commands are free.
+
+    With ``level_out`` the policy after the release turns level, and the hover attitude is what it commands.
 
     Free here and ``look_ahead`` [m] further along the velocity; where the validity checker gives a
     clearance, free means at least ``clearance`` [m] from the obstacles (the safety margin).
@@ -117,7 +131,7 @@ def free_to_level(
         q = s[3:7]
         level = level_quaternion(q)
         half = slerp(q, level, 0.5)
-        commanded = ctrl.stabilizing_attitude(s, backward)
+        commanded = level if level_out else ctrl.stabilizing_attitude(s, backward)
         v = np.asarray(s[7:10])
         here = list(s[:3])
         ahead = list(np.asarray(here) + (-look_ahead if backward else look_ahead) * v / (np.linalg.norm(v) or 1.0))
@@ -173,18 +187,34 @@ def plan_forward_backward(
     exit_clearance: float,
     candidates: int,
     should_stop: Callable[[], bool],
+    exit_level: float | None = 0.15,
 ) -> LocalPath | None:
     """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
 
     At each speed of ``speeds`` (increasing) the unit ``directions`` are tried
     in order (the escape direction first). Returns None when none works or
     ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
-    is in ``S_holo*`` with at least ``exit_clearance`` [m] from the obstacles.
+    ends at a state at least ``exit_clearance`` [m] from the obstacles: with ``exit_level`` a number,
+    after the hold's release the body turns level at its speed and the rollout ends once the attitude
+    part of the ``S_holo*`` measure (``w_omega |W| + w_r |r - r0|``) is below ``exit_level`` (the
+    flight's connection takes over at that velocity); with None, as in the paper, the stabilizers
+    brake and it ends in ``S_holo*``.
     """
     model = ctrl.model
+    at_speed = exit_level is not None
+    level = math.inf if exit_level is None else exit_level
 
-    def done(s: Vector, t: float) -> bool:
-        return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
+    def ends(policy: _HoldThenStabilize) -> Callable[[Vector, float], bool]:
+        def done(s: Vector, t: float) -> bool:
+            if at_speed:
+                # the flight tracks its way out of any state, but must fly into a settled one
+                settled = not policy.backward or (
+                    near_hover.measure(s) - near_hover.w_v * math.hypot(s[7], s[8], s[9]) < level
+                )
+                return policy.released and settled and certifier.state_clearance(s) >= exit_clearance
+            return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
+
+        return done
 
     best: LocalPath | None = None
     tries = found = 0
@@ -196,17 +226,20 @@ def plan_forward_backward(
         if not view.state_valid(s0):
             break
         check = _Certified(certifier)
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, False) if hold else None
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, False, at_speed) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, False, at_speed)
         fwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, release, False), s0,
-            control_period=control_period, step=step, max_time=max_time, stop=done, motion_ok=check,
+            model, policy, s0,
+            control_period=control_period, step=step, max_time=max_time, stop=ends(policy), motion_ok=check,
         )  # fmt: skip
         if not fwd.reached:
             continue
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, True) if hold else None
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, True, at_speed) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, True, at_speed)
         bwd = fly(
-            model, _HoldThenStabilize(ctrl, pose, release, True), s0,
-            control_period=control_period, step=step, max_time=max_time, stop=done, backward=True, motion_ok=check,
+            model, policy, s0,
+            control_period=control_period, step=step, max_time=max_time, stop=ends(policy), backward=True,
+            motion_ok=check,
         )  # fmt: skip
         if not bwd.reached:
             continue
