@@ -113,7 +113,7 @@ def crowded() -> Scene:
     "after",
     [
         "",  # at the 300th poll: planning the lead path (stage 1)
-        "holonomic",  # narrow passages, margin, escape direction (stages 2 to 4)
+        "lift",  # narrow passages, margin, escape direction (stages 2 to 4)
         "escape",  # dual-direction local paths (stage 5)
         pytest.param("dual", marks=pytest.mark.slow),  # the flight (stage 6)
         pytest.param("connection", marks=pytest.mark.slow),  # the path check

@@ -39,7 +39,7 @@ def test_kat_solves_two_walls_50_in_simple_setup() -> None:
     r = planner.report
     assert r.passages == 2 and len(r.escape_speeds) == 2
     assert r.max_tilt_deg > 40  # it really rolls through the windows
-    assert set(r.stage_times) >= {"holonomic", "narrow", "margin", "escape", "dual", "connection", "total"}
+    assert set(r.stage_times) >= {"lead", "lift", "narrow", "margin", "escape", "dual", "connection", "total"}
 
 
 def test_check_path_rejects_a_tampered_path() -> None:

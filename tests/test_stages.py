@@ -117,7 +117,7 @@ def test_escape_direction_points_through_the_window(problem) -> None:
     assert np.linalg.norm(esc.direction) == pytest.approx(1.0)
 
 
-def _local_path(view, model, speeds, hold: bool, margin: float = 0.02):
+def _local_path(view, model, speeds, hold: bool, margin: float = 0.02, exit_level: float | None = None):
     si = view.si
     certifier = MotionCertifier(
         lambda s, u, d: integrate(model, s, u, d, 0.005),
@@ -144,6 +144,7 @@ def _local_path(view, model, speeds, hold: bool, margin: float = 0.02):
         exit_clearance=0.15,
         candidates=3,
         should_stop=lambda: False,
+        exit_level=exit_level,
     )
     return local, pose, certifier
 
@@ -165,6 +166,25 @@ def test_dual_direction_rollouts_reach_near_hover_clear_of_the_wall_at_both_ends
     # without the attitude hold (the paper's scheme) a crossing at that speed does not keep the margin
     paper, _, _ = _local_path(view, scene.model, [local.speed], hold=False)
     assert paper is None
+
+
+def test_local_paths_at_speed_end_clear_of_the_wall_and_enter_level(problem) -> None:
+    """exit_level: both ends clear by exit_clearance and still fast; the entry settled and level, the exit not braked."""
+    scene, _, view = problem
+    view.probe_clearance([0.0, 0.0, 2.5, 1.0, 0.0, 0.0, 0.0])
+    fast, _, certifier = _local_path(view, scene.model, np.arange(0.5, 8.0, 0.25), hold=True, exit_level=0.15)
+    slow, _, _ = _local_path(view, scene.model, np.arange(0.5, 8.0, 0.25), hold=True)
+    assert fast is not None and slow is not None
+    holo = NearHoverSet()
+    entry, exit_ = fast.rollout.states[0], fast.rollout.states[-1]
+    for end in (entry, exit_):
+        assert certifier.state_clearance(end) >= 0.15
+        assert np.linalg.norm(end[7:10]) > 0.5 * fast.speed  # not braked to a near-hover
+        assert not holo.contains(end)
+    attitude = holo.measure(entry) - holo.w_v * np.linalg.norm(entry[7:10])
+    assert attitude < 0.15
+    assert fast.rollout.duration < 0.6 * slow.rollout.duration
+    assert view.path_valid(fast.rollout.states)
 
 
 def test_lift_turns_a_lead_path_into_a_valid_se3_path(problem) -> None:
@@ -195,7 +215,11 @@ def test_rotvec_roundtrip() -> None:
 
 
 def test_a_connection_whose_boundary_exceeds_the_limits_is_refused_not_stretched() -> None:
-    """A boundary asking for more thrust than the limits allow: no duration fits, and none is invented."""
+    """A boundary asking for more thrust than the model has: no duration fits, and none is invented.
+
+    (A boundary beyond the reference limits but within the model is a local path's moving end: the
+    reference may ask for what that end asks for.)
+    """
     import math
 
     from kat_ompl.dynamics.model import QuadrotorModel
@@ -206,7 +230,7 @@ def test_a_connection_whose_boundary_exceeds_the_limits_is_refused_not_stretched
     start = (np.zeros(4), zero, zero)
     fine = timed_quintic(start, (np.array([3.0, 0.0, 0.0, 0.0]), zero, zero), QuadrotorModel(), limits, 0.02)
     assert fine is not None and 0.5 < fine.duration < 5.0
-    hard = (np.array([3.0, 0.0, 0.0, 0.0]), zero, np.array([25.0, 0.0, 0.0, 0.0]))  # 25 m/s^2 sideways at the end
+    hard = (np.array([3.0, 0.0, 0.0, 0.0]), zero, np.array([40.0, 0.0, 0.0, 0.0]))  # 40 m/s^2 > 4 f_max / m = 33.5
     assert timed_quintic(start, hard, QuadrotorModel(), limits, 0.02) is None
 
 

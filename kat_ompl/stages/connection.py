@@ -131,13 +131,17 @@ def _within(q: Quintic, model: QuadrotorModel, limits: FlightLimits, samples: in
     """Whether the reference stays inside ``limits``, or inside what its own ends already ask for.
 
     A boundary flown at speed (a local path's end) may be faster, more tilted or thrust harder than
-    the limits; the reference may then reach its ends' values but not go beyond them.
+    the limits; the reference may then reach its ends' values but not go beyond them, nor beyond the
+    model's own total thrust ``4 f_max``.
     """
     ends = [q(0.0), q(q.duration)]
     speed = max([limits.max_speed] + [math.hypot(*v[:3]) for _, v, _ in ends])
     yaw_rate = max([limits.yaw_rate] + [abs(v[3]) for _, v, _ in ends])
     thrusts = [a[:3] + model.gravity * E3 for _, _, a in ends]
-    f_max = max([limits.thrust_fraction * 4.0 * model.max_thrust / model.mass] + [_norm(f) for f in thrusts])
+    f_max = min(
+        4.0 * model.max_thrust / model.mass,
+        max([limits.thrust_fraction * 4.0 * model.max_thrust / model.mass] + [_norm(f) for f in thrusts]),
+    )
     cos_tilt = min([math.cos(limits.max_tilt)] + [f[2] / _norm(f) for f in thrusts])
     for k in range(samples + 1):
         _, v, a = q(q.duration * k / samples)
