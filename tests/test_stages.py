@@ -169,7 +169,7 @@ def test_dual_direction_rollouts_reach_near_hover_clear_of_the_wall_at_both_ends
 
 
 def test_local_paths_at_speed_end_clear_of_the_wall_and_enter_level(problem) -> None:
-    """exit_level: both ends clear by exit_clearance and still fast; the entry settled and level, the exit not braked."""
+    """exit_level: both ends exit_clearance clear and still fast; the entry settled and level, the exit not braked."""
     scene, _, view = problem
     view.probe_clearance([0.0, 0.0, 2.5, 1.0, 0.0, 0.0, 0.0])
     fast, _, certifier = _local_path(view, scene.model, np.arange(0.5, 8.0, 0.25), hold=True, exit_level=0.15)
