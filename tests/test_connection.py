@@ -15,7 +15,7 @@ from kat_ompl.dynamics.rotations import tilt_angle
 from kat_ompl.planners.kat import KAT
 from kat_ompl.planning.verify import check_path
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.connection import FlightLimits, timed_quintic
+from kat_ompl.stages.connection import FlightLimits, timed_reference
 from kat_ompl.world.buildings import write_building
 from kat_ompl.world.scene import load_scene
 
@@ -77,7 +77,7 @@ def test_a_connection_between_moving_ends_goes_straight_on() -> None:
     zero = np.zeros(4)
     a = (np.zeros(4), np.array([3.0, 0, 0, 0]), zero)
     b = (np.array([4.0, 0, 0, 0]), np.array([3.0, 0, 0, 0]), zero)
-    q = timed_quintic(a, b, model, LIMITS, 0.02)
+    q = timed_reference(a, b, model, LIMITS, 0.02)
     assert q is not None and 4.0 / 8.0 <= q.duration <= 4.0 / 3.0  # no slower than cruising, within max_speed
     assert all(q(t)[1][0] > 0 for t in np.linspace(0, q.duration, 50))
 

@@ -223,15 +223,15 @@ def test_a_connection_whose_boundary_exceeds_the_limits_is_refused_not_stretched
     import math
 
     from kat_ompl.dynamics.model import QuadrotorModel
-    from kat_ompl.stages.connection import FlightLimits, timed_quintic
+    from kat_ompl.stages.connection import FlightLimits, timed_reference
 
     limits = FlightLimits(max_speed=8.0, thrust_fraction=0.6, max_tilt=math.radians(45), yaw_rate=4.0)
     zero = np.zeros(4)
     start = (np.zeros(4), zero, zero)
-    fine = timed_quintic(start, (np.array([3.0, 0.0, 0.0, 0.0]), zero, zero), QuadrotorModel(), limits, 0.02)
+    fine = timed_reference(start, (np.array([3.0, 0.0, 0.0, 0.0]), zero, zero), QuadrotorModel(), limits, 0.02)
     assert fine is not None and 0.5 < fine.duration < 5.0
     hard = (np.array([3.0, 0.0, 0.0, 0.0]), zero, np.array([40.0, 0.0, 0.0, 0.0]))  # 40 m/s^2 > 4 f_max / m = 33.5
-    assert timed_quintic(start, hard, QuadrotorModel(), limits, 0.02) is None
+    assert timed_reference(start, hard, QuadrotorModel(), limits, 0.02) is None
 
 
 def test_max_margin_refinement_climbs_to_the_window_middle(problem) -> None:

@@ -732,11 +732,22 @@ class _Attempt:
             passages = cluster(dense, find_narrow_points(dense, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
         self.report.passages = len(passages)
         ou.OMPL_INFORM(f"KAT: {len(passages)} narrow passage(s)")
-        locals_ = [self._local_path(i, passage) for i, passage in enumerate(passages)]
+        crossings = [self._crossing(i, passage) for i, passage in enumerate(passages)]
+        # local paths that end at speed leave the connections less room between close passages (at 85
+        # degrees the ballistic arc of the rolled hold leaves the two walls' local paths a few metres
+        # apart with vertical speeds of opposite sign); the paper's ends, braked into S_holo*, can always
+        # be joined by a slower connection, so they are the fallback within the same attempt
+        levels: list[float | None] = [o.exit_level, None] if o.exit_level > 0 and passages else [None]
+        for level in levels:
+            locals_ = [self._local_path(i, c, level) for i, c in enumerate(crossings)]
+            with self.stage("connection"):
+                flight = self._fly(locals_)
+            if not flight.failure:
+                break
+            if level is not None:
+                ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, braked into S_holo*")
         self.planner.local_paths = locals_
         self.report.escape_speeds = [lp.speed for lp in locals_]
-        with self.stage("connection"):
-            flight = self._fly(locals_)
         if flight.failure:
             raise _Failed(flight.failure)
         self.local_starts = flight.local_starts
@@ -801,8 +812,8 @@ class _Attempt:
         ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
         return dense
 
-    def _local_path(self, i: int, passage: NarrowPassage) -> LocalPath:
-        """Stages 3 to 5 for passage ``i``: maximum-margin pose, escape direction, local path."""
+    def _crossing(self, i: int, passage: NarrowPassage) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Stages 3 and 4 for passage ``i``: the maximum-margin pose and the directions to cross it in."""
         o, view = self.o, self.view
         with self.stage("margin"):
             margin = max_margin_pose(
@@ -831,13 +842,24 @@ class _Attempt:
         directions = [esc.direction]
         if esc.direction @ passage.tangent < math.cos(math.radians(2.0)):
             directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
+        ou.OMPL_DEBUG(
+            f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
+            f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
+            f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
+        )
+        return margin.pose, directions
+
+    def _local_path(self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None) -> LocalPath:
+        """Stage 5 for passage ``i``: the local path through its maximum-margin pose, ending as ``exit_level`` says."""
+        o, view = self.o, self.view
+        pose, directions = crossing
         with self.stage("dual"):
             local = plan_forward_backward(
                 view,
                 self.ctrl,
                 self.near_hover,
                 self.local_certifier,
-                margin.pose,
+                pose,
                 directions,
                 np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step),
                 hold=o.hold,
@@ -848,13 +870,8 @@ class _Attempt:
                 exit_clearance=o.exit_clearance,
                 candidates=o.speed_candidates,
                 should_stop=lambda: bool(self.ptc()),
-                exit_level=o.exit_level or None,
+                exit_level=exit_level,
             )
-        ou.OMPL_DEBUG(
-            f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
-            f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
-            f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
-        )
         if local is None:
             keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
             raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
@@ -870,7 +887,7 @@ class _Attempt:
         pieces = [Piece(entry=local_boundary(model, lp.rollout, False, 0.0), local=lp.rollout) for lp in locals_]
         goal_yaw = yaw_of(self.goal_pose[3:7])
         zero = np.zeros(4)
-        pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero), local=None))
+        pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero, zero), local=None))
         dist_tol = 0.5 * self.goal.getThreshold()
         si = self.planner.control_space_information()
         scratch = si.allocState()

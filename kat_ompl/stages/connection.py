@@ -37,13 +37,13 @@ from ompl import geometric as og
 from ..dynamics.controllers import GeometricController
 from ..dynamics.model import QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
-from ..dynamics.rotations import cross, matrix_quaternion, yaw_of
+from ..dynamics.rotations import cross, matrix_quaternion, quat_to_matrix, yaw_of
 from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
 from .holonomic import simplify
 
-__all__ = ["FlightLimits", "Quintic", "fly_path", "level_pose", "through", "timed_quintic", "waypoints"]
+__all__ = ["FlightLimits", "Hermite", "fly_path", "level_pose", "through", "timed_reference", "waypoints"]
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -83,51 +83,64 @@ def acceleration_of(model: QuadrotorModel, s: Vector, thrusts: Vector) -> np.nda
     return sum(thrusts) / model.mass * b3 - model.gravity * E3
 
 
-class Quintic:
-    """Quintic polynomials in ``(x, y, z, yaw)`` over ``[0, T]`` with given value, rate and second rate at both ends.
+class Hermite:
+    """Polynomials in ``(x, y, z, yaw)`` over ``[0, T]`` matching value and rates at both ends.
+
+    Of degree ``len(start) + len(end) - 1``: a quintic for ``(p, v, a)`` at both ends, a sextic
+    when the end also gives its jerk ``j``, so that the body rate the tracking controller feeds
+    forward meets the state it flies into (the connection asks that of the entry of a local path,
+    not of where it starts: the tracking controller takes over from any state, and every added
+    condition raises the peak acceleration of the shortest reference).
 
     Parameters
     ----------
-    start, end : tuple of three (4,) float
-        ``(p, v, a)`` at ``t = 0`` and ``t = T``, each ``(x, y, z, yaw)`` [m, m/s, m/s^2; rad, rad/s, rad/s^2].
+    start, end : tuple of three or four (4,) float
+        ``(p, v, a[, j])`` at ``t = 0`` and ``t = T``, each ``(x, y, z, yaw)``
+        [m, m/s, m/s^2, m/s^3; rad, rad/s, rad/s^2, rad/s^3].
     duration : float
         ``T`` [s].
     """
 
-    def __init__(
-        self,
-        start: tuple[np.ndarray, np.ndarray, np.ndarray],
-        end: tuple[np.ndarray, np.ndarray, np.ndarray],
-        duration: float,
-    ) -> None:
-        t = duration
-        p0, v0, a0 = start
-        p1, v1, a1 = end
-        c0, c1, c2 = p0, v0, a0 / 2.0
-        # remaining three coefficients from the end conditions
-        m = np.array([[t**3, t**4, t**5], [3 * t**2, 4 * t**3, 5 * t**4], [6 * t, 12 * t**2, 20 * t**3]])
-        rhs = np.stack([p1 - (c0 + c1 * t + c2 * t**2), v1 - (c1 + 2 * c2 * t), a1 - 2 * c2])
-        c3, c4, c5 = np.linalg.solve(m, rhs)
-        self.coefficients = np.stack([c0, c1, c2, c3, c4, c5])
+    def __init__(self, start: Sequence[np.ndarray], end: Sequence[np.ndarray], duration: float) -> None:
+        t, k, k_end = duration, len(start), len(end)
+        n = k + k_end
+        # the first k coefficients from the start, the other k_end from the end conditions
+        head = [np.asarray(start[i], dtype=float) / math.factorial(i) for i in range(k)]
+        m = np.zeros((k_end, k_end))
+        rhs = []
+        for d in range(k_end):  # d-th derivative at t = T
+            for col, power in enumerate(range(k, n)):
+                m[d, col] = math.perm(power, d) * t ** (power - d)
+            known = sum(math.perm(power, d) * t ** (power - d) * head[power] for power in range(d, k))
+            rhs.append(np.asarray(end[d], dtype=float) - known)
+        tail = np.linalg.solve(m, np.stack(rhs))
+        self.coefficients = np.vstack([np.stack(head), tail])
         self.duration = duration
+        self.start, self.end = tuple(start), tuple(end)
+        powers = np.arange(n)
+        self._rates = [
+            (np.array([math.perm(p, d) for p in powers[d:]], dtype=float)[:, None] * self.coefficients[d:], d)
+            for d in range(4)
+        ]
+
+    def _rate(self, t: float, d: int) -> np.ndarray:
+        c, _ = self._rates[d]
+        out = c[-1].copy()
+        for row in c[-2::-1]:
+            out = out * t + row
+        return out
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value, rate and second rate (each (4,)) at ``t`` (clamped to ``[0, T]``)."""
         t = min(max(t, 0.0), self.duration)
-        c = self.coefficients
-        p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
-        v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
-        a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
-        return p, v, a
+        return self._rate(t, 0), self._rate(t, 1), self._rate(t, 2)
 
     def jerk(self, t: float) -> np.ndarray:
         """Third rate (4,) at ``t`` (clamped to ``[0, T]``)."""
-        t = min(max(t, 0.0), self.duration)
-        c = self.coefficients
-        return 6 * c[3] + t * (24 * c[4] + t * 60 * c[5])
+        return self._rate(min(max(t, 0.0), self.duration), 3)
 
 
-def _within(q: Quintic, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
+def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
     """Whether the reference stays inside ``limits``, or inside what its own ends already ask for.
 
     A boundary flown at speed (a local path's end) may be faster, more tilted or thrust harder than
@@ -159,18 +172,19 @@ def _norm(v: np.ndarray) -> float:
 
 
 MAX_CONNECTION_TIME = 60.0
-"""Longest connection leg [s] :func:`timed_quintic` considers before giving up."""
+"""Longest connection leg [s] :func:`timed_reference` considers before giving up."""
 
 
-def timed_quintic(
-    start: tuple[np.ndarray, np.ndarray, np.ndarray],
-    end: tuple[np.ndarray, np.ndarray, np.ndarray],
+def timed_reference(
+    start: Sequence[np.ndarray],
+    end: Sequence[np.ndarray],
     model: QuadrotorModel,
     limits: FlightLimits,
     period: float,
     slow_down: float = 1.0,
-) -> Quintic | None:
-    """The quintic between two boundaries with the shortest duration (a multiple of ``period``) inside ``limits``.
+) -> Hermite | None:
+    """The :class:`Hermite` reference between two boundaries with the shortest duration (a multiple of ``period``)
+    inside ``limits``.
 
     ``slow_down`` multiplies the duration found (to fly a connection again more gently). None when
     no duration up to :data:`MAX_CONNECTION_TIME` fits (a boundary itself asks for more than the
@@ -187,12 +201,13 @@ def timed_quintic(
         2.0 * math.sqrt(length / a_max) if at_rest else length / v_max,
         abs(end[0][3] - start[0][3]) / limits.yaw_rate,
     )
-    while not _within(Quintic(start, end, t), model, limits):
+    start = tuple(start[:3])  # the tracking controller takes over from any state: no jerk asked of the start
+    while not _within(Hermite(start, end, t), model, limits):
         t *= 1.05
         if t > MAX_CONNECTION_TIME:
             return None
     steps = max(1, math.ceil(t * slow_down / period - 1e-9))
-    return Quintic(start, end, steps * period)
+    return Hermite(start, end, steps * period)
 
 
 def waypoints(
@@ -230,7 +245,8 @@ def waypoints(
     return pts
 
 
-Boundary = tuple[np.ndarray, np.ndarray, np.ndarray]
+Boundary = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""``(p, v, a, j)`` in ``(x, y, z, yaw)`` [m, m/s, m/s^2, m/s^3; rad and its rates]."""
 
 
 @dataclasses.dataclass
@@ -255,10 +271,14 @@ def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) 
     """``(p, v, a)`` in ``(x, y, z, yaw)`` of a state flown with ``thrusts``; its yaw unwrapped near ``yaw_ref``."""
     yaw = yaw_ref + math.remainder(yaw_of(s[3:7]) - yaw_ref, 2 * math.pi)
     a = acceleration_of(model, s, thrusts)
-    return np.array([*s[:3], yaw]), np.array([*s[7:10], 0.0]), np.array([*a, 0.0])
+    # the jerk of f / m b3 at a constant thrust: (f / m) R (W x e3), W the body rate
+    r = quat_to_matrix(s[3:7])
+    f = sum(thrusts) / model.mass
+    j = f * (r @ np.array([s[11], -s[10], 0.0]))
+    return np.array([*s[:3], yaw]), np.array([*s[7:10], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
 
 
-def _reference_clear(view: ProblemView, q: Quintic, model: QuadrotorModel) -> bool:
+def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel) -> bool:
     """Whether the reference poses (attitude from the thrust direction) are valid at about ``resolution`` spacing."""
     length = sum(
         float(np.linalg.norm(q(q.duration * (k + 1) / 50)[0][:3] - q(q.duration * k / 50)[0][:3])) for k in range(50)
@@ -354,6 +374,7 @@ def fly_path(
             np.array([*entry[0][:3], origin[0][3] + math.remainder(entry[0][3] - origin[0][3], 2 * math.pi)]),
             entry[1],
             entry[2],
+            entry[3],
         )
         found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
         if found is None:
@@ -369,8 +390,6 @@ def fly_path(
                 legs = legs if again is None else again
             elif attempt:  # fly the connection again, slower: a smaller tracking error into the local path
                 slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
-                if all(a is b for a, b in zip(slower, legs, strict=True)):
-                    continue  # nothing to slow down: the same flight would fail the same way
                 if all(q is not None for q in slower):  # (slower legs stay inside the limits)
                     legs = [q for q in slower if q is not None]
             if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
@@ -407,13 +426,13 @@ def _legs(
     high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
-) -> tuple[list[Quintic], np.ndarray | None] | None:
+) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
     One quintic when its poses are free; else the legs through OMPL RRTConnect waypoints
     (:func:`through`), or None when neither exists.
     """
-    direct = timed_quintic(origin, entry, model, limits, period)
+    direct = timed_reference(origin, entry, model, limits, period)
     if direct is None:
         return None
     if _reference_clear(view, direct, model):
@@ -434,8 +453,8 @@ def through(
     limits: FlightLimits,
     period: float,
     scale: float,
-) -> list[Quintic] | None:
-    """Quintic legs through the waypoints ``pts`` ``(n, 4)``, flown through at speed (no stop), or None.
+) -> list[Hermite] | None:
+    """Hermite legs through the waypoints ``pts`` ``(n, 4)``, flown through at speed (no stop), or None.
 
     At an interior waypoint the reference's velocity points along the bisector of the route's
     two directions there; its speed is ``scale`` times ``sqrt(a L) cos(turn / 2)`` (``a`` the
@@ -463,8 +482,9 @@ def through(
         speeds[k] = scale * min(limits.max_speed, math.sqrt(a_max * min(l_in, l_out)) * cos_half)
     zero = np.zeros(4)
     for halving in range(5):
-        ends = [origin] + [(pts[k], np.array([*(speeds[k] * dirs[k]), 0.0]), zero) for k in range(1, n - 1)] + [entry]
-        legs = [timed_quintic(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+        inner = [(pts[k], np.array([*(speeds[k] * dirs[k]), 0.0]), zero, zero) for k in range(1, n - 1)]
+        ends = [origin, *inner, entry]
+        legs = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
         if any(q is None for q in legs):
             return None
         blocked = [k for k, q in enumerate(legs) if q is not None and not _reference_clear(view, q, model)]
@@ -477,21 +497,29 @@ def through(
     return [q for q in legs if q is not None]
 
 
-def _slower(q: Quintic, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Quintic | None:
-    """The leg flown ``factor`` times longer when it starts and ends at rest, else the same leg.
+def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Hermite | None:
+    """The leg again, gentler: ``factor`` times longer between two hovers, else timed inside tighter limits.
 
     A quintic between moving ends is not slowed by stretching its duration (with its end velocities
-    fixed it would loop back), so such a leg is flown again as it is.
+    fixed it would loop back); it is timed again with the tilt and the thrust beyond gravity divided
+    by ``factor``, which asks for less acceleration and jerk, so the tracking error at its end is smaller.
     """
-    start, end = q(0.0), q(q.duration)
-    if _norm(start[1]) > 1e-9 or _norm(end[1]) > 1e-9:
-        return q
-    return timed_quintic(start, end, model, limits, period, factor)
+    start, end = q.start, q.end
+    if _norm(start[1]) < 1e-9 and _norm(end[1]) < 1e-9:
+        return timed_reference(start, end, model, limits, period, factor)
+    total = limits.thrust_fraction * 4.0 * model.max_thrust / model.mass
+    g = model.gravity
+    gentler = dataclasses.replace(
+        limits,
+        max_tilt=limits.max_tilt / factor,
+        thrust_fraction=(g + max(0.0, total - g) / factor) * model.mass / (4.0 * model.max_thrust),
+    )
+    return timed_reference(start, end, model, gentler, period)
 
 
 def _fly_legs(
     rec: _Recorder,
-    legs: Sequence[Quintic],
+    legs: Sequence[Hermite],
     model: QuadrotorModel,
     ctrl: GeometricController,
     period: float,

@@ -206,13 +206,12 @@ def plan_forward_backward(
 
     def ends(policy: _HoldThenStabilize) -> Callable[[Vector, float], bool]:
         def done(s: Vector, t: float) -> bool:
-            if at_speed:
-                # the flight tracks its way out of any state, but must fly into a settled one
-                settled = not policy.backward or (
-                    near_hover.measure(s) - near_hover.w_v * math.hypot(s[7], s[8], s[9]) < level
-                )
-                return policy.released and settled and certifier.state_clearance(s) >= exit_clearance
-            return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
+            if not at_speed:
+                return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
+            if not policy.released or certifier.state_clearance(s) < exit_clearance:
+                return False
+            # the flight tracks its way out of any state, but flies into a settled one
+            return not policy.backward or near_hover.measure(s) - near_hover.w_v * math.hypot(*s[7:10]) < level
 
         return done
 
