@@ -127,3 +127,25 @@ def test_the_collector_pauses_while_loading_and_nothing_stays_frozen(tmp_path, c
         main(["scene", str(path)])
         assert gc.isenabled() and gc.get_freeze_count() == 0
     capsys.readouterr()
+
+
+def test_atexit_handlers_registered_at_start_up_run_when_kat_exits(tmp_path: Path) -> None:
+    """kat ends with os._exit (no interpreter teardown), but after the atexit handlers."""
+    import os
+
+    from .conftest import SCENES
+
+    marker = tmp_path / "ran"
+    (tmp_path / "sitecustomize.py").write_text(
+        f"import atexit, pathlib\natexit.register(lambda: pathlib.Path({str(marker)!r}).write_text('yes'))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    run = subprocess.run(
+        [sys.executable, "-m", "kat_ompl", "scene", str(SCENES / "one_wall_0.toml")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert marker.read_text() == "yes"

@@ -22,6 +22,7 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import atexit
 import gc
 import os
 import sys
@@ -208,11 +209,13 @@ def run() -> NoReturn:
     Once :func:`main` has returned, every file is written and closed, runs and Dask clients are
     stopped, and the output is flushed here; what the interpreter would still do is a last full
     garbage collection and freeing every object one by one, 0.4 s after a scene of 10^5 boxes.
-    So the process ends with ``os._exit`` instead. :func:`main` itself returns normally, for
-    callers in Python. A flush that fails (the reader of a pipe went away) exits
-    :data:`EXIT_BROKEN_PIPE`.
+    So the process ends with ``os._exit`` instead, after the ``atexit`` handlers have run (a
+    coverage hook or a user's handler registered at start-up still runs). :func:`main` itself
+    returns normally, for callers in Python. A flush that fails (the reader of a pipe went away)
+    exits :data:`EXIT_BROKEN_PIPE`.
     """
     code = main()
+    atexit._run_exitfuncs()
     try:
         sys.stdout.flush()
         sys.stderr.flush()
