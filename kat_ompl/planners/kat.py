@@ -85,7 +85,7 @@ class KATOptions(Options):
     groups: ClassVar[dict[str, tuple[str, ...]]] = {
         "stage 1, lead path": (
             "holonomic_planner", "holonomic_space", "core_radius", "lead_in", "lift_offset", "lift_tries",
-            "holonomic_time", "simplify_time", "path_spacing",
+            "lift_time", "holonomic_time", "simplify_time", "path_spacing",
         ),
         "stages 2 to 4, passages": (
             "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "margin_refine", "delta",
@@ -124,6 +124,13 @@ class KATOptions(Options):
     lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m, x length_scale]", 0.0, None)
     lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
     holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
+    lift_time: float = option(
+        2.0,
+        "time limit of one lift of a lead path to SE(3) [s]; past it the attempt flies a level route instead",
+        0.0,
+        None,
+        low_open=True,
+    )
     simplify_time: float = option(0.3, "time for OMPL's path simplifier per path [s]", 0.0, None)
     path_spacing: float = option(0.02, "spacing of the densified holonomic path [m]", 0.0, 1.0, low_open=True)
     narrow_offset: float = option(
@@ -327,6 +334,10 @@ DEFAULT_BODY_RADIUS = 0.5
 
 class _Failed(Exception):
     """One attempt failed at a stage (the message says which)."""
+
+
+class _LiftFailed(_Failed):
+    """The lead path could not be lifted to SE(3) (in ``lift_time``)."""
 
 
 class KAT(ob.Planner):
@@ -726,7 +737,20 @@ class _Attempt:
         return None
 
     def run(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        dense = self._holonomic()
+        try:
+            dense = self._holonomic()
+        except _LiftFailed as exc:
+            # the lead path ran where the body does not fit (under a table, between shelves): a route on
+            # level poses may still exist, and without passages the connection is the whole flight
+            ou.OMPL_INFORM(f"KAT: {exc}; flying a level route instead")
+            with self.stage("connection"):
+                flight = self._fly([])
+            if flight.failure:
+                raise _Failed(f"{exc}; and the level route: {flight.failure}") from None
+            self.planner.local_paths, self.report.passages, self.report.escape_speeds = [], 0, []
+            self.local_starts, self.local_lengths, self.report.narrow_times = [], [], []
+            ro = flight.rollout
+            return ro.states, ro.controls, ro.durations
         with self.stage("narrow"):
             o, view = self.o, self.view
             passages = cluster(dense, find_narrow_points(dense, view, o.narrow_offset, o.narrow_count), o.cluster_gap)
@@ -780,6 +804,9 @@ class _Attempt:
                 )
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
+            outer = view.interrupt
+            deadline = time.monotonic() + o.lift_time
+            view.interrupt = lambda: outer() or time.monotonic() > deadline
             with self.stage("lift"):
                 try:
                     dense = lift(
@@ -795,9 +822,17 @@ class _Attempt:
                         point_clearance=self.point_clearance,
                     )
                 except LiftFailed as exc:
-                    raise _Failed(str(exc)) from None
+                    raise _LiftFailed(str(exc)) from None
+                except PlanningInterrupted:
+                    if outer():
+                        raise
+                    raise _LiftFailed(
+                        f"lift: no SE(3) path along the lead path in lift_time ({o.lift_time} s)"
+                    ) from None
+                finally:
+                    view.interrupt = outer
             if dense is None:
-                raise _Failed("stage 1: the lead path could not be lifted to SE(3)")
+                raise _LiftFailed("stage 1: the lead path could not be lifted to SE(3)")
         else:
             with self.stage("holonomic"):
                 ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
