@@ -196,7 +196,9 @@ class KATOptions(Options):
         0.0,
         0.2,
     )
-    connection_time: float = option(3.0, "time limit of one connection waypoint search [s]", 0.0, None, low_open=True)
+    connection_time: float = option(
+        3.0, "time limit of one connection's route search (RRTConnect on level poses) [s]", 0.0, None, low_open=True
+    )
     max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
     thrust_fraction: float = option(
         0.6, "largest reference thrust of the connections, as a fraction of 4 f_max", 0.0, 1.0, low_open=True
@@ -689,6 +691,7 @@ class _Attempt:
             thrust_fraction=o.thrust_fraction,
             max_tilt=math.radians(o.max_tilt_deg),
             yaw_rate=o.yaw_rate,
+            route_clearance=o.exit_clearance,
         )
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []
@@ -946,6 +949,7 @@ class _Attempt:
             hold_time=o.hold_time,
             low=self.low,
             high=self.high,
-            ptc=_capped(self.ptc, o.connection_time),
+            ptc=self.ptc,
             simplify_time=o.simplify_time,
+            route_time=o.connection_time,
         )

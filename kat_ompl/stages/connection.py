@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
@@ -63,12 +64,17 @@ class FlightLimits:
         Largest reference tilt from upright [rad].
     yaw_rate : float
         Largest reference yaw rate [rad/s].
+    route_clearance : float
+        Clearance [m] a routed connection's waypoint path keeps from the obstacles when it can (with
+        a clearance query; else, or when no such route is found, a route where the robot only fits),
+        so that the flight's tracking error near walls stays inside the margin.
     """
 
     max_speed: float
     thrust_fraction: float
     max_tilt: float
     yaw_rate: float
+    route_clearance: float = 0.0
 
 
 def level_pose(p: Vector, yaw: float) -> list[float]:
@@ -218,8 +224,13 @@ def waypoints(
     high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
+    clearance: float = 0.0,
 ) -> np.ndarray | None:
-    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None."""
+    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None.
+
+    With ``clearance`` [m] > 0 and a clearance query, the route's poses keep that far from the obstacles
+    (its two ends excepted, within ``clearance`` of them).
+    """
     space = ob.RealVectorStateSpace(4)
     bounds = ob.RealVectorBounds(4)
     for i in range(3):
@@ -229,7 +240,19 @@ def waypoints(
     bounds.setHigh(3, max(a[3], b[3]) + math.pi)
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: view.pose_valid(level_pose([s[0], s[1], s[2]], s[3])))
+    ends = (np.asarray(a[:3], dtype=float), np.asarray(b[:3], dtype=float))
+
+    def valid(s: Any) -> bool:
+        pose = level_pose([s[0], s[1], s[2]], s[3])
+        if not view.pose_valid(pose):
+            return False
+        if clearance <= 0.0 or not view.has_clearance:
+            return True
+        if min(math.dist(pose[:3], e) for e in ends) < clearance:
+            return True
+        return view.clearance(pose) >= clearance
+
+    ss.setStateValidityChecker(valid)
     ss.getSpaceInformation().setStateValidityCheckingResolution(view.resolution / space.getMaximumExtent())
     start, goal = space.allocState(), space.allocState()
     for i in range(4):
@@ -353,12 +376,14 @@ def fly_path(
     high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
+    route_time: float,
     retries: int = 3,
 ) -> Flight:
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
     Each connection's reference starts at the previous piece's last reference state (the start
-    state for the first) and ends at ``piece.entry``.
+    state for the first) and ends at ``piece.entry``; a connection that needs a route has
+    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``).
     """
     rec = _Recorder(start, certifier)
     origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[3:7]))
@@ -376,7 +401,7 @@ def fly_path(
             entry[2],
             entry[3],
         )
-        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time)
+        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time, route_time)
         if found is None:
             return fail(f"no connection {where} (blocked, or not flyable within the flight limits)")
         legs, route = found
@@ -426,6 +451,7 @@ def _legs(
     high: Vector,
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
+    route_time: float,
 ) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
@@ -437,7 +463,13 @@ def _legs(
         return None
     if _reference_clear(view, direct, model):
         return [direct], None
-    pts = waypoints(view, origin[0], entry[0], low, high, ptc, simplify_time)
+    pts = None
+    if limits.route_clearance > 0.0 and view.has_clearance:  # half the route's time for a route in the open
+        half = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
+        pts = waypoints(view, origin[0], entry[0], low, high, half, simplify_time, limits.route_clearance)
+    if pts is None:
+        rest = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
+        pts = waypoints(view, origin[0], entry[0], low, high, rest, simplify_time)
     if pts is None:
         return None
     legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
