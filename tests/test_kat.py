@@ -166,9 +166,10 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
 
     ou.RNG.setSeed(1)
     ss, si, start = _hand_made_setup([-1.0, -2.0, 0.0], [7.0, 2.0, 3.0], 0.0, 6.0, 1.5)
+    space = si.getStateSpace()  # not si: si holds the checker, and a checker holding si is a cycle through C++
 
     def valid(state) -> bool:
-        if not si.satisfiesBounds(state):
+        if not space.satisfiesBounds(state):
             return False
         pose = state[0]
         r = pose.rotation()
@@ -188,7 +189,10 @@ def test_kat_plans_with_a_plain_python_validity_function() -> None:
 
 def test_impossible_configurations_abort_cleanly() -> None:
     ss, si, _ = _hand_made_setup([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0], 0.0, 2.0, 1.0)
-    ss.setStateValidityChecker(lambda s: si.satisfiesBounds(s))
+    # the checker must not hold si: si holds the checker in C++, a cycle that Python's collector cannot
+    # see, and nanobind reports the setup as leaked at exit (the space alone holds no reference back)
+    space = si.getStateSpace()
+    ss.setStateValidityChecker(lambda s: space.satisfiesBounds(s))
     ss.setPlanner(KAT(si, holonomic_space="se3"))
     ss.setup()  # OMPL picks a propagation step size of its own, far too coarse for feedback control
     assert si.getPropagationStepSize() > 0.05
