@@ -138,6 +138,7 @@ def test_interrupted_sweep_resumes_without_losing_or_repeating_runs(interrupted_
     assert not list(interrupted_sweep["root"].glob("*.console"))  # OMPL's console files went into --out
 
 
+@pytest.mark.slow  # it needs the interrupted 8-run sweep
 def test_outputs_of_a_sweep(interrupted_sweep: dict) -> None:
     out = interrupted_sweep["out"]
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["one_wall_0.log", "one_wall_30.log"]
@@ -174,6 +175,7 @@ def test_outputs_of_a_sweep(interrupted_sweep: dict) -> None:
     assert {"scene": "one_wall_0", "planner": "kat", "name": "speed_step", "value": "0.25"} in settings
 
 
+@pytest.mark.slow  # it needs the interrupted 8-run sweep
 def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_path: Path) -> None:
     db, here = interrupted_sweep["out"] / "benchmark.db", tmp_path
     plain = subprocess.run(
@@ -202,6 +204,7 @@ def test_database_has_ompl_schema_plus_kat_tables(interrupted_sweep: dict, tmp_p
     assert {p for (p,) in query(db, "SELECT name FROM plannerConfigs")} == {"control_KAT", "control_RRT"}
 
 
+@pytest.mark.slow  # it needs the interrupted 8-run sweep
 def test_kat_figures_and_settings_are_in_the_database(interrupted_sweep: dict) -> None:
     db = interrupted_sweep["out"] / "benchmark.db"
     kat_rows = query(
@@ -233,6 +236,7 @@ def test_kat_figures_and_settings_are_in_the_database(interrupted_sweep: dict) -
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside shiny, which plannerarena imports
+@pytest.mark.slow  # it needs the interrupted 8-run sweep
 def test_planner_arena_loads_the_database(interrupted_sweep: dict) -> None:
     arena = pytest.importorskip("plannerarena.database", reason="plannerarena is not installed")
     data = arena.load_database(interrupted_sweep["out"] / "benchmark.db")
@@ -242,6 +246,7 @@ def test_planner_arena_loads_the_database(interrupted_sweep: dict) -> None:
     assert "time" in data["attributes"] and "solved" in data["attributes"]
 
 
+@pytest.mark.slow  # it needs the interrupted 8-run sweep
 def test_an_output_folder_is_never_overwritten_by_another_sweep(interrupted_sweep: dict, capsys) -> None:
     out = str(interrupted_sweep["out"])
     assert main(["bench", *SWEEP, "--out", out]) == 2
