@@ -102,3 +102,55 @@ def test_relative_links_and_images_exist(page: Path) -> None:
         path = target.split("#", 1)[0]
         if path:
             assert (page.parent / path).exists(), f"{page.name}: broken link {target}"
+
+
+_BACKTICKED = re.compile(r"`([^`\n]+)`")
+_TOPS = ("kat_ompl/", "docs/", "tests/", "benchmarks/", "scenes/", "examples/", ".ci/")
+
+
+def stale_names(text: str) -> list[str]:
+    """The repository paths and ``kat_ompl.`` Python names written in backticks that do not exist.
+
+    A path is a backticked word that starts with a top folder of the repository (``kat_ompl/``,
+    ``docs/``, ``tests/``, ...), less a ``:line`` or ``::name`` suffix; a name is a dotted word that
+    starts with ``kat_ompl.`` (a module, then attributes). Words with spaces, wildcards or
+    placeholders (``<``, ``{``, ``N``) are commands or patterns, not names.
+    """
+    import importlib
+
+    stale = []
+    for word in _BACKTICKED.findall(text):
+        word = word.strip().rstrip(".,;")
+        if " " in word or any(c in word for c in "*<>{}[]|$="):
+            continue
+        if word.startswith(_TOPS):
+            path = word.split("::")[0].split(":")[0].split("#")[0]
+            if not (ROOT / path).exists():
+                stale.append(word)
+        elif re.fullmatch(r"kat_ompl(\.[A-Za-z_][A-Za-z0-9_]*)+", word):
+            parts = word.split(".")
+            for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
+                try:
+                    obj: Any = importlib.import_module(".".join(parts[:k]))
+                except ImportError:
+                    continue
+                for attr in parts[k:]:
+                    if not hasattr(obj, attr):
+                        stale.append(word)
+                        break
+                    obj = getattr(obj, attr)
+                break
+    return stale
+
+
+@pytest.mark.parametrize("page", [*DOCS, ROOT / "README.md"], ids=lambda p: p.name)
+def test_no_stale_paths_or_names(page: Path) -> None:
+    assert stale_names(page.read_text(encoding="utf-8")) == []
+
+
+def test_the_stale_name_check_catches_a_stale_path_and_name() -> None:
+    text = (
+        "see `kat_ompl/scene.py`, `kat_ompl.world.scene.load_scene`, `kat_ompl.stages.nothing_here` "
+        "and `scenes/two_walls_50.toml`"
+    )
+    assert stale_names(text) == ["kat_ompl/scene.py", "kat_ompl.stages.nothing_here"]
