@@ -8,6 +8,7 @@ to the repository root and nothing is written into the repository.
 
 from __future__ import annotations
 
+import math
 import re
 import shlex
 import shutil
@@ -90,7 +91,10 @@ def test_the_example_script_solves(tmp_path: Path) -> None:
     )
     assert run.returncode == 0, run.stdout + run.stderr[-1500:]
     assert "status: Exact solution" in run.stdout
-    assert "final position: (16.00, 0.00, 2.50) m" in run.stdout
+    found = re.search(r"final position: \(([-\d.]+), ([-\d.]+), ([-\d.]+)\) m", run.stdout)
+    assert found, run.stdout
+    # the goal hover (16, 0, 2.5) within half the scene's goal tolerance (0.25 m), where the flight ends
+    assert math.dist([float(v) for v in found.groups()], (16.0, 0.0, 2.5)) < 0.125
 
 
 @pytest.mark.parametrize("page", DOCS, ids=[p.name for p in DOCS])

@@ -230,7 +230,8 @@ def test_kat_paths_are_certified_at_the_default_margin_and_fly_fast(angle: int) 
         assert len(r.window_clearances) == 2 and min(r.window_clearances) >= 0.02
         assert r.path_duration < 15.0  # was 82 to 97 s with near-hover connections
         assert 1.0 < r.lower_bound < r.path_duration
-        still = NearHoverSet(epsilon=0.05)  # hover at both ends: speed, rate and tilt all small
+        # hover at both ends: speed, rate and tilt all small (the flight ends below goal_hover)
+        still = NearHoverSet(epsilon=planner.options.goal_hover)
         first = np.array([path.getState(0)[1][i] for i in range(3)])
         assert np.linalg.norm(first) == 0.0
         from kat_ompl.dynamics.spaces import state_to_array

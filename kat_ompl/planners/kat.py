@@ -330,6 +330,10 @@ PLANNING_FALLBACK_RESOLUTION = 0.005
 """Body travel [m] between validity checks along the planner's own motions when the checker gives no
 clearance; the final :func:`~kat_ompl.planning.verify.check_path` checks at 1 mm."""
 
+REFERENCE_ALLOWANCE = 0.03
+"""Clearance [m] beyond the safety margin that the connections' references keep where a clearance
+query exists: the flight tracks them to centimetres (``FlightLimits.reference_clearance``)."""
+
 DEFAULT_BODY_RADIUS = 0.5
 """Body radius [m] assumed when neither the option nor the validity checker gives one."""
 
@@ -692,6 +696,7 @@ class _Attempt:
             max_tilt=math.radians(o.max_tilt_deg),
             yaw_rate=o.yaw_rate,
             route_clearance=o.exit_clearance,
+            reference_clearance=o.safety_margin + REFERENCE_ALLOWANCE,
         )
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []

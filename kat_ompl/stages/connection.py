@@ -66,8 +66,11 @@ class FlightLimits:
         Largest reference yaw rate [rad/s].
     route_clearance : float
         Clearance [m] a routed connection's waypoint path keeps from the obstacles when it can (with
-        a clearance query; else, or when no such route is found, a route where the robot only fits),
-        so that the flight's tracking error near walls stays inside the margin.
+        a clearance query; else, or when no such route is found, one that keeps
+        ``reference_clearance``), so that the flight's tracking error near walls stays inside the margin.
+    reference_clearance : float
+        Clearance [m] a connection's reference poses keep from the obstacles (with a clearance
+        query): the safety margin and room for the tracking error.
     """
 
     max_speed: float
@@ -75,6 +78,7 @@ class FlightLimits:
     max_tilt: float
     yaw_rate: float
     route_clearance: float = 0.0
+    reference_clearance: float = 0.0
 
 
 def level_pose(p: Vector, yaw: float) -> list[float]:
@@ -301,12 +305,20 @@ def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) 
     return np.array([*s[:3], yaw]), np.array([*s[7:10], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
 
 
-def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel) -> bool:
-    """Whether the reference poses (attitude from the thrust direction) are valid at about ``resolution`` spacing."""
-    length = sum(
-        float(np.linalg.norm(q(q.duration * (k + 1) / 50)[0][:3] - q(q.duration * k / 50)[0][:3])) for k in range(50)
-    )
+def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clearance: float = 0.0) -> bool:
+    """Whether the reference poses (attitude from the thrust direction) are free at about ``resolution`` spacing.
+
+    With ``clearance`` [m] > 0 and a clearance query, free means at least that far from the obstacles
+    (within :data:`END_ZONE` of either end, only valid: the ends are the start, the goal and the local
+    paths' ends, which keep their own clearance); a measured clearance ``c`` answers the samples
+    within ``(c - clearance) / 2`` of path length after it without a query.
+    """
+    pts = [q(q.duration * k / 50)[0][:3] for k in range(51)]
+    length = sum(float(np.linalg.norm(b - a)) for a, b in zip(pts[:-1], pts[1:], strict=True))
     n = max(2, math.ceil(length / view.resolution))
+    measure = clearance > 0.0 and view.has_clearance
+    first, last = pts[0], pts[-1]
+    covered = -1.0  # path length up to which the last measured clearance answers
     for k in range(n + 1):
         p, _, a = q(q.duration * k / n)
         b3 = a[:3] + model.gravity * E3
@@ -316,9 +328,21 @@ def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel) -> bo
         b2 = cross(b3, heading)
         b2 /= np.linalg.norm(b2)
         r = np.column_stack([cross(b2, b3), b2, b3])
-        if not view.pose_valid([*p[:3], *matrix_quaternion(r)]):
+        pose = [*p[:3], *matrix_quaternion(r)]
+        if not view.pose_valid(pose):
             return False
+        s = length * k / n
+        near_end = min(_norm(p[:3] - first), _norm(p[:3] - last)) < END_ZONE
+        if measure and not near_end and s > covered:
+            c = view.clearance(pose)
+            if c < clearance:
+                return False
+            covered = s + (c - clearance) / 2.0
     return True
+
+
+END_ZONE = 0.3
+"""Distance [m] from a reference's ends within which :func:`_reference_clear` asks only for validity."""
 
 
 @dataclasses.dataclass
@@ -461,15 +485,15 @@ def _legs(
     direct = timed_reference(origin, entry, model, limits, period)
     if direct is None:
         return None
-    if _reference_clear(view, direct, model):
+    if _reference_clear(view, direct, model, limits.reference_clearance):
         return [direct], None
     pts = None
     if limits.route_clearance > 0.0 and view.has_clearance:  # half the route's time for a route in the open
         half = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
         pts = waypoints(view, origin[0], entry[0], low, high, half, simplify_time, limits.route_clearance)
-    if pts is None:
+    if pts is None:  # else where the references may go (a route closer than the margin cannot be flown)
         rest = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
-        pts = waypoints(view, origin[0], entry[0], low, high, rest, simplify_time)
+        pts = waypoints(view, origin[0], entry[0], low, high, rest, simplify_time, limits.reference_clearance)
     if pts is None:
         return None
     legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
@@ -519,7 +543,11 @@ def through(
         legs = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
         if any(q is None for q in legs):
             return None
-        blocked = [k for k, q in enumerate(legs) if q is not None and not _reference_clear(view, q, model)]
+        blocked = [
+            k
+            for k, q in enumerate(legs)
+            if q is not None and not _reference_clear(view, q, model, limits.reference_clearance)
+        ]
         if not blocked:
             break
         for k in blocked:
