@@ -44,6 +44,7 @@ from ..dynamics.rotations import tilt_angle, yaw_of
 from ..dynamics.spaces import array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..options import ConfigurablePlanner, Options, option
+from ..planning.capabilities import capabilities
 from ..planning.certify import MotionCertifier
 from ..planning.paths import densify
 from ..planning.verify import check_path
@@ -67,7 +68,6 @@ from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS
 
 __all__ = [
-    "DEFAULT_BODY_RADIUS",
     "KAT",
     "KATOptions",
     "KATReport",
@@ -334,9 +334,6 @@ REFERENCE_ALLOWANCE = 0.03
 """Clearance [m] beyond the safety margin that the connections' references keep where a clearance
 query exists: the flight tracks them to centimetres (``FlightLimits.reference_clearance``)."""
 
-DEFAULT_BODY_RADIUS = 0.5
-"""Body radius [m] assumed when neither the option nor the validity checker gives one."""
-
 
 class _Failed(Exception):
     """One attempt failed at a stage (the message says which)."""
@@ -419,14 +416,15 @@ class KAT(ob.Planner):
                 "stage 1: lead path where the robot fits in one of a few attitudes, by isValid alone (no "
                 "point_clearance: KAT(si, point_clearance=f) is faster)"
             )
-        if type(checker) is not ob.StateValidityChecker and hasattr(checker, "clearance"):
+        offers = capabilities(checker)
+        if offers.clearance:
             check = f"clearance from the checker's clearance(): margin {o.safety_margin:g} m certified"
         else:
             check = (
                 f"no clearance() on the checker: motions checked every {1000 * PLANNING_FALLBACK_RESOLUTION:g} mm, "
                 "clearance not certified"
             )
-        known = o.body_radius > 0 or hasattr(checker, "body_radius")
+        known = o.body_radius > 0 or offers.body_radius is not None
         size = f"body radius {self.body_radius():.3g} m" if known else "body radius unknown: set body_radius"
         return f"{lead}; {check}; length scale {self.length_scale():.3g}, {size}"
 
@@ -446,7 +444,7 @@ class KAT(ob.Planner):
         """The workspace query of the lifted holonomic stage, if any."""
         if self._point_clearance is not None:
             return self._point_clearance
-        return getattr(self._csi.getStateValidityChecker(), "point_clearance", None)
+        return capabilities(self._csi.getStateValidityChecker()).point_clearance
 
     @property
     def gains(self) -> ControllerGains:
@@ -461,7 +459,7 @@ class KAT(ob.Planner):
         """Radius of a sphere around the centre holding the robot [m]: the option, else the checker's robot."""
         if self.options.body_radius > 0:
             return self.options.body_radius
-        return float(getattr(self._csi.getStateValidityChecker(), "body_radius", DEFAULT_BODY_RADIUS))
+        return capabilities(self._csi.getStateValidityChecker()).radius()
 
     def length_scale(self) -> float:
         """Factor on the lengths of :data:`SCALED_LENGTHS`: the option, else the body radius over the reference.
@@ -470,7 +468,7 @@ class KAT(ob.Planner):
         """
         if self.options.length_scale > 0:
             return self.options.length_scale
-        if self.options.body_radius <= 0 and not hasattr(self._csi.getStateValidityChecker(), "body_radius"):
+        if self.options.body_radius <= 0 and capabilities(self._csi.getStateValidityChecker()).body_radius is None:
             return 1.0
         scale = self.body_radius() / REFERENCE_BODY_RADIUS
         return 1.0 if math.isclose(scale, 1.0, rel_tol=1e-9) else scale
@@ -522,9 +520,8 @@ class KAT(ob.Planner):
         rng = np.random.default_rng(seed)
         view = ProblemView(self._csi, o.resolution, self.body_radius(), interrupt=lambda: bool(ptc()))
         view.probe_clearance(start[:7])
-        blocked: list[str] = getattr(self._csi.getStateValidityChecker(), "impassable_windows", lambda m: [])(
-            o.safety_margin
-        )
+        impassable = capabilities(self._csi.getStateValidityChecker()).impassable_windows
+        blocked = [] if impassable is None else impassable(o.safety_margin)
         if blocked:
             self.report.failure = f"impassable window: {blocked[0]}"
             ou.OMPL_ERROR(f"KAT: {self.report.failure}")

@@ -28,13 +28,13 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from ompl import base as ob
 from ompl import control as oc
 
 from ..dynamics.limits import motion_bounds
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
 from ..dynamics.spaces import array_to_state, state_gap, state_to_array
+from .capabilities import capabilities
 from .certify import MotionCertifier
 
 __all__ = ["FALLBACK_RESOLUTION", "PathCheck", "check_path"]
@@ -130,8 +130,9 @@ def check_path(
     states = [state_to_array(path.getState(i)) for i in range(n)]
     prop = propagator_of(si)
     checker = si.getStateValidityChecker()
-    has_clearance = type(checker) is not ob.StateValidityChecker and hasattr(checker, "clearance")
-    radius = body_radius if body_radius is not None else float(getattr(checker, "body_radius", 0.5))
+    offers = capabilities(checker)
+    has_clearance = offers.clearance
+    radius = body_radius if body_radius is not None else offers.radius()
     cbounds = si.getControlSpace().getBounds()
     lo, hi = list(cbounds.low), list(cbounds.high)
     dt = si.getPropagationStepSize()

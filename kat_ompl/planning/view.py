@@ -14,7 +14,6 @@ import sys
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from ompl import base as ob
 from ompl import control as oc
 
 from ..dynamics.rotations import slerp
@@ -22,6 +21,7 @@ from ..dynamics.spaces import array_to_state
 from ..problem.setups import SceneValidityChecker
 from ..typed import Vector
 from ..world.collision import CollisionChecker
+from .capabilities import capabilities
 
 __all__ = ["POLL_EVERY", "PlanningInterrupted", "ProblemView", "ZERO_RATES"]
 
@@ -89,7 +89,7 @@ class ProblemView:
 
     def probe_clearance(self, pose: Vector) -> None:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
-        self.has_clearance = type(self._checker) is not ob.StateValidityChecker and self.clearance(pose) > 0.0
+        self.has_clearance = capabilities(self._checker).clearance and self.clearance(pose) > 0.0
 
     def _count(self) -> None:
         """Count one query; every :data:`POLL_EVERY` queries raise :class:`PlanningInterrupted` if interrupted."""
