@@ -50,6 +50,7 @@ from ompl import geometric as og
 from ompl import tools as ot
 from ompl import util as ou
 
+from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.rotations import tilt_angle
 from ..dynamics.spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
@@ -289,13 +290,13 @@ def path_figures(path: Any, holonomic: bool) -> dict[str, Any]:
     else:
         rows = np.array([state_to_array(path.getState(i)) for i in range(n)])
         duration = float(sum(path.getControlDuration(k) for k in range(path.getControlCount())))
-        speed = float(np.linalg.norm(rows[:, 7:10], axis=1).max())
+        speed = float(np.linalg.norm(rows[:, VELOCITY], axis=1).max())
     return {
         "path_states": n,
         "path_length": float(np.linalg.norm(np.diff(rows[:, :3], axis=0), axis=1).sum()),
         "path_duration": duration,
         "max_speed": speed,
-        "max_tilt_deg": float(max(math.degrees(tilt_angle(r[3:7])) for r in rows)),
+        "max_tilt_deg": float(max(math.degrees(tilt_angle(r[QUATERNION])) for r in rows)),
     }
 
 

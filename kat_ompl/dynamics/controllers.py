@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import DynamicsError
 from ..options import Options, option
 from ..typed import Vector
-from .model import QuadrotorModel
+from .model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 from .rotations import cross, matrix_quaternion, norm3, quat_to_matrix
 
 __all__ = ["ControllerGains", "E3", "GeometricController", "allocate", "headroom_model", "mirror"]
@@ -162,8 +162,8 @@ class GeometricController:
     def _attitude(
         self, s: Vector, r_d: np.ndarray, f_world: np.ndarray, w_d: np.ndarray | None = None
     ) -> tuple[float, float, float, float]:
-        r = quat_to_matrix(s[3:7])
-        w = np.array(s[10:13])
+        r = quat_to_matrix(s[QUATERNION])
+        w = np.array(s[BODY_RATE])
         e = r_d.T @ r - r.T @ r_d
         e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
         j = self._inertia
@@ -184,9 +184,9 @@ class GeometricController:
 
     def _stabilizing_target(self, s: Vector) -> tuple[np.ndarray, np.ndarray]:
         m, g = self.model.mass, self.model.gravity
-        force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[7:10]))
+        force = self._limit_force(m * g * E3 - self.k_v_stab * np.array(s[VELOCITY]))
         b3 = force / norm3(force)
-        r = quat_to_matrix(s[3:7])
+        r = quat_to_matrix(s[QUATERNION])
         heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
         return self._desired_rotation(b3, heading), force
 
@@ -224,7 +224,7 @@ class GeometricController:
         """
         m, g = self.model.mass, self.model.gravity
         x = mirror(s) if backward else s
-        r = quat_to_matrix(x[3:7])
+        r = quat_to_matrix(x[QUATERNION])
         heading = r[:, 0] if abs(r[2, 0]) < 0.9 else -r[:, 2] * math.copysign(1.0, r[2, 0])
         return self._attitude(x, self._desired_rotation(E3, heading), m * g * E3)
 
@@ -249,7 +249,7 @@ class GeometricController:
         force = (
             m * g * E3
             - self.k_x * (np.array(s[0:3]) - np.asarray(p_d))
-            - self.k_v_track * (np.array(s[7:10]) - np.asarray(v_d))
+            - self.k_v_track * (np.array(s[VELOCITY]) - np.asarray(v_d))
             + m * np.asarray(a_d)
         )
         force = self._limit_force(force)
@@ -282,11 +282,11 @@ class GeometricController:
         flown rollout reproduces it exactly.
         """
         f_ref, m1, m2, m3 = self.model.wrench(thrusts)
-        r_ref = quat_to_matrix(ref[3:7])
+        r_ref = quat_to_matrix(ref[QUATERNION])
         force = (
             f_ref * r_ref[:, 2]
             - self.k_x * (np.array(s[0:3]) - np.asarray(ref[0:3]))
-            - self.k_v_track * (np.array(s[7:10]) - np.asarray(ref[7:10]))
+            - self.k_v_track * (np.array(s[VELOCITY]) - np.asarray(ref[VELOCITY]))
         )
         n = norm3(force)
         b3 = force / n if n > 1e-9 else r_ref[:, 2]
@@ -296,9 +296,9 @@ class GeometricController:
             side /= norm3(side) or 1.0
             b3 = math.cos(max_turn) * r_ref[:, 2] + math.sin(max_turn) * side
         r_d = self._desired_rotation(b3, r_ref[:, 0])
-        r = quat_to_matrix(s[3:7])
-        w = np.array(s[10:13])
+        r = quat_to_matrix(s[QUATERNION])
+        w = np.array(s[BODY_RATE])
         e = r_d.T @ r - r.T @ r_d
         e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
-        moment = np.array([m1, m2, m3]) - self.k_r * e_r - self.k_w * (w - np.asarray(ref[10:13]))
+        moment = np.array([m1, m2, m3]) - self.k_r * e_r - self.k_w * (w - np.asarray(ref[BODY_RATE]))
         return allocate(self.model, max(0.0, float(force @ r[:, 2])), moment)

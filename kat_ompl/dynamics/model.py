@@ -25,8 +25,12 @@ from ..errors import DynamicsError
 from ..typed import Vector
 
 __all__ = [
+    "BODY_RATE",
     "CONTROL_DIM",
     "DEFAULT_INTEGRATION_STEP",
+    "POSITION",
+    "QUATERNION",
+    "VELOCITY",
     "QuadrotorModel",
     "STATE_DIM",
     "derivative",
@@ -36,6 +40,15 @@ __all__ = [
 
 
 STATE_DIM = 13
+"""A state is ``(x, y, z, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)``: these slices name its parts."""
+POSITION = slice(0, 3)
+"""Position [m], world frame."""
+QUATERNION = slice(3, 7)
+"""Attitude quaternion ``[w, x, y, z]``, body to world."""
+VELOCITY = slice(7, 10)
+"""Linear velocity [m/s], world frame."""
+BODY_RATE = slice(10, 13)
+"""Body rate [rad/s], body frame."""
 DEFAULT_INTEGRATION_STEP = 0.005
 """RK4 step [s] of the propagator and of KAT's rollouts unless one is given."""
 CONTROL_DIM = 4

@@ -15,6 +15,7 @@ import math
 
 from ..options import Options, option
 from ..typed import Vector
+from .model import QUATERNION
 from .rotations import tilt_angle
 
 __all__ = ["NearHoverSet"]
@@ -46,7 +47,7 @@ class NearHoverSet(Options):
         """``w_w |W| + w_v |v| + w_r |r - r0|`` of a 13-vector state."""
         v = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
         w = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
-        return self.w_omega * w + self.w_v * v + self.w_r * 2.0 * math.sin(tilt_angle(s[3:7]) / 4.0)
+        return self.w_omega * w + self.w_v * v + self.w_r * 2.0 * math.sin(tilt_angle(s[QUATERNION]) / 4.0)
 
     def contains(self, s: Vector) -> bool:
         """Whether the state is in ``S_holo*``."""

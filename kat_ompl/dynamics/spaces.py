@@ -21,7 +21,7 @@ from ompl import base as ob
 from ompl import control as oc
 
 from ..typed import Vector
-from .model import QuadrotorModel
+from .model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 
 __all__ = [
     "PositionProjection",
@@ -162,5 +162,5 @@ def array_to_state(vec: Vector, state: Any) -> None:
 def state_gap(a: Vector, b: Vector) -> float:
     """Largest difference between two states: position [m], attitude angle [rad], velocity [m/s], body rate [rad/s]."""
     dp = math.dist(a[:3], b[:3])
-    dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7], strict=True))))
-    return max(dp, 2 * math.acos(dot), math.dist(a[7:10], b[7:10]), math.dist(a[10:13], b[10:13]))
+    dot = min(1.0, abs(sum(x * y for x, y in zip(a[QUATERNION], b[QUATERNION], strict=True))))
+    return max(dp, 2 * math.acos(dot), math.dist(a[VELOCITY], b[VELOCITY]), math.dist(a[BODY_RATE], b[BODY_RATE]))

@@ -37,7 +37,7 @@ from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from ..dynamics.limits import motion_bounds, point_mass_time
-from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
+from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QUATERNION, VELOCITY, QuadrotorModel, integrate
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
 from ..dynamics.rotations import tilt_angle, yaw_of
@@ -632,8 +632,8 @@ class KAT(ob.Planner):
         r = self.report
         r.solved = True
         r.path_duration = float(durations.sum())
-        r.max_speed = float(np.linalg.norm(states[:, 7:10], axis=1).max())
-        r.max_tilt_deg = float(max(math.degrees(tilt_angle(s[3:7])) for s in states))
+        r.max_speed = float(np.linalg.norm(states[:, VELOCITY], axis=1).max())
+        r.max_tilt_deg = float(max(math.degrees(tilt_angle(s[QUATERNION])) for s in states))
 
 
 class _Attempt:
@@ -673,7 +673,7 @@ class _Attempt:
         self.open_point = (
             core_probe(point_clearance, o.core_radius)
             if point_clearance is not None
-            else attitude_probe(view, yaw_of(start[3:7]))
+            else attitude_probe(view, yaw_of(start[QUATERNION]))
         )
         self.report = planner.report
         self.certifier = MotionCertifier(
@@ -817,8 +817,8 @@ class _Attempt:
                     dense = lift(
                         view,
                         lead,
-                        self.start[3:7],
-                        self.goal_pose[3:7],
+                        self.start[QUATERNION],
+                        self.goal_pose[QUATERNION],
                         self.rng,
                         spacing=o.path_spacing,
                         lead_in=o.lead_in,
@@ -865,7 +865,7 @@ class _Attempt:
                 rotation=o.margin_rotation,
                 tilt_weight=o.tilt_weight,
                 refine=o.margin_refine,
-                heading=yaw_of(self.start[3:7]),
+                heading=yaw_of(self.start[QUATERNION]),
             )
         if margin is None:
             raise _Failed(f"passage {i + 1}: no valid maximum-margin sample")
@@ -884,7 +884,7 @@ class _Attempt:
             directions.append(passage.tangent)  # the holonomic path's own direction as the fallback
         ou.OMPL_DEBUG(
             f"KAT: passage {i + 1}: length {passage.length:.2f} m, margin tilt "
-            f"{math.degrees(tilt_angle(margin.pose[3:7])):.1f} deg, clearance {margin.clearance:.3f} m, "
+            f"{math.degrees(tilt_angle(margin.pose[QUATERNION])):.1f} deg, clearance {margin.clearance:.3f} m, "
             f"escape direction {np.round(esc.direction, 3).tolist()} ({esc.kept}/{esc.sampled} kept)"
         )
         return margin.pose, directions
@@ -925,7 +925,7 @@ class _Attempt:
         """Stage 6: one forward flight from the start through the local paths to the goal."""
         o, model = self.o, self.model
         pieces = [Piece(entry=local_boundary(model, lp.rollout, False, 0.0), local=lp.rollout) for lp in locals_]
-        goal_yaw = yaw_of(self.goal_pose[3:7])
+        goal_yaw = yaw_of(self.goal_pose[QUATERNION])
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero, zero), local=None))
         dist_tol = 0.5 * self.goal.getThreshold()

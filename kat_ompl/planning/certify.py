@@ -39,6 +39,7 @@ import math
 from collections.abc import Callable
 
 from ..dynamics.limits import MotionBounds
+from ..dynamics.model import BODY_RATE
 from ..typed import Vector
 
 __all__ = ["MotionCertifier"]
@@ -113,7 +114,9 @@ class MotionCertifier:
     def _speed_bound(self, a: Vector, b: Vector, tau: float) -> float:
         bd = self.bounds
         v = (math.hypot(a[7], a[8], a[9]) + math.hypot(b[7], b[8], b[9]) + bd.acceleration * tau) / 2.0
-        w = (bd.rate_energy_norm(a[10:13]) + bd.rate_energy_norm(b[10:13]) + bd.moment / bd.inertia_min * tau) / 2.0
+        w = (
+            bd.rate_energy_norm(a[BODY_RATE]) + bd.rate_energy_norm(b[BODY_RATE]) + bd.moment / bd.inertia_min * tau
+        ) / 2.0
         return v + self.body_radius * w
 
     def motion(self, a: Vector, u: Vector, tau: float, b: Vector, c_a: float, c_b: float) -> tuple[bool, float, float]:

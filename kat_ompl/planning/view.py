@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from ompl import control as oc
 
+from ..dynamics.model import QUATERNION
 from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
 from ..problem.setups import SceneValidityChecker
@@ -196,13 +197,13 @@ class ProblemView:
         radius.
         """
         dp = math.dist(a[:3], b[:3])
-        dot = min(1.0, abs(sum(x * y for x, y in zip(a[3:7], b[3:7], strict=True))))
+        dot = min(1.0, abs(sum(x * y for x, y in zip(a[QUATERNION], b[QUATERNION], strict=True))))
         sweep = dp + 2.0 * math.acos(dot) * self.body_radius
         n = max(1, math.ceil(sweep / self.resolution))
         for k in range(1, n):
             t = k / n
             s = [x + t * (y - x) for x, y in zip(a, b, strict=True)]
-            s[3:7] = slerp(a[3:7], b[3:7], t)
+            s[QUATERNION] = slerp(a[QUATERNION], b[QUATERNION], t)
             if not self.state_valid(s):
                 return False
         return self.state_valid(b)

@@ -99,7 +99,7 @@ import math
 import numpy as np
 
 from ..dynamics.controllers import allocate
-from ..dynamics.model import QuadrotorModel
+from ..dynamics.model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 from ..dynamics.rotations import quat_to_matrix
 from ..options import Options, option
 
@@ -234,14 +234,14 @@ class TrackingController:
         """
         wrench = self.mixer @ u_ref
         f_r, m_r = float(wrench[0]), wrench[1:]
-        r_ref = quat_to_matrix(ref[3:7])
-        r = quat_to_matrix(s[3:7])
+        r_ref = quat_to_matrix(ref[QUATERNION])
+        r = quat_to_matrix(s[QUATERNION])
         b3_r = r_ref[:, 2]
         e_x = s[0:3] - ref[0:3]
         if self._e_x is not None:
             e_x = self._keep * self._e_x + (1.0 - self._keep) * e_x
         self._e_x = e_x
-        e_v = s[7:10] - ref[7:10]
+        e_v = s[VELOCITY] - ref[VELOCITY]
         d_f = -self.k_x * e_x - self.k_v * e_v
         if external is not None:
             d_f = d_f - external[0]
@@ -251,7 +251,7 @@ class TrackingController:
         d_f_axial = -float((self.dk_xa * e_x + self.dk_va * e_v) @ b3_r) * b3_r
         f = max(0.0, float((f_r * b3_r + d_f + d_f_axial) @ r[:, 2]))
         e_r = _half_vee(r_d.T @ r - r.T @ r_d)
-        e_w = s[10:13] - r.T @ r_d @ ref[10:13]
+        e_w = s[BODY_RATE] - r.T @ r_d @ ref[BODY_RATE]
         moment = m_r - self.k_r * e_r - self.k_w * e_w
         if external is not None:
             moment = moment - external[1]

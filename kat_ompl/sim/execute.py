@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics.model import QuadrotorModel
+from ..dynamics.model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 from ..dynamics.model import rk4_step as model_rk4_step
 from ..dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, slerp
 from ..errors import KATError
@@ -168,7 +168,7 @@ class Reference:
         j = min(int(phase), len(self.steps) - 1)
         a = phase - j
         state = (1.0 - a) * self.states[j] + a * self.states[j + 1]
-        state[3:7] /= np.linalg.norm(state[3:7])
+        state[QUATERNION] /= np.linalg.norm(state[QUATERNION])
         return state, float(self.times[j] + a * self.steps[j])
 
 
@@ -401,7 +401,7 @@ def fly_trial(
         noise = sigma * noise_rng.standard_normal(12)
         est = s.copy()
         est[0:3] += noise[0:3]
-        est[3:7] = quat_mul(s[3:7], rotvec_quat(noise[3:6]))
+        est[QUATERNION] = quat_mul(s[QUATERNION], rotvec_quat(noise[3:6]))
         est[7:13] += noise[6:12]
         u_ff = reference.controls[min(i + lead, n - 1)]
         external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
@@ -420,8 +420,8 @@ def fly_trial(
         ref, t_plan = reference.at(phase)
         max_shift = max(max_shift, abs(t - t_plan))
         max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
-        max_att = max(max_att, attitude_error_deg(s_next[3:7], ref[3:7]))
-        contact = monitor.step(s[0:3], s[3:7], s_next[0:3], s_next[3:7])
+        max_att = max(max_att, attitude_error_deg(s_next[QUATERNION], ref[QUATERNION]))
+        contact = monitor.step(s[0:3], s[QUATERNION], s_next[0:3], s_next[QUATERNION])
         s = s_next
         if k % every == 0 or contact is not None:
             path.append(s[0:3].copy())
@@ -441,7 +441,7 @@ def _advance(reference: Reference, phase: float, position: np.ndarray, follow: b
     if not follow or phase >= n:
         return min(phase, float(n))
     state, _ = reference.at(phase)
-    v = state[7:10]
+    v = state[VELOCITY]
     vv = float(v @ v)
     if vv <= FOLLOW_SPEED**2:
         return phase
@@ -468,10 +468,10 @@ def _aero_wrench(vehicles: tuple[Any, Any], s: np.ndarray, speeds: np.ndarray) -
     ``vehicles`` are the nominal vehicle with and without aerodynamics; returns the force in the
     world frame [N] and the moment in the body frame [N m].
     """
-    r = quat_to_matrix(s[3:7])
-    airspeed = r.T @ s[7:10]
-    force, moment = vehicles[0].compute_body_wrench(s[10:13], speeds, airspeed)
-    force0, moment0 = vehicles[1].compute_body_wrench(s[10:13], speeds, airspeed)
+    r = quat_to_matrix(s[QUATERNION])
+    airspeed = r.T @ s[VELOCITY]
+    force, moment = vehicles[0].compute_body_wrench(s[BODY_RATE], speeds, airspeed)
+    force0, moment0 = vehicles[1].compute_body_wrench(s[BODY_RATE], speeds, airspeed)
     return r @ (force - force0), moment - moment0
 
 

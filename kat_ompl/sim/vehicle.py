@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics.model import QuadrotorModel
+from ..dynamics.model import BODY_RATE, POSITION, VELOCITY, QuadrotorModel
 from ..errors import SimulationError
 
 __all__ = [
@@ -139,11 +139,11 @@ def make_vehicle(params: dict[str, Any], aerodynamics: bool) -> Any:
 def to_rotorpy(s: np.ndarray, rotor_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
     """RotorPy's packed state ``[x v q(xyzw) w wind rotor_speeds]`` (20,) from a state ``[x q(wxyz) v w]`` (13,)."""
     out = np.empty(20)
-    out[0:3] = s[0:3]
-    out[3:6] = s[7:10]
-    out[6:9] = s[4:7]
+    out[0:3] = s[POSITION]
+    out[3:6] = s[VELOCITY]
+    out[6:9] = s[4:7]  # the quaternion's vector part, then its scalar part
     out[9] = s[3]
-    out[10:13] = s[10:13]
+    out[10:13] = s[BODY_RATE]
     out[13:16] = wind
     out[16:20] = rotor_speeds
     return out

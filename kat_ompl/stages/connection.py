@@ -36,7 +36,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from ..dynamics.controllers import GeometricController
-from ..dynamics.model import QuadrotorModel, integrate
+from ..dynamics.model import QUATERNION, VELOCITY, QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
 from ..dynamics.rotations import cross, matrix_quaternion, quat_to_matrix, yaw_of
 from ..planning.certify import MotionCertifier
@@ -88,7 +88,7 @@ def level_pose(p: Vector, yaw: float) -> list[float]:
 
 def acceleration_of(model: QuadrotorModel, s: Vector, thrusts: Vector) -> np.ndarray:
     """(3,) float linear acceleration [m/s^2] of the state ``s`` under ``thrusts``."""
-    w, x, y, z = s[3:7]
+    w, x, y, z = s[QUATERNION]
     b3 = np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
     return sum(thrusts) / model.mass * b3 - model.gravity * E3
 
@@ -296,13 +296,13 @@ def local_boundary(model: QuadrotorModel, local: Rollout, end: bool, yaw_ref: fl
 
 def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) -> Boundary:
     """``(p, v, a)`` in ``(x, y, z, yaw)`` of a state flown with ``thrusts``; its yaw unwrapped near ``yaw_ref``."""
-    yaw = yaw_ref + math.remainder(yaw_of(s[3:7]) - yaw_ref, 2 * math.pi)
+    yaw = yaw_ref + math.remainder(yaw_of(s[QUATERNION]) - yaw_ref, 2 * math.pi)
     a = acceleration_of(model, s, thrusts)
     # the jerk of f / m b3 at a constant thrust: (f / m) R (W x e3), W the body rate
-    r = quat_to_matrix(s[3:7])
+    r = quat_to_matrix(s[QUATERNION])
     f = sum(thrusts) / model.mass
     j = f * (r @ np.array([s[11], -s[10], 0.0]))
-    return np.array([*s[:3], yaw]), np.array([*s[7:10], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
+    return np.array([*s[:3], yaw]), np.array([*s[VELOCITY], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
 
 
 def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clearance: float = 0.0) -> bool:
@@ -410,7 +410,7 @@ def fly_path(
     ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``).
     """
     rec = _Recorder(start, certifier)
-    origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[3:7]))
+    origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[QUATERNION]))
     local_starts: list[int] = []
 
     def fail(why: str) -> Flight:

@@ -39,6 +39,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..dynamics.controllers import GeometricController
+from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.rollout import Rollout, fly
 from ..dynamics.rotations import level_quaternion, quat_to_matrix, slerp
@@ -93,7 +94,7 @@ class _HoldThenStabilize:
         level_out: bool = False,
     ) -> None:
         self.ctrl, self.backward, self.level_out = ctrl, backward, level_out
-        self.r_ref = quat_to_matrix(pose[3:7])
+        self.r_ref = quat_to_matrix(pose[QUATERNION])
         self.release = release
         self.released = release is None
 
@@ -128,11 +129,11 @@ def free_to_level(
         return view.pose_valid(pose) and (not view.has_clearance or view.clearance(pose) >= clearance)
 
     def release(s: Vector) -> bool:
-        q = s[3:7]
+        q = s[QUATERNION]
         level = level_quaternion(q)
         half = slerp(q, level, 0.5)
         commanded = level if level_out else ctrl.stabilizing_attitude(s, backward)
-        v = np.asarray(s[7:10])
+        v = np.asarray(s[VELOCITY])
         here = list(s[:3])
         ahead = list(np.asarray(here) + (-look_ahead if backward else look_ahead) * v / (np.linalg.norm(v) or 1.0))
         return (
@@ -211,7 +212,7 @@ def plan_forward_backward(
             if not policy.released or certifier.state_clearance(s) < exit_clearance:
                 return False
             # the flight tracks its way out of any state, but flies into a settled one
-            return not policy.backward or near_hover.measure(s) - near_hover.w_v * math.hypot(*s[7:10]) < level
+            return not policy.backward or near_hover.measure(s) - near_hover.w_v * math.hypot(*s[VELOCITY]) < level
 
         return done
 

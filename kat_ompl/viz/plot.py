@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
+from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.rotations import quat_to_matrix, tilt_angle  # noqa: E402
 from ..files import replacing  # noqa: E402
 from ..io.trajectory import Trajectory  # noqa: E402
@@ -49,7 +50,7 @@ def draw_scene(ax: Axes3D, scene: Scene) -> None:
 def draw_robot(ax: Axes3D, scene: Scene, pose: Vector, color: str, alpha: float = 0.6) -> None:
     """The robot's collision body at a pose ``[x y z qw qx qy qz]``."""
     body = scene.robot.mesh()
-    verts = body.vertices @ quat_to_matrix(pose[3:7]).T + np.asarray(pose[:3])
+    verts = body.vertices @ quat_to_matrix(pose[QUATERNION]).T + np.asarray(pose[:3])
     ax.add_collection3d(Poly3DCollection(verts[body.faces], facecolor=color, edgecolor="none", alpha=alpha))
 
 
@@ -78,7 +79,7 @@ def flight_figure(scene: Scene, traj: Trajectory, passages: Vector, robots: int 
     ax.set_ylabel("y [m]", labelpad=8)
     ax.set_zlabel("z [m]", labelpad=6)
     p = traj.states[:, :3]
-    speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
+    speed = np.linalg.norm(traj.states[:, VELOCITY], axis=1)
     sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=speed, cmap="viridis", s=2)
     left.colorbar(sc, ax=ax, orientation="horizontal", shrink=0.5, aspect=40, pad=0.02, label="speed [m/s]")
     times = traj.times
@@ -97,7 +98,7 @@ def flight_figure(scene: Scene, traj: Trajectory, passages: Vector, robots: int 
     thrust.legend(ncol=4, fontsize=8)
     vel.plot(times, speed, color="tab:green")
     vel.set_ylabel("speed [m/s]")
-    tilt.plot(times, [np.degrees(tilt_angle(q)) for q in traj.states[:, 3:7]], color="tab:purple")
+    tilt.plot(times, [np.degrees(tilt_angle(q)) for q in traj.states[:, QUATERNION]], color="tab:purple")
     tilt.set_ylabel("tilt from upright [deg]")
     tilt.set_xlabel("t [s]")
     for a in (thrust, vel, tilt):

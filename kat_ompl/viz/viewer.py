@@ -40,6 +40,7 @@ import plotly.graph_objects as go
 import trimesh
 from plotly.subplots import make_subplots
 
+from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.rotations import quat_to_matrix, tilt_angle
 from ..errors import KATError
 from ..files import write_atomic
@@ -305,7 +306,7 @@ def _robot_vertices(body: trimesh.Trimesh, state: np.ndarray) -> dict[str, list[
     Plain lists (not numpy arrays, which plotly sends base64-encoded) so that
     the page script reads the drawn vertices directly from the trace.
     """
-    v = np.round(body.vertices @ quat_to_matrix(state[3:7]).T + state[:3], 4)
+    v = np.round(body.vertices @ quat_to_matrix(state[QUATERNION]).T + state[:3], 4)
     return {"x": v[:, 0].tolist(), "y": v[:, 1].tolist(), "z": v[:, 2].tolist()}
 
 
@@ -406,8 +407,8 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
     """
     scene, traj, passages = flight.scene, flight.trajectory, flight.passages
     states, times = traj.states, traj.times
-    speed = np.linalg.norm(states[:, 7:10], axis=1)
-    tilt = np.degrees([tilt_angle(q) for q in states[:, 3:7]])
+    speed = np.linalg.norm(states[:, VELOCITY], axis=1)
+    tilt = np.degrees([tilt_angle(q) for q in states[:, QUATERNION]])
     body = scene.robot.mesh()
     n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
     rows = frame_rows(times, passages, n_frames)
@@ -753,8 +754,8 @@ def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
         config={"responsive": True, "displaylogo": False},
     )
     meta, traj = flight.meta, flight.trajectory
-    speed = np.linalg.norm(traj.states[:, 7:10], axis=1)
-    tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, 3:7])
+    speed = np.linalg.norm(traj.states[:, VELOCITY], axis=1)
+    tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, QUATERNION])
     parts = [
         f"duration {traj.times[-1]:.2f} s",
         f"max speed {speed.max():.2f} m/s",
