@@ -93,3 +93,10 @@ def test_level_out_keeps_the_speed_that_braking_loses() -> None:
         braked = integrate(model, braked, ctrl.forward(braked), 0.02, 0.005)
     assert math.degrees(tilt_angle(kept[3:7])) < 3.0
     assert kept[7] > 2.9 and braked[7] < 1.5
+
+
+def test_escape_speeds_are_tried_brisk_first_then_slower() -> None:
+    from kat_ompl.planners.kat import escape_speeds
+
+    assert escape_speeds(0.5, 2.0, 3.0, 0.5).tolist() == [2.0, 2.5, 3.0, 1.5, 1.0, 0.5]
+    assert escape_speeds(0.5, 0.0, 1.5, 0.5).tolist() == [0.5, 1.0, 1.5]  # the paper's order

@@ -92,9 +92,9 @@ class KATOptions(Options):
             "margin_rotation", "tilt_weight", "escape_directions", "mu_nar", "sigma_nar",
         ),
         "stage 5, local paths": (
-            "speed_min", "speed_step", "speed_max", "hold", "release_margin", "rollout_time", "exit_clearance",
-            "exit_level", "speed_candidates", "tracking_allowance", "control_headroom", "w_v", "w_omega", "w_r",
-            "epsilon",
+            "speed_min", "speed_start", "speed_step", "speed_max", "hold", "release_margin", "rollout_time",
+            "exit_clearance", "exit_level", "speed_candidates", "tracking_allowance", "control_headroom", "w_v",
+            "w_omega", "w_r", "epsilon",
         ),
         "stage 6, flight": (
             "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
@@ -163,6 +163,12 @@ class KATOptions(Options):
     )
     sigma_nar: float = option(0.1, "standard deviation of that translation, sigma_nar [m, x length_scale]", 0.0, None)
     speed_min: float = option(0.5, "first escape speed tried [m/s]", 0.0, None, low_open=True)
+    speed_start: float = option(
+        2.0,
+        "escape speeds from here up are tried first, then the slower ones down to speed_min [m/s]",
+        0.0,
+        None,
+    )
     speed_step: float = option(0.25, "escape speed increment [m/s]", 0.0, None, low_open=True)
     speed_max: float = option(10.0, "largest escape speed tried [m/s]", 0.0, None, low_open=True)
     hold: bool = option(True, "hold the narrow attitude until the hover attitude is free (false: the paper)")
@@ -333,6 +339,17 @@ clearance; the final :func:`~kat_ompl.planning.verify.check_path` checks at 1 mm
 REFERENCE_ALLOWANCE = 0.03
 """Clearance [m] beyond the safety margin that the connections' references keep where a clearance
 query exists: the flight tracks them to centimetres (``FlightLimits.reference_clearance``)."""
+
+
+def escape_speeds(low: float, start: float, high: float, step: float) -> np.ndarray:
+    """The escape speeds in the order stage 5 tries them [m/s]: ``start`` and up, then down from it to ``low``.
+
+    The speeds are the grid ``low, low + step, ..., high``. The paper takes the smallest speed that
+    works; the speed a window is crossed at is also the speed the flight slows to around it, so
+    brisk speeds are tried first, and a passage that only a slow crossing fits still finds one.
+    """
+    grid = np.arange(low, high + 1e-9, step)
+    return np.concatenate([grid[grid >= start - 1e-9], grid[grid < start - 1e-9][::-1]])
 
 
 class _Failed(Exception):
@@ -901,7 +918,7 @@ class _Attempt:
                 self.local_certifier,
                 pose,
                 directions,
-                np.arange(o.speed_min, o.speed_max + 1e-9, o.speed_step),
+                escape_speeds(o.speed_min, o.speed_start, o.speed_max, o.speed_step),
                 hold=o.hold,
                 release_margin=o.release_margin,
                 control_period=self.period,

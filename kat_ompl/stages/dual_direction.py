@@ -3,8 +3,9 @@
 From the narrow state (maximum-margin pose, escape velocity ``speed * d``,
 zero body rate) the model is flown forward in time under ``C_f`` and backward
 in time under ``C_b`` until both ends are near-holonomic; every state and the
-motion between states must be valid. Speeds are tried from the smallest up
-(the paper: the escape velocity is the smallest one that works).
+motion between states must be valid. Speeds are tried in the order given (the
+paper: from the smallest up, the escape velocity being the smallest one that works; KAT
+gives brisk speeds first, ``escape_speeds`` in :mod:`kat_ompl.planners.kat`).
 
 Departure from the paper: while the body is still inside the passage both
 controllers first hold the narrow attitude with zero body rate, and release
@@ -24,8 +25,7 @@ it away from the obstacles; the connection stage flies into the backward end
 without having to meet it exactly (see ``connection``).
 
 Every motion of both rollouts is certified with the safety margin
-(:mod:`kat_ompl.planning.certify`). Speeds are tried from the smallest up;
-once one works, ``candidates - 1`` more (speed, direction) pairs are tried
+(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried
 and the local path with the largest smallest clearance is kept (the first
 that fits is by construction the one that barely fits).
 """
@@ -192,7 +192,7 @@ def plan_forward_backward(
 ) -> LocalPath | None:
     """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
 
-    At each speed of ``speeds`` (increasing) the unit ``directions`` are tried
+    At each speed of ``speeds`` (in the order given) the unit ``directions`` are tried
     in order (the escape direction first). Returns None when none works or
     ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
     ends at a state at least ``exit_clearance`` [m] from the obstacles: with ``exit_level`` a number,
