@@ -113,7 +113,7 @@ def main() -> None:
             draw_robot(ax, scene, s[k], "tab:blue", 0.3)
     save(fig, IMG / "stage5_dual_direction.png")
 
-    fig, ax = figure("6. one forward flight through the local paths (quintic connections), colour = speed")
+    fig, ax = figure("6. one forward flight through the local paths (polynomial connections), colour = speed")
     p = traj.states[:, :3]
     sc = ax.scatter(*p.T, c=np.linalg.norm(traj.states[:, 7:10], axis=1), cmap="viridis", s=2)
     fig.colorbar(sc, ax=ax, shrink=0.6, label="speed [m/s]")

@@ -5,12 +5,13 @@ is one forward rollout of the model under a tracking controller, so every
 state is the propagation of the previous one and no junction has to be met
 exactly (nothing has to settle at hover on the way):
 
-* between two pieces the reference is a quintic polynomial in position and
-  yaw that matches position, velocity and acceleration at both ends (the
-  start hover, the near-hover ends of the local paths, the goal hover); its
-  duration is the shortest multiple of the control period for which the
-  speed, the tilt and the thrust it asks for stay inside
-  :class:`FlightLimits` (limits chosen from the model's thrust margin);
+* between two pieces the reference is a polynomial in position and yaw
+  (:class:`Hermite`) that matches position, velocity and acceleration at both
+  ends (the start hover, the local paths' ends, flown at speed, the goal
+  hover) and, into a local path, its jerk; its duration is the shortest
+  multiple of the control period for which the speed, the tilt and the thrust
+  it asks for stay inside :class:`FlightLimits`, or inside what its ends
+  already ask for;
 * where a local path is reached, its states become the reference and its
   rotor thrusts are fed forward (:meth:`~kat_ompl.dynamics.controllers.GeometricController.follow`),
   so the flight reproduces the certified local path up to the small tracking
@@ -19,9 +20,9 @@ exactly (nothing has to settle at hover on the way):
 
 Every motion of the flight is certified with the safety margin
 (:mod:`kat_ompl.planning.certify`). A connection whose straight reference is
-blocked is routed through waypoints from OMPL's RRTConnect on level poses
-(stopping at each waypoint); a connection whose flight fails its
-certificate is flown again slower, up to ``retries`` times.
+blocked is routed through waypoints from OMPL's RRTConnect on level poses and
+flown through them at a cornering speed (:func:`through`); a connection whose
+flight fails its certificate is flown again gentler, up to ``retries`` times.
 """
 
 from __future__ import annotations
@@ -479,7 +480,7 @@ def _legs(
 ) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
-    One quintic when its poses are free; else the legs through OMPL RRTConnect waypoints
+    One reference when its poses are free; else the legs through OMPL RRTConnect waypoints
     (:func:`through`), or None when neither exists.
     """
     direct = timed_reference(origin, entry, model, limits, period)
@@ -560,7 +561,7 @@ def through(
 def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Hermite | None:
     """The leg again, gentler: ``factor`` times longer between two hovers, else timed inside tighter limits.
 
-    A quintic between moving ends is not slowed by stretching its duration (with its end velocities
+    A reference between moving ends is not slowed by stretching its duration (with its end velocities
     fixed it would loop back); it is timed again with the tilt and the thrust beyond gravity divided
     by ``factor``, which asks for less acceleration and jerk, so the tracking error at its end is smaller.
     """
