@@ -19,7 +19,8 @@ from .conftest import SCENES
 pytest.importorskip("rotorpy", reason="kat bench --fly needs rotorpy (pip install 'kat_ompl[sim]')")
 
 KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
-SWEEP = [str(SCENES / "one_wall_50.toml"), "--planners", "kat,rrt", "--runs", "2", "--time", "3", "--fly", "2"]
+SWEEP = [str(SCENES / "one_wall_50.toml"), "--planners", "kat,rrt", "--runs", "2", "--time", "6", "--fly", "2"]
+"""KAT solves one_wall_50 in 1 to 2 s; 6 s leaves room for a loaded machine (the two sweeps must solve alike)."""
 
 
 def kat(*args: str, cwd: Path) -> subprocess.CompletedProcess:
