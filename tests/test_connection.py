@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -14,9 +15,10 @@ from kat_ompl.dynamics.model import QuadrotorModel, integrate
 from kat_ompl.dynamics.rotations import tilt_angle
 from kat_ompl.planners.kat import KAT
 from kat_ompl.planning.verify import check_path
+from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.connection import FlightLimits, timed_reference
-from kat_ompl.world.buildings import write_building
+from kat_ompl.stages.connection import FlightLimits, through, timed_reference
+from kat_ompl.world.buildings import generate_building, write_building
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES
@@ -25,7 +27,7 @@ LIMITS = FlightLimits(max_speed=8.0, thrust_fraction=0.6, max_tilt=math.radians(
 
 
 @pytest.mark.slow
-def test_a_generated_two_room_scene_with_a_door_is_flown_through_without_stopping(tmp_path: Path) -> None:
+def test_a_generated_two_room_scene_with_a_door_is_solved_and_certified(tmp_path: Path) -> None:
     ss = control_setup(load_scene(write_building("two_rooms_door", 0, tmp_path)))
     planner = KAT(ss.getSpaceInformation(), seed=1)
     ss.setPlanner(planner)
@@ -34,11 +36,36 @@ def test_a_generated_two_room_scene_with_a_door_is_flown_through_without_stoppin
     assert check.ok, check.reason
     r = planner.report
     assert r.certified and r.certified_clearance >= r.safety_margin == 0.02
-    path = ss.getSolutionPath()
-    speed = np.array([math.hypot(*(path.getState(k)[1][i] for i in range(3))) for k in range(path.getStateCount())])
-    moving = np.nonzero(speed > 1.0)[0]
-    # from the first time it flies faster than 1 m/s to the last, it never slows to a near-hover
-    assert speed[moving[0] : moving[-1]].min() > 0.5
+    assert r.passages == 0  # the door is wide: the whole flight is one routed connection
+
+
+def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
+    """The route start -> in front of the door -> behind it -> goal: no stop at its waypoints, clear references."""
+    building = generate_building("two_rooms_door", 0)
+    scene = building.scene()
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
+    view.probe_clearance([*scene.start.position, 1.0, 0.0, 0.0, 0.0])
+    ((low, high),) = building.doors
+    door = (np.array(low) + np.array(high)) / 2.0
+    z = scene.start.position[2]
+    pts = np.array([
+        [*scene.start.position, 0.0],
+        [door[0] - 0.6, door[1], z, 0.0],
+        [door[0] + 0.6, door[1], z, 0.0],
+        [*scene.goal.position, 0.0],
+    ])  # fmt: skip
+    zero = np.zeros(4)
+    origin = (pts[0], zero, zero, zero)
+    entry = (pts[-1], zero, zero, zero)
+    limits = dataclasses.replace(LIMITS, reference_clearance=0.05)
+    legs = through(view, pts, origin, entry, scene.model, limits, 0.02, 1.0)
+    assert legs is not None and len(legs) == 3
+    for q in legs[:-1]:
+        assert np.linalg.norm(q.end[1][:3]) > 1.0  # flown through each waypoint at speed
+    slower = through(view, pts, origin, entry, scene.model, limits, 0.02, 0.0)  # the last retry: stops
+    assert slower is not None and all(np.linalg.norm(q.end[1][:3]) == 0.0 for q in slower)
+    assert sum(q.duration for q in legs) < sum(q.duration for q in slower)
 
 
 def test_a_start_closed_to_the_lead_path_fails_once_with_its_reason() -> None:

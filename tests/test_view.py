@@ -154,7 +154,7 @@ def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Pa
     times, positions = traj.times, traj.states[:, :3]
     spacing = times[-1] / (MAX_FRAMES - 1)
     seen = []
-    for wanted in (2.0, float(f.passages[0])):
+    for wanted in (0.5, float(f.passages[0])):  # early in the flight, then at the first window
         state, shot = _open_in_chromium(flight / "traj.html", wanted, tmp_path)
         traces = [tuple(x) for x in json.loads(state["data-traces"])]
         assert ("mesh3d", "obstacles") in traces and ("mesh3d", "robot") in traces
