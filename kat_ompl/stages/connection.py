@@ -128,14 +128,14 @@ class Hermite:
         self.coefficients = np.vstack([np.stack(head), tail])
         self.duration = duration
         self.start, self.end = tuple(start), tuple(end)
-        powers = np.arange(n)
+        # coefficients of the d-th derivative, lowest power first
         self._rates = [
-            (np.array([math.perm(p, d) for p in powers[d:]], dtype=float)[:, None] * self.coefficients[d:], d)
+            np.array([math.perm(p, d) for p in range(d, n)], dtype=float)[:, None] * self.coefficients[d:]
             for d in range(4)
         ]
 
     def _rate(self, t: float, d: int) -> np.ndarray:
-        c, _ = self._rates[d]
+        c = self._rates[d]
         out = c[-1].copy()
         for row in c[-2::-1]:
             out = out * t + row
