@@ -84,6 +84,12 @@ def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
 
 
+@pytest.fixture(scope="module")
+def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 3 s flight from x = -1 to hover at x = 0.6, 15 cm from the box."""
+    return _write_plan(tmp_path_factory.mktemp("fly_clear"), _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 3.0))
+
+
 def test_rotorpy_allocation_is_our_mixer() -> None:
     model = QuadrotorModel()
     vehicle = rp.make_vehicle(rp.rotorpy_params(model), aerodynamics=False)
@@ -242,6 +248,7 @@ def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, 
         assert (out / name).stat().st_size > 0
     doc = json.loads((out / "fly.json").read_text())
     assert doc["controller"]["position_frequency"] == 8.0 and doc["controller"]["thrust_lead"] == 0.0
+    assert doc["controller"]["name"] == "kat"
     assert doc["summary"]["all"]["passed"] == 2 and len(doc["trials"]) == 2
     assert doc["summary"]["position_error"]["worst"] < 0.01
 
@@ -334,3 +341,38 @@ def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> No
         plan, reference, NAMED["nominal"], 1, 0, TrackingGains(path_following=False, aero_compensation=True)
     )
     assert nominal.max_position_error < 0.01 and nominal.max_attitude_error_deg < 1.0
+
+
+def test_wind_observer_leaves_the_nominal_trial_unchanged(short_plan: Path) -> None:
+    """No disturbance: the observer estimates next to nothing, and the executed path moves by under 1 mm."""
+    from kat_ompl.sim.controller import TrackingGains
+
+    plan = load_plan(short_plan)
+    reference = build_reference(plan.trajectory, plan.model)
+    off = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(observer_gain=0.0))
+    on = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(observer_gain=5.0))
+    assert on.passed and off.passed and on.path.shape == off.path.shape
+    assert float(np.max(np.linalg.norm(on.path - off.path, axis=1))) < 0.001
+    assert abs(on.max_position_error - off.max_position_error) < 0.001
+
+
+@pytest.mark.parametrize("controller", ["kat", "se3"])
+def test_each_controller_flies_a_short_plan_undisturbed(clear_plan: Path, controller: str) -> None:
+    plan = load_plan(clear_plan)
+    result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0, None, controller)
+    # passed: no contact, and it ended within the goal tolerance (SE3Control, with no feed-forward of the
+    # planned body rates, lags this plan's first pitch-up by decimetres: tracking error is not asserted)
+    assert result.passed and result.end_error < plan.scene.goal_tolerance
+
+
+def test_cli_records_the_controller_and_refuses_an_unknown_one(clear_plan: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "se3"
+    args = ["fly", str(clear_plan), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
+    assert main([*args, "--controller", "se3"]) == 0
+    assert "controller se3" in capsys.readouterr().out
+    doc = json.loads((out / "fly.json").read_text())
+    assert doc["controller"]["name"] == "se3" and "SE3Control" in doc["controller"]["type"]
+    assert doc["summary"]["all"]["passed"] == 1
+    assert main([*args, "--controller", "pid"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--controller: got 'pid', known: kat, se3" in err

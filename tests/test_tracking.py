@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kat_ompl.dynamics.controllers import headroom_model
-from kat_ompl.dynamics.model import QuadrotorModel
+from kat_ompl.dynamics.model import QUATERNION, VELOCITY, QuadrotorModel, derivative
 from kat_ompl.errors import DynamicsError
 from kat_ompl.sim.controller import TrackingController, TrackingGains
 from kat_ompl.sim.execute import Reference, _advance
@@ -98,3 +98,54 @@ def test_headroom_narrows_the_rotor_bounds_and_refuses_what_cannot_hover() -> No
     heavy = QuadrotorModel(max_thrust=1.8)  # 4 x 1.8 N lifts 0.716 kg, 4 x 1.62 N does not
     with pytest.raises(DynamicsError, match="control_headroom 0.1"):
         headroom_model(heavy, 0.1)
+
+
+def _hover_under_force(gains: TrackingGains, force: np.ndarray, seconds: float = 3.0, h: float = 0.001):
+    """Hover at a point of the planning model itself with a constant external ``force`` [N] added: the
+    controller, and the largest position error over the last second [m]."""
+    model = QuadrotorModel()
+    ctrl = TrackingController(model, gains, period=h)
+    ref = np.array([0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    u_ref = np.full(4, model.mass * model.gravity / 4.0)
+
+    def f(s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        d = np.array(derivative(model, s, u))
+        d[VELOCITY] += force / model.mass
+        return d
+
+    s = ref.copy()
+    late = 0.0
+    steps = round(seconds / h)
+    for k in range(steps):
+        u = np.array(ctrl.thrusts(s, ref, u_ref))
+        k1 = f(s, u)
+        k2 = f(s + 0.5 * h * k1, u)
+        k3 = f(s + 0.5 * h * k2, u)
+        k4 = f(s + h * k3, u)
+        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        s[QUATERNION] /= np.linalg.norm(s[QUATERNION])
+        if k >= steps - round(1.0 / h):
+            late = max(late, float(np.linalg.norm(s[0:3] - ref[0:3])))
+    return ctrl, late
+
+
+def test_wind_observer_estimates_and_rejects_a_constant_force() -> None:
+    """0.6 N across and 0.3 N up (about a 3 m/s wind's drag, docs/model.md) on a hovering vehicle."""
+    force = np.array([0.6, -0.4, 0.3])
+    plain, plain_error = _hover_under_force(TrackingGains(observer_gain=0.0), force)
+    observed, error = _hover_under_force(TrackingGains(observer_gain=5.0), force)
+    # without the observer the position loop holds the force with a steady error: 0.72 N / k_x = 16 mm across
+    assert plain_error == pytest.approx(float(np.linalg.norm(force[0:2])) / plain.k_x, rel=0.05)
+    assert np.all(plain.force_estimate == 0.0)
+    # the observer's first-order estimate settles as exp(-5 t): after 3 s within 1e-6 of the force
+    # (the model is exact here; the residual is the rectangle rule over a 1 ms step, well under 1%)
+    assert np.allclose(observed.force_estimate, force, atol=0.01 * float(np.linalg.norm(force)))
+    assert error < 0.001 and error < 0.05 * plain_error
+
+
+def test_wind_observer_saturates_without_winding_up() -> None:
+    """A force beyond the limit: the estimate stays at the limit, in the force's direction."""
+    force = np.array([2.0, 0.0, 0.0])
+    ctrl, _ = _hover_under_force(TrackingGains(observer_gain=5.0, observer_limit=1.0), force, seconds=2.0)
+    assert float(np.linalg.norm(ctrl.force_estimate)) == pytest.approx(1.0, rel=1e-9)
+    assert ctrl.force_estimate[0] == pytest.approx(1.0, rel=1e-3)

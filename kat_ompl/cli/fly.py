@@ -29,6 +29,12 @@ def add_fly_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME|FILE",
         help="nominal, indoor (default) or outdoor, or a TOML file (docs/usage.md#kat-fly)",
     )
+    p.add_argument(
+        "--controller",
+        default="kat",
+        metavar="NAME",
+        help="kat (default: this package's tracking controller) or se3 (RotorPy's SE3Control) (docs/usage.md#kat-fly)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: <json stem>_fly beside the JSON)")
     p.add_argument("--workers", type=int, help="local worker processes, default 1")
     p.add_argument(
@@ -47,6 +53,7 @@ def run_fly(args: argparse.Namespace) -> int:
     from ..sim.execute import TrialResult, default_gains, load_plan, run_trials
     from ..sim.figure import plot_trials
     from ..sim.summary import rate_text, summarize, write_outputs
+    from ..sim.trackers import controller_record
     from ..sim.vehicle import import_rotorpy
 
     if args.trials < 1:
@@ -61,14 +68,15 @@ def run_fly(args: argparse.Namespace) -> int:
     name, disturbance = load_disturbance(args.disturbance)
     import_rotorpy()
     plan = load_plan(args.json, args.scene)
+    gains = default_gains(disturbance)
+    controller = controller_record(args.controller, plan.model, gains)
     client = connect(args.scheduler) if args.scheduler is not None else None
     out = args.out if args.out is not None else args.json.with_name(args.json.stem + "_fly")
-    gains = default_gains(disturbance)
     n_windows = len(plan.scene.windows)
     duration = float(plan.trajectory.times[-1])
     print(
         f"plan: {args.json} ({plan.scene.name}, {duration:.2f} s, {n_windows} windows); disturbance: {name}; "
-        f"{args.trials} trials, seed {args.seed}, "
+        f"controller {args.controller}; {args.trials} trials, seed {args.seed}, "
         + (f"scheduler {args.scheduler}" if client else f"{workers} workers")
     )
     done = 0
@@ -98,6 +106,7 @@ def run_fly(args: argparse.Namespace) -> int:
             args.trials,
             scene_path=args.scene,
             gains=gains,
+            controller=args.controller,
             workers=workers,
             client=client,
             on_result=progress,
@@ -111,7 +120,7 @@ def run_fly(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "disturbance_name": name,
         "disturbance": disturbance.as_dict(),
-        "controller": {"type": "TrackingController (planned thrusts fed forward)", **gains.as_dict()},
+        "controller": controller,
         "simulator": "RotorPy " + _rotorpy_version(),
     }
     paths = write_outputs(out, results, n_windows, header)

@@ -147,6 +147,15 @@ class TrackingGains(Options):
     max_axis_turn_deg: float = option(
         15.0, "largest turn of the thrust axis from the planned one by the position loop [deg] (0: no limit)", 0.0, 90.0
     )
+    observer_gain: float = option(
+        0.0,
+        "bandwidth of the external-force (wind) observer's first-order estimate [rad/s] (0: no observer)",
+        0.0,
+        100.0,
+    )
+    observer_limit: float = option(
+        2.5, "largest external force the observer estimates, a saturation on its norm [N]", 0.0, 50.0
+    )
 
     def axis_weight(self, t: float, passages: np.ndarray) -> float:
         """Share of the position loop's turn of the thrust axis at planned time ``t`` [s] (0 to 1).
@@ -195,6 +204,7 @@ class TrackingController:
         self.model = model
         self.gains = gains or TrackingGains()
         g = self.gains
+        self.follows_path = g.path_following
         self._keep = math.exp(-period / g.position_filter) if g.position_filter > 0 else 0.0
         self._e_x: np.ndarray | None = None
         j = np.array(model.inertia)
@@ -208,6 +218,13 @@ class TrackingController:
         self.floor = g.thrust_floor * model.mass * model.gravity
         self.turn_tan = math.tan(math.radians(g.max_axis_turn_deg)) if g.max_axis_turn_deg > 0 else math.inf
         self.mixer = model.mixer
+        self.period = period
+        self._motor_keep = math.exp(-period / g.thrust_lead) if g.thrust_lead > 0 else 0.0
+        self.force_estimate = np.zeros(3)
+        """The observer's estimate of the external force [N], world frame (zero without the observer)."""
+        self._integral: np.ndarray | None = None  # the observer's model momentum [kg m/s]
+        self._applied = np.zeros(3)  # the force the model says acted over the last step [N], world frame
+        self._thrust = 0.0  # the collective thrust the motors deliver, by their lag [N]
 
     def thrusts(
         self,
@@ -242,7 +259,9 @@ class TrackingController:
             e_x = self._keep * self._e_x + (1.0 - self._keep) * e_x
         self._e_x = e_x
         e_v = s[VELOCITY] - ref[VELOCITY]
-        d_f = -self.k_x * e_x - self.k_v * e_v
+        if self._integral is None:
+            self._thrust = f_r  # the motors start at the planned thrusts
+        d_f = -self.k_x * e_x - self.k_v * e_v - self._observe(s[VELOCITY])
         if external is not None:
             d_f = d_f - external[0]
         axis = self._axis(max(f_r, self.floor), b3_r, axis_weight * d_f)
@@ -255,7 +274,38 @@ class TrackingController:
         moment = m_r - self.k_r * e_r - self.k_w * e_w
         if external is not None:
             moment = moment - external[1]
-        return allocate(self.model, f, moment)
+        u = allocate(self.model, f, moment)
+        if self.gains.observer_gain > 0:
+            self._thrust = self._motor_keep * self._thrust + (1.0 - self._motor_keep) * sum(u)
+            self._applied = self._thrust * r[:, 2] - self.model.mass * self.model.gravity * E3
+            if external is not None:
+                self._applied = self._applied + external[0]
+        return u
+
+    def _observe(self, v: np.ndarray) -> np.ndarray:
+        """Update the external-force observer with the estimated velocity ``v`` [m/s]; its estimate [N].
+
+        A momentum observer: ``f_hat = k (m v - I)``, ``I`` the integral of the model's force plus
+        ``f_hat`` from ``m v`` at the first call, so that ``f_hat' = k (f_ext - f_hat)`` without
+        differentiating ``v``; the norm is saturated at ``observer_limit``, and ``I`` is moved with
+        it, so that a long saturation does not wind up.
+        """
+        k = self.gains.observer_gain
+        if k <= 0:
+            return self.force_estimate
+        p = self.model.mass * v
+        if self._integral is None:
+            self._integral = p.copy()
+            return self.force_estimate
+        self._integral = self._integral + self.period * (self._applied + self.force_estimate)
+        f_hat = k * (p - self._integral)
+        size = float(np.linalg.norm(f_hat))
+        limit = self.gains.observer_limit
+        if size > limit:
+            f_hat = f_hat * (limit / size)
+            self._integral = p - f_hat / k
+        self.force_estimate = f_hat
+        return f_hat
 
     def _axis(self, f_base: float, b3_r: np.ndarray, d_f: np.ndarray) -> np.ndarray:
         """``f_base b3_r + d_f`` with the part of ``d_f`` across ``b3_r`` cut to the largest axis turn."""

@@ -52,8 +52,9 @@ from ..world.collision import CollisionChecker
 from ..world.obstacles import WallObstacle
 from ..world.scene import Scene
 from . import vehicle as rp
-from .controller import TrackingController, TrackingGains, attitude_error_deg
+from .controller import TrackingGains, attitude_error_deg
 from .disturbances import Disturbance, Gust, draw, trial_generators
+from .trackers import make_tracker
 
 __all__ = [
     "ClearanceMonitor",
@@ -340,6 +341,7 @@ def fly_trial(
     seed: int,
     trial: int,
     gains: TrackingGains | None = None,
+    controller: str = "kat",
 ) -> TrialResult:
     """Execute the plan once under a disturbance drawn from ``(seed, trial)``.
 
@@ -352,6 +354,9 @@ def fly_trial(
     seed, trial : int
         Together they fix every random draw of the trial.
     gains : TrackingGains, optional
+        The ``kat`` controller's gains; ``thrust_lead`` applies to every controller.
+    controller : str
+        A name of :data:`kat_ompl.sim.trackers.CONTROLLERS`.
 
     Returns
     -------
@@ -366,9 +371,10 @@ def fly_trial(
     vehicle = rp.make_vehicle(params, disturbance.aerodynamics)
     k_eta = params["k_eta"]
     ideal_motors = disturbance.motor_time_constant == 0.0
-    controller = TrackingController(model, gains, float(np.median(reference.steps)))
+    gains = gains or TrackingGains()
+    tracker = make_tracker(controller, model, gains, float(np.median(reference.steps)))
     aero = None
-    if controller.gains.aero_compensation:
+    if gains.aero_compensation and controller == "kat":
         aero = tuple(rp.make_vehicle(rp.rotorpy_params(model, aerodynamics=on), on) for on in (True, False))
     monitor = ClearanceMonitor(plan.scene)
     gust = Gust(disturbance.gust_std, disturbance.gust_time_constant, gust_rng)
@@ -384,7 +390,6 @@ def fly_trial(
 
     s = np.array(reference.states[0], dtype=float)
     r = rp.to_rotorpy(s, np.sqrt(np.maximum(reference.controls[0], 0.0) / k_eta), wind_mean + gust.value)
-    gains = controller.gains
     every = max(1, round(PATH_PERIOD / float(np.median(reference.steps))))
     lead = round(gains.thrust_lead / float(np.median(reference.steps)))
     n = len(reference.steps)
@@ -406,7 +411,7 @@ def fly_trial(
         u_ff = reference.controls[min(i + lead, n - 1)]
         external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
         weight = gains.axis_weight(t_plan, plan.passages)
-        u = np.asarray(controller.thrusts(est, ref, u_ff, external, weight))
+        u = np.asarray(tracker.thrusts(est, ref, u_ff, external, weight))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
             r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
@@ -416,7 +421,7 @@ def fly_trial(
         t += h
         if not np.isfinite(s_next).all():
             raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
-        phase = _advance(reference, phase + 1.0, s_next[0:3], gains.path_following)
+        phase = _advance(reference, phase + 1.0, s_next[0:3], tracker.follows_path)
         ref, t_plan = reference.at(phase)
         max_shift = max(max_shift, abs(t - t_plan))
         max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
@@ -548,12 +553,13 @@ def _trial_task(
     seed: int,
     trial: int,
     gains: TrackingGains | None,
+    controller: str = "kat",
 ) -> TrialResult:
     key = (json_path, scene_path, step)
     if _WORKER.get("key") != key:
         plan = load_plan(json_path, scene_path)
         _WORKER.update(key=key, plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
-    return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains)
+    return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains, controller)
 
 
 def run_trials(
@@ -564,6 +570,7 @@ def run_trials(
     *,
     scene_path: str | Path | None = None,
     gains: TrackingGains | None = None,
+    controller: str = "kat",
     workers: int = 1,
     client: Any = None,
     step: float = STEP,
@@ -578,6 +585,8 @@ def run_trials(
     disturbance : Disturbance
     seed, trials : int
     gains : TrackingGains, optional
+    controller : str
+        A name of :data:`kat_ompl.sim.trackers.CONTROLLERS` (``gains`` are the ``kat`` one's).
     workers : int
         Local worker processes (1: this process); ignored with ``client``.
     client : dask.distributed.Client, optional
@@ -603,15 +612,17 @@ def run_trials(
     if client is not None:
         from dask.distributed import as_completed
 
-        for future in as_completed([client.submit(_trial_task, *args, i, gains, pure=False) for i in range(trials)]):
+        for future in as_completed(
+            [client.submit(_trial_task, *args, i, gains, controller, pure=False) for i in range(trials)]
+        ):
             done(future.result())
     elif workers <= 1:
         for i in range(trials):
-            done(_trial_task(*args, i, gains))
+            done(_trial_task(*args, i, gains, controller))
     else:
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
             for future in concurrent.futures.as_completed(
-                [pool.submit(_trial_task, *args, i, gains) for i in range(trials)]
+                [pool.submit(_trial_task, *args, i, gains, controller) for i in range(trials)]
             ):
                 done(future.result())
     return sorted(results, key=lambda r: r.trial)
