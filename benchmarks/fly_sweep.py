@@ -217,9 +217,12 @@ def main() -> int:
     md_path = a.md or a.out / "fly_sweep.md"
     md_path.parent.mkdir(parents=True, exist_ok=True)
     md_path.write_text(text)
-    fig_path = a.figure or a.out / "fly_sweep.png"
-    figure(curves, fig_path, f"Executed success from indoor, one field at a time ({a.plans} plans x {a.trials} trials)")
-    print(f"wrote {md_path}, {fig_path} ({time.perf_counter() - start:.0f} s)")
+    wrote = [md_path]
+    if curves:  # with --wind, --gust and --lag all empty only the controller table is made
+        wrote.append(a.figure or a.out / "fly_sweep.png")
+        title = f"Executed success from indoor, one field at a time ({a.plans} plans x {a.trials} trials)"
+        figure(curves, wrote[-1], title)
+    print(f"wrote {', '.join(map(str, wrote))} ({time.perf_counter() - start:.0f} s)")
     return 0
 
 

@@ -80,6 +80,13 @@ through a window) keeps the ``indoor`` model's white 1 kHz estimate noise from
 asking for thrust steps (5 mm of noise alone: 0 of 10 passed window 1 without
 it).
 
+The wind observer (``observer_gain``, off by default; ``observer_limit``): a
+first-order momentum observer of the external force, ``f_hat`` [N] in the
+world frame, subtracted from ``dF`` (equations in ``docs/model.md``). Its
+model force is the delivered collective thrust (the command through a
+first-order lag of ``thrust_lead``) along the estimated thrust axis, less the
+nominal weight. Measured against it being on by default: ``docs/benchmarks.md``.
+
 ``aero_compensation`` (off by default): the wrench RotorPy's aerodynamic model
 adds at the estimated state in still air (with the Hummingbird coefficients,
 the rotor speeds of the planned thrusts), less the wrench without it, is

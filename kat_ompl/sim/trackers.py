@@ -34,7 +34,7 @@ speeds to their range.
 from __future__ import annotations
 
 import math
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -49,23 +49,6 @@ __all__ = ["CONTROLLERS", "SE3Tracker", "Tracker", "controller_record", "make_tr
 
 CONTROLLERS = ("kat", "se3")
 """Names ``kat fly --controller`` takes; the first is the default."""
-
-
-class Tracker(Protocol):
-    """What a trial needs of a controller: rotor thrusts for an estimated state and the planned one."""
-
-    follows_path: bool
-
-    def thrusts(
-        self,
-        s: np.ndarray,
-        ref: np.ndarray,
-        u_ref: np.ndarray,
-        external: tuple[np.ndarray, np.ndarray] | None = None,
-        axis_weight: float = 1.0,
-    ) -> tuple[float, ...]:
-        """Rotor thrusts [N] (as :meth:`TrackingController.thrusts`)."""
-        ...
 
 
 def se3_flat_output(model: QuadrotorModel, ref: np.ndarray, u_ref: np.ndarray) -> dict[str, Any]:
@@ -111,17 +94,11 @@ class SE3Tracker:
         self.model = model
         self.control = SE3Control(rotorpy_params(model))
 
-    def thrusts(
-        self,
-        s: np.ndarray,
-        ref: np.ndarray,
-        u_ref: np.ndarray,
-        external: tuple[np.ndarray, np.ndarray] | None = None,
-        axis_weight: float = 1.0,
-    ) -> tuple[float, ...]:
+    def thrusts(self, s: np.ndarray, ref: np.ndarray, u_ref: np.ndarray, *unused: Any) -> tuple[float, ...]:
         """Rotor thrusts [N] ``SE3Control`` commands at state ``s`` (13,) for the plan ``ref``, ``u_ref``.
 
-        ``external`` and ``axis_weight`` are not used (``SE3Control`` has no such inputs).
+        Further arguments (:meth:`TrackingController.thrusts`'s predicted wrench and axis weight) are
+        not used: ``SE3Control`` has no such inputs.
         """
         state = {"x": s[0:3], "v": s[VELOCITY], "q": np.r_[s[4:7], s[3]], "w": s[BODY_RATE]}
         out = self.control.update(0.0, state, se3_flat_output(self.model, ref, u_ref))
@@ -136,6 +113,11 @@ class SE3Tracker:
             "kp_att": float(c.kp_att),
             "kd_att": float(c.kd_att),
         }
+
+
+Tracker = TrackingController | SE3Tracker
+"""What a trial flies with: rotor thrusts from ``thrusts(s, ref, u_ref, external, axis_weight)``, and
+whether it re-times the plan along its path (``follows_path``)."""
 
 
 def make_tracker(name: str, model: QuadrotorModel, gains: TrackingGains, period: float) -> Tracker:
