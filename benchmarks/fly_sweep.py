@@ -124,27 +124,34 @@ def largest_passing(rows: list[tuple[float, int, int]]) -> str:
 
 
 def figure(points: dict[tuple[str, str, str], list[tuple[float, int, int]]], path: Path, title: str) -> None:
-    """One panel per field: success of both windows (Wilson interval) against intensity, per scene and controller."""
+    """One panel per field: success of both windows (Wilson interval) against intensity, per scene and controller.
+
+    Each curve's label gives its largest intensity with at least :data:`PASS` (:func:`largest_passing`).
+    """
     fig, axes = plt.subplots(1, len(AXES), figsize=(5 * len(AXES), 4), sharey=True)
-    styles = {c: s for c, s in zip(CONTROLLERS, ("-o", "--s"), strict=True)}
+    series = sorted({(scene, controller) for _, scene, controller in points})
+    colours = {key: f"C{i}" for i, key in enumerate(series)}
     for ax, (field, label) in zip(axes, AXES.items(), strict=True):
+        scale = 1000.0 if field == "motor_time_constant" else 1.0
         for (f, scene, controller), rows in sorted(points.items()):
             if f != field:
                 continue
             rows = sorted(rows)
-            scale = 1000.0 if field == "motor_time_constant" else 1.0
             x = [scale * v for v, _, _ in rows]
             rate = [k / n for _, k, n in rows]
             intervals = [wilson_interval(k, n) for _, k, n in rows]
             err = [[r - lo for r, (lo, _) in zip(rate, intervals, strict=True)],
                    [hi - r for r, (_, hi) in zip(rate, intervals, strict=True)]]  # fmt: skip
-            ax.errorbar(x, rate, yerr=err, fmt=styles[controller], capsize=3, label=f"{scene}, {controller}")
+            best = largest_passing([(scale * v, k, n) for v, k, n in rows])
+            style = "-o" if controller == CONTROLLERS[0] else "--s"
+            text = f"{scene}, {controller}: >= 90% up to {best}"
+            ax.errorbar(x, rate, yerr=err, fmt=style, capsize=3, color=colours[(scene, controller)], label=text)
         ax.axhline(PASS, color="grey", lw=0.8, ls=":")
         ax.set_xlabel(label)
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left")
     axes[0].set_ylabel("both windows passed")
-    axes[0].legend(fontsize=8, loc="lower left")
     fig.suptitle(title)
     fig.tight_layout()
     save(fig, path)
