@@ -180,7 +180,7 @@ def main() -> int:
     n_windows = {scene: len(s.windows) for scene, s in scenes.items()}
     gains = ", ".join(a.gains) or "defaults"
     lines = [
-        f"{a.plans} plans per scene (seeds 1..{a.plans}), {a.trials} trials per plan and point, pooled; "
+        f"{a.plans} plan(s) per scene (seeds 1..{a.plans}), {a.trials} trials per plan and point, pooled; "
         f"`kat` gains: {gains}.",
         "",
         "| field | value | scene | controller | trials | both windows |",
@@ -227,7 +227,7 @@ def main() -> int:
     wrote = [md_path]
     if curves:  # with --wind, --gust and --lag all empty only the controller table is made
         wrote.append(a.figure or a.out / "fly_sweep.png")
-        title = f"Executed success from indoor, one field at a time ({a.plans} plans x {a.trials} trials)"
+        title = f"Executed success from indoor, one field at a time ({a.plans} plan(s) per scene x {a.trials} trials)"
         figure(curves, wrote[-1], title)
     print(f"wrote {', '.join(map(str, wrote))} ({time.perf_counter() - start:.0f} s)")
     return 0

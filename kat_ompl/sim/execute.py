@@ -8,8 +8,8 @@ A trial (:func:`fly_trial`):
 2. starts exactly at the plan's first state and steps the flight in steps of
    at most ``step`` seconds (1 ms by default; each planned control interval
    is split into equal steps). At each step the controller
-   (:class:`~kat_ompl.sim.controller.TrackingController`, knowing only the
-   nominal model) gets the true state plus estimate noise and the planned
+   (:class:`~kat_ompl.sim.controller.TrackingController`, or another of
+   :mod:`kat_ompl.sim.trackers`, knowing only the nominal model) gets the true state plus estimate noise and the planned
    state and thrusts at that instant (the plan re-flown through this
    package's model from its row, :func:`build_reference`), and commands rotor
    speeds ``sqrt(f_i / k_eta)``. With path following (the default,
