@@ -7,7 +7,7 @@ only the planners' seeds change) it runs, each in its own process seeded with th
 (a) OMPL's geometric RRTConnect on SE(3) with the same robot box and the package's validity checker
     (``kat_ompl.geometric_setup``): the feasibility reference, ``--reference-time`` (10 s);
 (b) KAT through ``kat_ompl.control_setup`` + ``ss.setPlanner(KAT(si))`` + ``ss.solve(time)`` (``--time``, 60 s);
-    a solved path is written with ``kat_ompl.io.trajectory.write_files`` as ``kat plan --out`` writes it,
+    a solved path is written with ``kat_ompl.io.trajectory.write_plan`` as ``kat plan --out`` writes it,
     the obstacles are exported as ``kat scene --export`` does, and the path is re-flown independently by
     ``shared/tools/check_traj.py traj.csv --mesh obstacles.stl --margin 0.02`` (``--check-margin``);
 (c) OMPL's control RRT (``oc.RRT``) on the same control setup, as a peer (``--rrt-time``, 20 s);
@@ -123,7 +123,7 @@ def _flight_figures(out: dict[str, Any], traj: Any) -> None:
 
 
 def _kat(scene: Any, job: dict[str, Any]) -> dict[str, Any]:
-    from kat_ompl.io.trajectory import Trajectory, write_files
+    from kat_ompl.io.trajectory import Plan, Trajectory, write_plan
     from kat_ompl.planners.kat import KAT, KATOptions
     from kat_ompl.problem import control_setup
 
@@ -147,23 +147,9 @@ def _kat(scene: Any, job: dict[str, Any]) -> dict[str, Any]:
     out["max_speed"] = r.max_speed
     folder = Path(job["folder"])
     folder.mkdir(parents=True, exist_ok=True)
-    box = scene.robot.box_size
-    meta = {
-        "scene": job["scene"],
-        "scene_name": scene.name,
-        "seed": job["seed"],
-        "model": scene.model.as_dict(),
-        "integration": {"method": "classical RK4, thrusts held for dt", "step": planner.integration_step()},
-        "robot": {"type": "box", "size": [float(v) for v in box], "frame": "body, centred"},
-        "path_duration": r.path_duration,
-        "safety_margin": r.safety_margin,
-        "min_clearance": r.min_clearance,
-        "kat_options": planner.settings(),
-        "conventions": "SI units; quaternion [w,x,y,z] body to world; v world frame; w body frame; "
-        "z up, gravity -z; f1..f4 held for dt from the row's state",
-    }
     csv_path = folder / "traj.csv"
-    write_files(csv_path, traj, meta)
+    plan = Plan.from_kat(traj, planner, scene, Path(job["scene"]), job["seed"])
+    write_plan(csv_path, plan)
     mesh = scene.export(folder / "obstacles.stl")
     out["traj"] = str(csv_path)
     cmd = [sys.executable, str(CHECK_TRAJ), str(csv_path), "--mesh", str(mesh), "--margin", str(job["check_margin"])]

@@ -5,7 +5,7 @@ model parameter) is a :class:`KATError`; the command line turns it into one
 line on stderr and exit status 2.
 """
 
-__all__ = ["DynamicsError", "KATError", "OptionsError", "SceneError"]
+__all__ = ["DynamicsError", "KATError", "OptionsError", "SceneError", "SimulationError", "TrajectoryError"]
 
 
 class KATError(Exception):
@@ -36,4 +36,12 @@ class SimulationError(KATError):
 
     The message names the file and the field, e.g.
     ``wind.toml: disturbance.gust_std: got -1, allowed range [0, 20]``.
+    """
+
+
+class TrajectoryError(KATError):
+    """A trajectory file (``traj.csv``, ``traj.json``, a ``kat fly`` output) is missing, malformed or cut off.
+
+    The message names the file and the field, e.g.
+    ``out/traj.csv: line 12: dt: must be > 0 on every row but the last, got 0.0``.
     """

@@ -75,7 +75,7 @@ def test_plan_two_walls_50_writes_a_reflyable_trajectory(tmp_path: Path) -> None
     data = np.loadtxt(tmp_path / "traj.csv", delimiter=",", skiprows=1)
     assert np.all(data[-1, 14:19] == 0.0)
     meta = json.loads((tmp_path / "traj.json").read_text())
-    for key in ("model", "robot", "scene", "seed", "stage_times", "integration", "window_passage_times"):
+    for key in ("model", "robot", "scene", "seed", "stage_times", "integration", "passage_times"):
         assert key in meta
     assert meta["robot"] == {"type": "box", "size": [0.5, 0.5, 0.12], "frame": "body, centred"}
     assert np.allclose(np.diff(data[:, 0]), data[:-1, 18])

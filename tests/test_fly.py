@@ -16,8 +16,9 @@ from kat_ompl.cli import main
 from kat_ompl.dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate
 from kat_ompl.errors import SimulationError
-from kat_ompl.io.trajectory import Trajectory, write_files
+from kat_ompl.io.trajectory import Plan, Trajectory, read_plan, write_plan
 from kat_ompl.planners.kat import KATOptions
+from kat_ompl.world.scene import load_scene
 
 from .conftest import ROOT, SCENES, random_aggressive_state
 
@@ -29,7 +30,6 @@ from kat_ompl.sim.execute import (  # noqa: E402
     ClearanceMonitor,
     build_reference,
     fly_trial,
-    load_plan,
     run_trials,
 )
 from kat_ompl.sim.summary import wilson_interval  # noqa: E402
@@ -69,13 +69,7 @@ def _flight(model: QuadrotorModel, goal: tuple[float, float, float], seconds: fl
 def _write_plan(folder: Path, traj: Trajectory, name: str = "traj") -> Path:
     scene = folder / "box_near.toml"
     scene.write_text(SCENE)
-    meta = {
-        "scene": str(scene),
-        "model": QuadrotorModel().as_dict(),
-        "robot": {"type": "box", "size": [0.5, 0.5, 0.12], "frame": "body, centred"},
-        "window_passage_times": [],
-    }
-    return write_files(folder / f"{name}.csv", traj, meta)
+    return write_plan(folder / f"{name}.csv", Plan(traj, load_scene(scene), scene, QuadrotorModel()))
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +101,7 @@ def test_rotorpy_derivative_is_our_model() -> None:
 
 
 def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
-    plan = load_plan(short_plan)
+    plan = read_plan(short_plan)
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and result.failed_at == ""
     assert result.max_position_error < 0.01
@@ -124,7 +118,7 @@ def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
     traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5))
     shifted = traj.states.copy()
     shifted[:, 0] += 0.01  # a few millimetres into the box at the end
-    plan = load_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
+    plan = read_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not result.passed
     assert result.failed_at == "obstacle 0" and result.min_clearance == 0.0
@@ -133,7 +127,7 @@ def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
 
 def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     """Both ends of a step clear the box, the straight move between them grazes its top face by 3 mm."""
-    monitor = ClearanceMonitor(load_plan(short_plan).scene)
+    monitor = ClearanceMonitor(read_plan(short_plan).scene)
     level = np.array([1.0, 0.0, 0.0, 0.0])
     # the box spans y in [-0.5, 0.5] and z up to 2.0; the level robot's bottom face is at z - 0.06
     p0 = np.array([1.1, -0.8, 2.057])
@@ -267,7 +261,7 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
         cwd=ROOT,
         capture_output=True,
     )
-    plan = load_plan(csv_path.with_suffix(".json"), SCENES / "two_walls_50.toml")
+    plan = read_plan(csv_path.with_suffix(".json"), SCENES / "two_walls_50.toml")
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and all(result.windows_passed)
     assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
@@ -285,7 +279,7 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     grazing = fly_trial(shifted, build_reference(shifted.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not grazing.passed and grazing.failed_at == "window 1"
     assert grazing.windows_passed == (False, False)
-    assert abs(grazing.contact_time - plan.passages[0]) < 0.5
+    assert abs(grazing.contact_time - plan.passage_times[0]) < 0.5
 
 
 def test_position_filter_smooths_estimate_noise_and_keeps_a_steady_error() -> None:
@@ -321,7 +315,7 @@ def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> No
     from kat_ompl.sim.controller import TrackingGains
     from kat_ompl.sim.disturbances import Disturbance
 
-    plan = load_plan(short_plan)
+    plan = read_plan(short_plan)
     reference = build_reference(plan.trajectory, plan.model)
     aero = Disturbance(aerodynamics=True)
     # without path following (which absorbs the along-track part of the drag's effect)

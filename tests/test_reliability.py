@@ -372,13 +372,14 @@ def test_resume_removes_the_temporary_files_of_a_killed_sweep(tmp_path: Path) ->
 def test_trajectory_files_are_written_as_a_pair_or_not_at_all(tmp_path: Path) -> None:
     import numpy as np
 
-    from kat_ompl.io.trajectory import Trajectory, write_files
+    from kat_ompl.io.trajectory import Plan, Trajectory, write_plan
 
     traj = Trajectory(np.zeros((2, 13)), np.zeros((1, 4)), np.ones(1))
+    scene = load_scene(SCENES / "one_wall_0.toml")
     with pytest.raises(TypeError):
-        write_files(tmp_path / "t.csv", traj, {"not serializable": object()})
+        write_plan(tmp_path / "t.csv", Plan(traj, scene, Path("s.toml"), scene.model, details={"x": object()}))
     assert list(tmp_path.iterdir()) == []
-    write_files(tmp_path / "t.csv", traj, {"scene": "s.toml"})
+    write_plan(tmp_path / "t.csv", Plan(traj, scene, Path("s.toml"), scene.model))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.json"]
 
 

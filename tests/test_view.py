@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from kat_ompl.cli import main
-from kat_ompl.io.trajectory import read_csv
-from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_flight, load_trials
+from kat_ompl.io.trajectory import read_csv, read_plan
+from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_trials
 
 from .conftest import SCENES
 
@@ -56,13 +56,13 @@ def test_page_is_self_contained_and_small(flight: Path) -> None:
 
 
 def test_frames_cover_the_flight_and_the_window_passage(flight: Path) -> None:
-    f = load_flight(flight / "traj.json")
+    f = read_plan(flight / "traj.json")
     times = f.trajectory.times
-    assert len(f.passages) == 1
-    rows = frame_rows(times, f.passages, MAX_FRAMES)
+    assert len(f.passage_times) == 1
+    rows = frame_rows(times, f.passage_times, MAX_FRAMES)
     assert rows[0] == 0 and rows[-1] == len(times) - 1
     assert len(rows) <= MAX_FRAMES + 1
-    assert np.isclose(times[rows], f.passages[0]).any()
+    assert np.isclose(times[rows], f.passage_times[0]).any()
     fig = build_figure(f)
     assert len(fig.frames) == len(rows)
     names = [(t.type, t.name) for t in fig.data]
@@ -82,7 +82,7 @@ def test_bad_input_is_one_line_and_exit_2(flight: Path, tmp_path: Path) -> None:
         "no_csv.json": "cannot read its trajectory",
         "broken.json": "not valid JSON",
         "other.json": "missing field 'csv'",
-        "bad_csv.json": "malformed trajectory CSV",
+        "bad_csv.json": "bad.csv: line 2: expected 19 values, got 3",
     }
     for name, message in cases.items():
         code, out, err = kat("view", str(tmp_path / name))
@@ -149,12 +149,12 @@ def _pixels(png: Path) -> np.ndarray:
 
 @needs_chromium
 def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Path) -> None:
-    f = load_flight(flight / "traj.json")
+    f = read_plan(flight / "traj.json")
     traj = read_csv(flight / "traj.csv")
     times, positions = traj.times, traj.states[:, :3]
     spacing = times[-1] / (MAX_FRAMES - 1)
     seen = []
-    for wanted in (0.5, float(f.passages[0])):  # early in the flight, then at the first window
+    for wanted in (0.5, float(f.passage_times[0])):  # early in the flight, then at the first window
         state, shot = _open_in_chromium(flight / "traj.html", wanted, tmp_path)
         traces = [tuple(x) for x in json.loads(state["data-traces"])]
         assert ("mesh3d", "obstacles") in traces and ("mesh3d", "robot") in traces
@@ -188,7 +188,7 @@ def _fly_folder(folder: Path, scene: str, trials: list[tuple[int, bool, str]], p
 
 
 def test_executed_trials_are_drawn_over_the_plan(flight: Path, tmp_path: Path) -> None:
-    f = load_flight(flight / "traj.json")
+    f = read_plan(flight / "traj.json")
     plan = f.trajectory.states[:, :3]
     touched = plan[:40] + [0.0, 0.0, 0.05]
     trials = [(0, True, ""), (1, False, "window 1"), (2, True, "")]
@@ -217,7 +217,7 @@ def test_real_kat_fly_output_is_drawn(flight: Path, tmp_path: Path) -> None:
     fly = tmp_path / "fly"
     code, _, err = kat("fly", str(flight / "traj.json"), "--trials", "1", "--disturbance", "nominal", "--out", str(fly))
     assert code == 0, err
-    f = load_flight(flight / "traj.json")
+    f = read_plan(flight / "traj.json")
     executed = load_trials(fly, f)
     assert list(executed.trials) == [0] and bool(executed.passed[0])
     green = {t.name: t for t in build_figure(f, executed).data}["executed: passed"]
@@ -228,7 +228,7 @@ def test_real_kat_fly_output_is_drawn(flight: Path, tmp_path: Path) -> None:
 
 
 def test_bad_trials_folder_is_one_line_and_exit_2(flight: Path, tmp_path: Path) -> None:
-    name = load_flight(flight / "traj.json").scene.name
+    name = read_plan(flight / "traj.json").scene.name
     path = {"trial0": np.zeros((3, 3))}
     cases = {
         tmp_path / "missing": "fly.json: cannot read",

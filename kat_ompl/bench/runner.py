@@ -55,7 +55,7 @@ from ..dynamics.rotations import tilt_angle
 from ..dynamics.spaces import array_to_pose, array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..files import Terminated, terminate_as_exception, write_atomic
-from ..io.trajectory import Trajectory
+from ..io.trajectory import Plan, Trajectory
 from ..planners.kat import KAT
 from ..planners.registry import GEOMETRIC_PLANNERS
 from ..planning.status import status_text
@@ -363,7 +363,9 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
             report = getattr(p, "report", None)
             seen["kat"] = report.as_dict() if report is not None else None
             if spec.fly and seen["record"]["verified"] and report is not None:
-                seen["flight"] = (Trajectory.from_path(p.getProblemDefinition().getSolutionPath()), report.narrow_times)
+                traj = Trajectory.from_path(p.getProblemDefinition().getSolutionPath())
+                passages = np.array(report.passage_times, dtype=float)
+                seen["plan"] = Plan(traj, scene, Path(spec.scene), scene.model, passages)
         except Exception as exc:  # noqa: BLE001 (reported with the run)
             seen["error"] = f"{type(exc).__name__}: {exc}"
 
@@ -387,20 +389,19 @@ def run_one(spec: RunSpec, workdir: Path) -> dict[str, Any]:
         "settings": settings() if settings is not None else None,
         "host": platform.node(),
     }
-    if "flight" in seen:
-        result["fly"] = _fly(spec, scene, *seen["flight"])
+    if "plan" in seen:
+        result["fly"] = _fly(spec, seen["plan"])
     return result
 
 
-def _fly(spec: RunSpec, scene: Scene, traj: Trajectory, passages: Sequence[float]) -> dict[str, Any]:
+def _fly(spec: RunSpec, plan: Plan) -> dict[str, Any]:
     """Fly a verified KAT path ``spec.fly`` times under ``spec.disturbance``; :func:`fly_record` of the trials."""
     from ..sim.disturbances import load_disturbance
-    from ..sim.execute import Plan, default_gains, fly_plan
+    from ..sim.execute import default_gains, fly_plan
 
     name, disturbance = load_disturbance(spec.disturbance)
-    plan = Plan(Path(spec.scene), scene, scene.model, traj, np.array(passages, dtype=float))
     results = fly_plan(plan, disturbance, spec.rng_seed, spec.fly, default_gains(disturbance))
-    return fly_record(results, len(scene.windows), name, spec.rng_seed)
+    return fly_record(results, len(plan.scene.windows), name, spec.rng_seed)
 
 
 def fly_record(results: Sequence[Any], n_windows: int, disturbance: str, seed: int) -> dict[str, Any]:

@@ -43,8 +43,9 @@ def add_fly_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_fly(args: argparse.Namespace) -> int:
     """Run ``kat fly``; exit 0 when every trial ran (whatever their outcome), 2 on bad input."""
     from ..bench.sweep import connect
+    from ..io.trajectory import read_plan
     from ..sim.disturbances import load_disturbance
-    from ..sim.execute import TrialResult, default_gains, load_plan, run_trials
+    from ..sim.execute import TrialResult, default_gains, run_trials
     from ..sim.figure import plot_trials
     from ..sim.summary import rate_text, summarize, write_outputs
     from ..sim.vehicle import import_rotorpy
@@ -60,7 +61,7 @@ def run_fly(args: argparse.Namespace) -> int:
         raise KATError(f"--seed: must be in [0, 2^31), got {args.seed}")
     name, disturbance = load_disturbance(args.disturbance)
     import_rotorpy()
-    plan = load_plan(args.json, args.scene)
+    plan = read_plan(args.json, args.scene)
     client = connect(args.scheduler) if args.scheduler is not None else None
     out = args.out if args.out is not None else args.json.with_name(args.json.stem + "_fly")
     gains = default_gains(disturbance)

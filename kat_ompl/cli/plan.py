@@ -74,13 +74,6 @@ def _check_outputs(out: Path | None, plot: Path | None) -> None:
             raise KATError(f"--plot {plot}: the same file as --out's CSV or JSON")
 
 
-def _robot_geometry(scene: Any) -> dict[str, Any]:
-    robot = scene.robot
-    if robot.box_size is not None:
-        return {"type": "box", "size": [float(v) for v in robot.box_size], "frame": "body, centred"}
-    return {"type": "mesh", "file": str(robot.mesh_file), "scale": robot.scale, "frame": "body"}
-
-
 def run_plan(args: argparse.Namespace) -> int:
     """Run ``kat plan``; exit 0 when solved, 1 when not, 2 on bad input."""
     if not 0 < args.time < float("inf"):
@@ -92,7 +85,7 @@ def run_plan(args: argparse.Namespace) -> int:
 
     from ompl import util as ou
 
-    from ..io.trajectory import Trajectory, write_files
+    from ..io.trajectory import Plan, Trajectory, write_plan
     from ..planners.kat import KAT
     from ..planning.status import status_text
     from ..problem import control_setup
@@ -132,41 +125,16 @@ def run_plan(args: argparse.Namespace) -> int:
         )
     else:
         print("clearance: not certified (the validity checker gives no clearance); motions checked at 1 mm")
-    rows = zip(r.escape_speeds, r.narrow_times, r.window_clearances, strict=True)
+    rows = zip(r.escape_speeds, r.passage_times, r.window_clearances, strict=True)
     for i, (v, t, c) in enumerate(rows, start=1):
         print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s, clearance {1000 * c:.1f} mm")
     if args.out is not None:
-        meta = {
-            "scene": str(args.scene),
-            "scene_name": scene.name,
-            "seed": args.seed,
-            "model": scene.model.as_dict(),
-            "integration": {"method": "classical RK4, thrusts held for dt", "step": planner.integration_step()},
-            "robot": _robot_geometry(scene),
-            "stage_times": r.stage_times,
-            "window_passage_times": r.narrow_times,
-            "escape_speeds": r.escape_speeds,
-            "path_duration": r.path_duration,
-            "lower_bound": r.lower_bound,
-            "duration_ratio": r.duration_ratio,
-            "safety_margin": r.safety_margin,
-            "certified": r.certified,
-            "min_clearance": r.min_clearance,
-            "min_clearance_time": r.min_clearance_time,
-            "certified_clearance": r.certified_clearance,
-            "window_clearances": r.window_clearances,
-            "max_speed": r.max_speed,
-            "max_tilt_deg": r.max_tilt_deg,
-            "consistency_max_mismatch": r.consistency_error,
-            "kat_options": planner.settings(),
-            "conventions": "SI units; quaternion [w,x,y,z] body to world; v world frame; w body frame; "
-            "z up, gravity -z; f1..f4 held for dt from the row's state",
-        }
-        json_path = write_files(args.out, traj, meta)
+        plan = Plan.from_kat(traj, planner, scene, Path(args.scene), args.seed)
+        json_path = write_plan(args.out, plan)
         print(f"wrote {args.out} and {json_path}")
     if args.plot is not None:
         from ..viz.plot import plot_flight
 
-        plot_flight(scene, traj, r.narrow_times, args.plot)
+        plot_flight(scene, traj, r.passage_times, args.plot)
         print(f"wrote {args.plot}")
     return 0

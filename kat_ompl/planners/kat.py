@@ -293,7 +293,7 @@ class KATReport:
     stage_times: dict[str, float] = dataclasses.field(default_factory=dict)
     passages: int = 0
     escape_speeds: list[float] = dataclasses.field(default_factory=list)
-    narrow_times: list[float] = dataclasses.field(default_factory=list)
+    passage_times: list[float] = dataclasses.field(default_factory=list)
     holonomic_nodes: int = 0
     path_duration: float = 0.0
     max_speed: float = 0.0
@@ -320,7 +320,7 @@ class KATReport:
         for k, v in self.stage_times.items():
             out[f"time_{k}"] = v
         out["escape_speeds"] = ";".join(f"{v:.2f}" for v in self.escape_speeds)
-        out["narrow_times"] = ";".join(f"{v:.3f}" for v in self.narrow_times)
+        out["passage_times"] = ";".join(f"{v:.3f}" for v in self.passage_times)
         out["window_clearances"] = ";".join(f"{v:.4f}" for v in self.window_clearances)
         out["duration_ratio"] = self.duration_ratio
         return out
@@ -770,7 +770,7 @@ class _Attempt:
             if flight.failure:
                 raise _Failed(f"{exc}; and the level route: {flight.failure}") from None
             self.planner.local_paths, self.report.passages, self.report.escape_speeds = [], 0, []
-            self.local_starts, self.local_lengths, self.report.narrow_times = [], [], []
+            self.local_starts, self.local_lengths, self.report.passage_times = [], [], []
             ro = flight.rollout
             return ro.states, ro.controls, ro.durations
         with self.stage("narrow"):
@@ -798,7 +798,7 @@ class _Attempt:
             raise _Failed(flight.failure)
         self.local_starts = flight.local_starts
         self.local_lengths = [len(lp.rollout.controls) for lp in locals_]
-        self.report.narrow_times = [
+        self.report.passage_times = [
             (k0 + lp.narrow_index) * self.period for k0, lp in zip(flight.local_starts, locals_, strict=True)
         ]
         ro = flight.rollout

@@ -46,8 +46,7 @@ from ..dynamics.model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 from ..dynamics.model import rk4_step as model_rk4_step
 from ..dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, slerp
 from ..errors import KATError
-from ..io.trajectory import Trajectory
-from ..viz.viewer import load_flight
+from ..io.trajectory import Plan, Trajectory, read_plan
 from ..world.collision import CollisionChecker
 from ..world.obstacles import WallObstacle
 from ..world.scene import Scene
@@ -59,7 +58,6 @@ __all__ = [
     "ClearanceMonitor",
     "NEAR",
     "PATH_PERIOD",
-    "Plan",
     "Reference",
     "STEP",
     "SUBSTEP_TRAVEL",
@@ -68,7 +66,6 @@ __all__ = [
     "default_gains",
     "fly_plan",
     "fly_trial",
-    "load_plan",
     "run_trials",
 ]
 
@@ -93,50 +90,6 @@ FOLLOW_RATE = 0.5
 
 STRETCH = 3
 """A trial stops after this many times the plan's steps (path following can slow it down)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Plan:
-    """A planned flight as ``kat plan --out`` wrote it.
-
-    Attributes
-    ----------
-    json_path : Path
-        The file the plan was read from (``traj.json``; the scene file for a plan made in memory).
-    scene : Scene
-    model : QuadrotorModel
-        The model the plan was made with (from the JSON).
-    trajectory : Trajectory
-    passages : (m,) float
-        Planned window passage times [s], in window order.
-    """
-
-    json_path: Path
-    scene: Scene
-    model: QuadrotorModel
-    trajectory: Trajectory
-    passages: np.ndarray
-
-
-def load_plan(json_path: str | Path, scene_path: str | Path | None = None) -> Plan:
-    """Read ``traj.json``, its CSV and its scene (as ``kat view`` does) and the plan's model.
-
-    Raises
-    ------
-    KATError
-        A malformed file, a missing scene, or a model the JSON does not describe.
-    """
-    flight = load_flight(json_path, scene_path)
-    raw = flight.meta.get("model")
-    names = [f.name for f in dataclasses.fields(QuadrotorModel)]
-    if not isinstance(raw, dict) or any(n not in raw for n in names):
-        raise KATError(f"{json_path}: model: expected the fields {', '.join(names)}")
-    try:
-        fields: dict[str, Any] = {n: tuple(raw[n]) if n == "inertia" else raw[n] for n in names}
-        model = QuadrotorModel(**fields)
-    except (TypeError, KATError) as exc:
-        raise KATError(f"{json_path}: {exc}") from None
-    return Plan(Path(json_path), flight.scene, model, flight.trajectory, flight.passages)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -405,7 +358,7 @@ def fly_trial(
         est[7:13] += noise[6:12]
         u_ff = reference.controls[min(i + lead, n - 1)]
         external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
-        weight = gains.axis_weight(t_plan, plan.passages)
+        weight = gains.axis_weight(t_plan, plan.passage_times)
         u = np.asarray(controller.thrusts(est, ref, u_ff, external, weight))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
@@ -429,7 +382,7 @@ def fly_trial(
             break
     end_error = float(np.linalg.norm(s[0:3] - reference.states[-1][0:3]))
     arrived = phase >= n and end_error <= plan.scene.goal_tolerance
-    flight = _Flight(t, t_plan, max_pos, max_att, max_shift, end_error, arrived)
+    flight = _Ending(t, t_plan, max_pos, max_att, max_shift, end_error, arrived)
     return _result(plan, monitor, trial, contact, flight, drawn.as_dict(), np.array(path))
 
 
@@ -450,7 +403,7 @@ def _advance(reference: Reference, phase: float, position: np.ndarray, follow: b
 
 
 @dataclasses.dataclass(frozen=True)
-class _Flight:
+class _Ending:
     """How an executed flight ended: clock and plan times [s], largest errors, the end's distance [m]."""
 
     time: float
@@ -480,7 +433,7 @@ def _result(
     monitor: ClearanceMonitor,
     trial: int,
     contact: int | None,
-    flight: _Flight,
+    flight: _Ending,
     drawn: dict[str, Any],
     path: np.ndarray,
 ) -> TrialResult:
@@ -488,7 +441,7 @@ def _result(
     failed_window = monitor.window_of[contact] if contact is not None else None
     passed_windows = []
     for w in range(n_windows):
-        reached = contact is None or (w < len(plan.passages) and plan.passages[w] < flight.plan_time)
+        reached = contact is None or (w < len(plan.passage_times) and plan.passage_times[w] < flight.plan_time)
         passed_windows.append(bool(reached and failed_window != w))
     window_clearance = [math.inf] * n_windows
     for j, index in enumerate(monitor.window_of):
@@ -551,7 +504,7 @@ def _trial_task(
 ) -> TrialResult:
     key = (json_path, scene_path, step)
     if _WORKER.get("key") != key:
-        plan = load_plan(json_path, scene_path)
+        plan = read_plan(json_path, scene_path)
         _WORKER.update(key=key, plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
     return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains)
 
@@ -574,7 +527,7 @@ def run_trials(
     Parameters
     ----------
     json_path, scene_path : str or Path
-        As for :func:`load_plan`; with ``client`` they must be readable by the cluster's workers.
+        As for :func:`kat_ompl.io.trajectory.read_plan`; with ``client`` they must be readable by the cluster's workers.
     disturbance : Disturbance
     seed, trials : int
     gains : TrackingGains, optional

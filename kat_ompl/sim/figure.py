@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.trajectory import Plan
 from ..viz.plot import plt, save
 from ..world.obstacles import Window
-from .execute import Plan, TrialResult
+from .execute import TrialResult
 
 __all__ = ["plot_trials"]
 

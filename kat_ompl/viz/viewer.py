@@ -44,15 +44,13 @@ from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.rotations import quat_to_matrix, tilt_angle
 from ..errors import KATError
 from ..files import write_atomic
-from ..io.trajectory import HEADER, Trajectory, read_csv
-from ..world.scene import Scene, WallObstacle, load_scene
+from ..io.trajectory import Plan, read_object, read_plan
+from ..world.scene import Scene, WallObstacle
 
 __all__ = [
     "ExecutedTrials",
-    "Flight",
     "build_figure",
     "frame_rows",
-    "load_flight",
     "load_trials",
     "nearest_rows",
     "page_html",
@@ -70,129 +68,6 @@ MAX_PLOT_POINTS = 4000
 
 _ROBOT_NAME = "robot"
 _FIGURE_DIV = "kat-plot"
-
-
-@dataclasses.dataclass(frozen=True)
-class Flight:
-    """A planned flight as ``kat plan --out`` wrote it, with its scene.
-
-    Attributes
-    ----------
-    json_path : Path
-        The ``traj.json`` read.
-    meta : dict
-        Its contents.
-    scene : Scene
-        The scene the flight was planned in.
-    trajectory : Trajectory
-        The CSV beside the JSON.
-    passages : (m,) float
-        Window passage times [s].
-    """
-
-    json_path: Path
-    meta: dict[str, Any]
-    scene: Scene
-    trajectory: Trajectory
-    passages: np.ndarray
-
-
-def _read_object(path: Path, what: str) -> dict[str, Any]:
-    """The JSON object in ``path`` (``what`` names the expected file in the error)."""
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise KATError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise KATError(f"{path}: not valid JSON: {exc}") from None
-    if not isinstance(meta, dict):
-        raise KATError(f"{path}: expected a JSON object {what}")
-    return meta
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    meta = _read_object(path, "as written by kat plan --out")
-    for key in ("csv", "scene"):
-        if not isinstance(meta.get(key), str) or not meta[key]:
-            raise KATError(f"{path}: missing field {key!r} (is this a traj.json written by kat plan --out?)")
-    return meta
-
-
-def _read_trajectory(json_path: Path, csv_name: str) -> Trajectory:
-    path = json_path.parent / csv_name
-    try:
-        with open(path, encoding="utf-8") as f:
-            header = f.readline().strip().split(",")
-    except OSError as exc:
-        raise KATError(f"{json_path}: cannot read its trajectory {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise KATError(f"{path}: not a trajectory CSV (not text)") from None
-    if header != HEADER:
-        raise KATError(f"{path}: not a trajectory CSV: expected the header {','.join(HEADER)}")
-    try:
-        traj = read_csv(path)
-    except ValueError as exc:
-        raise KATError(f"{path}: malformed trajectory CSV: {exc}") from None
-    if traj.states.shape[0] < 2 or traj.states.shape[1] != 13:
-        raise KATError(f"{path}: a trajectory needs at least 2 rows of {len(HEADER)} columns")
-    if not np.isfinite(traj.states).all() or not np.isfinite(traj.controls).all():
-        raise KATError(f"{path}: malformed trajectory CSV: non-finite values")
-    if not (traj.durations > 0).all():
-        raise KATError(f"{path}: malformed trajectory CSV: every row but the last needs dt > 0")
-    return traj
-
-
-def _scene_path(json_path: Path, given: str) -> Path:
-    """The scene file named in the JSON: as given (relative to the current folder), else beside the JSON."""
-    path = Path(given)
-    for candidate in (path, json_path.parent / path):
-        if candidate.is_file():
-            return candidate
-    raise KATError(
-        f"{json_path}: scene file {given} not found (looked in the current folder and beside the JSON); "
-        "give it with --scene"
-    )
-
-
-def _check_robot(json_path: Path, meta: dict[str, Any], scene: Scene) -> None:
-    """The JSON's robot must be the scene's robot (the scene file may have changed since planning)."""
-    robot = meta.get("robot")
-    if not isinstance(robot, dict) or robot.get("type") != "box":
-        return
-    size = scene.robot.box_size
-    if size is None or not np.allclose(robot.get("size", []), size):
-        raise KATError(
-            f"{json_path}: the flight's robot (box {robot.get('size')}) is not the scene's robot "
-            f"({scene.robot.describe()}); the scene file changed since planning"
-        )
-
-
-def load_flight(json_path: str | Path, scene_path: str | Path | None = None) -> Flight:
-    """Read ``traj.json``, the CSV it names and the scene.
-
-    Parameters
-    ----------
-    json_path : str or Path
-        A JSON written by ``kat plan --out``.
-    scene_path : str or Path, optional
-        The scene file; default the JSON's ``scene``, looked up relative to
-        the current folder, then to the JSON's folder.
-
-    Raises
-    ------
-    KATError
-        A missing or malformed JSON or CSV, a missing scene, or a scene whose
-        robot is not the flight's.
-    """
-    json_path = Path(json_path)
-    meta = _read_json(json_path)
-    traj = _read_trajectory(json_path, meta["csv"])
-    scene = load_scene(scene_path if scene_path is not None else _scene_path(json_path, meta["scene"]))
-    _check_robot(json_path, meta, scene)
-    raw = meta.get("window_passage_times", [])
-    if not isinstance(raw, list) or not all(isinstance(t, (int, float)) and math.isfinite(t) for t in raw):
-        raise KATError(f"{json_path}: window_passage_times: expected a list of numbers")
-    return Flight(json_path, meta, scene, traj, np.array(raw, dtype=float))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,23 +98,23 @@ class ExecutedTrials:
     paths: list[np.ndarray]
 
 
-def load_trials(folder: str | Path, flight: Flight) -> ExecutedTrials:
-    """Read ``fly.json`` and ``paths.npz`` of a ``kat fly`` output folder, for ``flight``.
+def load_trials(folder: str | Path, plan: Plan) -> ExecutedTrials:
+    """Read ``fly.json`` and ``paths.npz`` of a ``kat fly`` output folder, for ``plan``.
 
     Raises
     ------
     KATError
-        A missing or malformed file, or trials flown in another scene than the flight's.
+        A missing or malformed file, or trials flown in another scene than the plan's.
     """
     folder = Path(folder)
     json_path, npz_path = folder / "fly.json", folder / "paths.npz"
-    doc = _read_object(json_path, "as written by kat fly --out")
+    doc = read_object(json_path, "as written by kat fly --out")
     records = doc.get("trials")
     if not isinstance(records, list) or not records:
         raise KATError(f"{json_path}: trials: expected a non-empty list (is this a fly.json written by kat fly?)")
-    if doc.get("scene") != flight.scene.name:
+    if doc.get("scene") != plan.scene.name:
         raise KATError(
-            f"{json_path}: scene: the trials were flown in {doc.get('scene')!r}, the plan is in {flight.scene.name!r}"
+            f"{json_path}: scene: the trials were flown in {doc.get('scene')!r}, the plan is in {plan.scene.name!r}"
         )
     trials, passed, failed_at = [], [], []
     for n, rec in enumerate(records):
@@ -397,7 +272,7 @@ def _executed_traces(executed: ExecutedTrials) -> list[go.Scatter3d]:
     return traces
 
 
-def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.Figure:
+def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figure:
     """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
 
     Trace order: obstacles, window outlines, path, start and goal, window
@@ -405,7 +280,7 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
     points; see :func:`load_trials`), robot (the only trace frames change in
     3D), four thrusts, speed, tilt, three time cursors.
     """
-    scene, traj, passages = flight.scene, flight.trajectory, flight.passages
+    scene, traj, passages = plan.scene, plan.trajectory, plan.passage_times
     states, times = traj.states, traj.times
     speed = np.linalg.norm(states[:, VELOCITY], axis=1)
     tilt = np.degrees([tilt_angle(q) for q in states[:, QUATERNION]])
@@ -495,7 +370,7 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
     )
     pass_rows = nearest_rows(times, passages)
     if len(passages):
-        escapes = flight.meta.get("escape_speeds")
+        escapes = plan.details.get("escape_speeds")
         labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s" for i, r in enumerate(pass_rows)]
         if isinstance(escapes, list) and len(escapes) == len(labels):
             labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
@@ -740,9 +615,9 @@ Red: the windows and their passages.</p>
 """
 
 
-def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
-    """The whole self-contained HTML page of ``flight`` (plotly.js inlined), with its executed trials if given."""
-    fig = build_figure(flight, executed)
+def page_html(plan: Plan, executed: ExecutedTrials | None = None) -> str:
+    """The whole self-contained HTML page of ``plan`` (plotly.js inlined), with its executed trials if given."""
+    fig = build_figure(plan, executed)
     times = [float(f.data[0].meta[0]) for f in fig.frames]
     script = _STATE_SCRIPT % {"robot": json.dumps(_ROBOT_NAME), "times": json.dumps(times)}
     figure = fig.to_html(
@@ -753,7 +628,7 @@ def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
         post_script=script,
         config={"responsive": True, "displaylogo": False},
     )
-    meta, traj = flight.meta, flight.trajectory
+    traj = plan.trajectory
     speed = np.linalg.norm(traj.states[:, VELOCITY], axis=1)
     tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, QUATERNION])
     parts = [
@@ -762,11 +637,11 @@ def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
         f"max tilt {tilt:.1f} deg",
         f"{traj.states.shape[0]} states, {len(times)} frames",
     ]
-    parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(flight.passages)]
+    parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(plan.passage_times)]
     if executed is not None:
         ok = int(executed.passed.sum())
         parts.append(f"executed ({executed.disturbance}): {ok} of {len(executed.trials)} trials passed")
-    title = f"KAT flight: {meta.get('scene_name', flight.scene.name)}, seed {meta.get('seed', '?')}"
+    title = f"KAT flight: {plan.scene.name}, seed {'?' if plan.seed is None else plan.seed}"
     return _PAGE % {"title": html.escape(title), "summary": html.escape("; ".join(parts)), "figure": figure}
 
 
@@ -785,20 +660,20 @@ def write_view(
     html_path : str or Path, optional
         Default: ``json_path`` with the suffix ``.html``. Written atomically.
     scene_path : str or Path, optional
-        See :func:`load_flight`.
+        See :func:`kat_ompl.io.trajectory.read_plan`.
     trials : str or Path, optional
         A ``kat fly --out`` folder: its executed trials are drawn over the plan.
 
     Raises
     ------
     KATError
-        Bad input (see :func:`load_flight` and :func:`load_trials`) or a missing output folder.
+        Bad input (see :func:`kat_ompl.io.trajectory.read_plan` and :func:`load_trials`) or a missing output folder.
     """
     json_path = Path(json_path)
     out = Path(html_path) if html_path is not None else json_path.with_suffix(".html")
     if not out.parent.resolve().is_dir():
         raise KATError(f"{out}: the folder {out.parent} does not exist")
-    flight = load_flight(json_path, scene_path)
-    executed = load_trials(trials, flight) if trials is not None else None
-    write_atomic(out, page_html(flight, executed))
+    plan = read_plan(json_path, scene_path)
+    executed = load_trials(trials, plan) if trials is not None else None
+    write_atomic(out, page_html(plan, executed))
     return out
