@@ -272,35 +272,52 @@ def _executed_traces(executed: ExecutedTrials) -> list[go.Scatter3d]:
     return traces
 
 
-def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figure:
-    """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
+@dataclasses.dataclass(frozen=True)
+class _Series:
+    """What the figure shows of a plan, row by row, and which rows it animates.
 
-    Trace order: obstacles, window outlines, path, start and goal, window
-    passages, the executed trials if given (passed, touched, contact
-    points; see :func:`load_trials`), robot (the only trace frames change in
-    3D), four thrusts, speed, tilt, three time cursors.
+    Attributes
+    ----------
+    times : (n,) float
+        Row times [s].
+    speed : (n,) float
+        [m/s]
+    tilt : (n,) float
+        Angle of the thrust axis from upright [deg].
+    rows : (k,) int
+        The animation frames' rows (:func:`frame_rows`).
+    pass_rows : (m,) int
+        The rows nearest to the window passages.
     """
-    scene, traj, passages = plan.scene, plan.trajectory, plan.passage_times
-    states, times = traj.states, traj.times
-    speed = np.linalg.norm(states[:, VELOCITY], axis=1)
-    tilt = np.degrees([tilt_angle(q) for q in states[:, QUATERNION]])
-    body = scene.robot.mesh()
-    n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
-    rows = frame_rows(times, passages, n_frames)
 
-    fig = make_subplots(
-        rows=3,
-        cols=2,
-        column_widths=[0.6, 0.4],
-        specs=[[{"type": "scene", "rowspan": 3}, {"type": "xy"}], [None, {"type": "xy"}], [None, {"type": "xy"}]],
-        shared_xaxes=True,
-        vertical_spacing=0.06,
-        horizontal_spacing=0.07,
+    times: np.ndarray
+    speed: np.ndarray
+    tilt: np.ndarray
+    rows: np.ndarray
+    pass_rows: np.ndarray
+
+
+def _series(plan: Plan, body: trimesh.Trimesh) -> _Series:
+    """The rows of ``plan`` the figure shows; fewer frames for a robot mesh of many vertices."""
+    states, times = plan.trajectory.states, plan.trajectory.times
+    n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
+    return _Series(
+        times=times,
+        speed=np.linalg.norm(states[:, VELOCITY], axis=1),
+        tilt=np.degrees([tilt_angle(q) for q in states[:, QUATERNION]]),
+        rows=frame_rows(times, plan.passage_times, n_frames),
+        pass_rows=nearest_rows(times, plan.passage_times),
     )
+
+
+def _scene_traces(plan: Plan, s: _Series) -> list[go.Mesh3d | go.Scatter3d]:
+    """The 3D traces that stay put: obstacles, window outlines, path, start and goal."""
+    scene, states = plan.scene, plan.trajectory.states
+    traces: list[go.Mesh3d | go.Scatter3d] = []
     mesh = scene.mesh()
     if len(mesh.faces):
         v, f = mesh.vertices, mesh.faces
-        fig.add_trace(
+        traces.append(
             go.Mesh3d(
                 x=v[:, 0],
                 y=v[:, 1],
@@ -313,13 +330,11 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
                 opacity=0.45,
                 flatshading=True,
                 hoverinfo="skip",
-            ),
-            1,
-            1,
+            )
         )
     outline = _window_outlines(scene)
     if len(outline):
-        fig.add_trace(
+        traces.append(
             go.Scatter3d(
                 x=outline[:, 0],
                 y=outline[:, 1],
@@ -328,12 +343,10 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
                 name="windows",
                 line={"color": "#d62728", "width": 6},
                 hoverinfo="skip",
-            ),
-            1,
-            1,
+            )
         )
-    k = _stride(len(times), MAX_PATH_POINTS)
-    fig.add_trace(
+    k = _stride(len(s.times), MAX_PATH_POINTS)
+    traces.append(
         go.Scatter3d(
             x=states[k, 0],
             y=states[k, 1],
@@ -342,19 +355,17 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
             name="path",
             showlegend=False,
             line={
-                "color": np.round(speed[k], 3).tolist(),
+                "color": np.round(s.speed[k], 3).tolist(),
                 "colorscale": "Viridis",
                 "width": 5,
                 "colorbar": {"title": {"text": "speed<br>[m/s]"}, "x": 0.53, "len": 0.5, "thickness": 14},
             },
-            customdata=np.column_stack([times[k], speed[k]]),
+            customdata=np.column_stack([s.times[k], s.speed[k]]),
             hovertemplate="t %{customdata[0]:.2f} s<br>speed %{customdata[1]:.2f} m/s<extra></extra>",
-        ),
-        1,
-        1,
+        )
     )
     ends = np.array([scene.start.position, scene.goal.position])
-    fig.add_trace(
+    traces.append(
         go.Scatter3d(
             x=ends[:, 0],
             y=ends[:, 1],
@@ -364,54 +375,61 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
             text=["start", "goal"],
             marker={"size": 4, "color": "black"},
             hoverinfo="text",
-        ),
-        1,
-        1,
-    )
-    pass_rows = nearest_rows(times, passages)
-    if len(passages):
-        escapes = plan.details.get("escape_speeds")
-        labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s" for i, r in enumerate(pass_rows)]
-        if isinstance(escapes, list) and len(escapes) == len(labels):
-            labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
-        fig.add_trace(
-            go.Scatter3d(
-                x=states[pass_rows, 0],
-                y=states[pass_rows, 1],
-                z=states[pass_rows, 2],
-                mode="markers",
-                name="window passages",
-                text=labels,
-                hoverinfo="text",
-                marker={"size": 5, "color": "#d62728", "symbol": "diamond"},
-            ),
-            1,
-            1,
         )
-    for trace in _executed_traces(executed) if executed is not None else []:
-        fig.add_trace(trace, 1, 1)
-    robot_index = len(fig.data)
-    fig.add_trace(
-        go.Mesh3d(
-            **_robot_vertices(body, states[rows[0]]),
-            i=body.faces[:, 0],
-            j=body.faces[:, 1],
-            k=body.faces[:, 2],
-            name=_ROBOT_NAME,
-            color="#1f77b4",
-            flatshading=True,
-            hoverinfo="name",
-            meta=[float(times[rows[0]]), *map(float, states[rows[0], :3]), 0],
-        ),
-        1,
-        1,
+    )
+    return traces
+
+
+def _passage_traces(plan: Plan, s: _Series) -> list[go.Scatter3d]:
+    """The window passages' markers (none without passages), hover naming time, speed and escape speed."""
+    if not len(s.pass_rows):
+        return []
+    states = plan.trajectory.states
+    escapes = plan.details.get("escape_speeds")
+    labels = [f"window {i + 1}: t {s.times[r]:.2f} s, speed {s.speed[r]:.2f} m/s" for i, r in enumerate(s.pass_rows)]
+    if isinstance(escapes, list) and len(escapes) == len(labels):
+        labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
+    marker = {"size": 5, "color": "#d62728", "symbol": "diamond"}
+    return [
+        go.Scatter3d(
+            x=states[s.pass_rows, 0],
+            y=states[s.pass_rows, 1],
+            z=states[s.pass_rows, 2],
+            mode="markers",
+            name="window passages",
+            text=labels,
+            hoverinfo="text",
+            marker=marker,
+        )
+    ]
+
+
+def _robot_frame(body: trimesh.Trimesh, state: np.ndarray, t: float, frame: int) -> go.Mesh3d:
+    """The robot's vertices at ``state`` and the ``meta`` the page reads: time ``t`` [s], position [m], ``frame``."""
+    return go.Mesh3d(**_robot_vertices(body, state), meta=[t, *map(float, state[:3]), frame])
+
+
+def _robot_trace(body: trimesh.Trimesh, state: np.ndarray, t: float) -> go.Mesh3d:
+    """The robot trace as first drawn (frame 0): its vertices, faces and look."""
+    return _robot_frame(body, state, t, 0).update(
+        i=body.faces[:, 0],
+        j=body.faces[:, 1],
+        k=body.faces[:, 2],
+        name=_ROBOT_NAME,
+        color="#1f77b4",
+        flatshading=True,
+        hoverinfo="name",
     )
 
+
+def _time_traces(plan: Plan, s: _Series) -> list[tuple[go.Scatter, int]]:
+    """The time plots' curves, each with its subplot row: four thrusts (row 1), speed (2), tilt (3)."""
+    traj = plan.trajectory
     k = _stride(len(traj.durations), MAX_PLOT_POINTS)
-    for i in range(4):
-        fig.add_trace(
+    traces = [
+        (
             go.Scatter(
-                x=times[k],
+                x=s.times[k],
                 y=traj.controls[k, i],
                 name=f"f{i + 1}",
                 mode="lines",
@@ -419,26 +437,31 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
                 line={"width": 1, "shape": "hv"},
             ),
             1,
-            2,
         )
-    k = _stride(len(times), MAX_PLOT_POINTS)
-    fig.add_trace(
-        go.Scatter(x=times[k], y=speed[k], name="speed", mode="lines", line={"color": "#2ca02c"}, showlegend=False),
-        2,
-        2,
-    )
-    fig.add_trace(
-        go.Scatter(x=times[k], y=tilt[k], name="tilt", mode="lines", line={"color": "#9467bd"}, showlegend=False), 3, 2
-    )
-    model = scene.model
-    spans = [
-        (model.min_thrust - 0.3, model.max_thrust + 0.3),
-        (0.0, 1.1 * max(float(speed.max()), 0.1)),
-        (0.0, max(95.0, float(tilt.max()) + 5.0)),
+        for i in range(4)
     ]
-    t0 = float(times[rows[0]])
+    k = _stride(len(s.times), MAX_PLOT_POINTS)
+    plain = {"mode": "lines", "showlegend": False}
+    traces.append((go.Scatter(x=s.times[k], y=s.speed[k], name="speed", line={"color": "#2ca02c"}, **plain), 2))
+    traces.append((go.Scatter(x=s.times[k], y=s.tilt[k], name="tilt", line={"color": "#9467bd"}, **plain), 3))
+    return traces
+
+
+def _time_spans(plan: Plan, s: _Series) -> list[tuple[float, float]]:
+    """The y ranges of the three time plots: thrust [N], speed [m/s], tilt [deg]."""
+    model = plan.scene.model
+    return [
+        (model.min_thrust - 0.3, model.max_thrust + 0.3),
+        (0.0, 1.1 * max(float(s.speed.max()), 0.1)),
+        (0.0, max(95.0, float(s.tilt.max()) + 5.0)),
+    ]
+
+
+def _add_time_axes(fig: go.Figure, plan: Plan, s: _Series) -> list[int]:
+    """Add a time cursor to each time plot, set their ranges and titles, mark the passages; the cursors' indices."""
+    t0 = float(s.times[s.rows[0]])
     cursor_indices = []
-    for row, (lo, hi) in enumerate(spans, start=1):
+    for row, (lo, hi) in enumerate(_time_spans(plan, s), start=1):
         cursor_indices.append(len(fig.data))
         fig.add_trace(
             go.Scatter(
@@ -454,23 +477,36 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
             2,
         )
         fig.update_yaxes(range=[lo, hi], row=row, col=2)
-        for t in passages:
+        for t in plan.passage_times:
             fig.add_vline(x=float(t), line={"color": "#d62728", "dash": "dash", "width": 1}, row=row, col=2)
     fig.update_yaxes(title_text="thrust [N]", row=1, col=2)
     fig.update_yaxes(title_text="speed [m/s]", row=2, col=2)
     fig.update_yaxes(title_text="tilt [deg]", row=3, col=2)
-    fig.update_xaxes(title_text="t [s]", range=[float(times[0]), float(times[-1])], row=3, col=2)
+    fig.update_xaxes(title_text="t [s]", range=[float(s.times[0]), float(s.times[-1])], row=3, col=2)
+    return cursor_indices
 
+
+def _frames(
+    plan: Plan, body: trimesh.Trimesh, s: _Series, robot_index: int, cursor_indices: list[int]
+) -> list[go.Frame]:
+    """One animation frame per row of ``s.rows``: the robot moved there, the time cursors at its time."""
+    states = plan.trajectory.states
     frames = []
-    for n, r in enumerate(rows):
-        t = float(times[r])
-        data = [go.Mesh3d(**_robot_vertices(body, states[r]), meta=[t, *map(float, states[r, :3]), n])]
+    for n, r in enumerate(s.rows):
+        t = float(s.times[r])
+        data = [_robot_frame(body, states[r], t, n)]
         data += [go.Scatter(x=[t, t]) for _ in cursor_indices]
         frames.append(go.Frame(name=str(n), data=data, traces=[robot_index, *cursor_indices]))
-    fig.frames = frames
+    return frames
 
-    jump = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
-    real_time_ms = 1000.0 * float(times[-1] - times[0]) / max(1, len(rows) - 1)
+
+_JUMP = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
+"""Animation arguments that show a frame at once."""
+
+
+def _play_buttons(s: _Series) -> list[dict[str, Any]]:
+    """Play at 1x and 4x the flight's time, pause, and a jump to each window passage."""
+    real_time_ms = 1000.0 * float(s.times[-1] - s.times[0]) / max(1, len(s.rows) - 1)
     buttons: list[dict[str, Any]] = [
         {
             "label": f"▶ {speed_up}×",
@@ -487,31 +523,22 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
         }
         for speed_up in (1, 4)
     ]
-    buttons.append({"label": "❚❚", "method": "animate", "args": [[None], jump]})
+    buttons.append({"label": "❚❚", "method": "animate", "args": [[None], _JUMP]})
     buttons += [
-        {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(rows, r)))], jump]}
-        for i, r in enumerate(pass_rows)
+        {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(s.rows, r)))], _JUMP]}
+        for i, r in enumerate(s.pass_rows)
     ]
-    low, high = scene.bounds_low, scene.bounds_high
-    extent = np.asarray(high - low)
-    fig.update_layout(
-        height=760,
-        margin={"l": 10, "r": 10, "t": 30, "b": 10},
-        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
-        legend2={"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
-        scene={
-            "xaxis": {"range": [low[0], high[0]], "title": {"text": "x [m]"}},
-            "yaxis": {"range": [low[1], high[1]], "title": {"text": "y [m]"}},
-            "zaxis": {"range": [low[2], high[2]], "title": {"text": "z [m]"}},
-            "aspectmode": "manual",
-            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
-            "camera": _OVERVIEW,
-        },
-        updatemenus=[
+    return buttons
+
+
+def _controls(scene: Scene, s: _Series) -> dict[str, Any]:
+    """The layout's ``updatemenus`` (play buttons, camera buttons) and ``sliders`` (the time slider)."""
+    return {
+        "updatemenus": [
             {
                 "type": "buttons",
                 "direction": "left",
-                "buttons": buttons,
+                "buttons": _play_buttons(s),
                 "showactive": False,
                 "x": 0.0,
                 "y": 0.0,
@@ -530,7 +557,7 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
                 "yanchor": "bottom",
             },
         ],
-        sliders=[
+        "sliders": [
             {
                 "active": 0,
                 "x": 0.0,
@@ -540,12 +567,64 @@ def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figur
                 "pad": {"t": 40},
                 "currentvalue": {"prefix": "t = ", "suffix": " s"},
                 "steps": [
-                    {"label": f"{times[r]:.2f}", "method": "animate", "args": [[str(n)], jump]}
-                    for n, r in enumerate(rows)
+                    {"label": f"{s.times[r]:.2f}", "method": "animate", "args": [[str(n)], _JUMP]}
+                    for n, r in enumerate(s.rows)
                 ],
             }
         ],
+    }
+
+
+def _layout(scene: Scene) -> dict[str, Any]:
+    """The page's size, margins, legends and the 3D scene's axes (the scene's bounds, true to scale) and camera."""
+    low, high = scene.bounds_low, scene.bounds_high
+    extent = np.asarray(high - low)
+    return {
+        "height": 760,
+        "margin": {"l": 10, "r": 10, "t": 30, "b": 10},
+        "legend": {"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
+        "legend2": {"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
+        "scene": {
+            "xaxis": {"range": [low[0], high[0]], "title": {"text": "x [m]"}},
+            "yaxis": {"range": [low[1], high[1]], "title": {"text": "y [m]"}},
+            "zaxis": {"range": [low[2], high[2]], "title": {"text": "z [m]"}},
+            "aspectmode": "manual",
+            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
+            "camera": _OVERVIEW,
+        },
+    }
+
+
+def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figure:
+    """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
+
+    Trace order: obstacles, window outlines, path, start and goal, window
+    passages, the executed trials if given (passed, touched, contact
+    points; see :func:`load_trials`), robot (the only trace frames change in
+    3D), four thrusts, speed, tilt, three time cursors.
+    """
+    body = plan.scene.robot.mesh()
+    s = _series(plan, body)
+    fig = make_subplots(
+        rows=3,
+        cols=2,
+        column_widths=[0.6, 0.4],
+        specs=[[{"type": "scene", "rowspan": 3}, {"type": "xy"}], [None, {"type": "xy"}], [None, {"type": "xy"}]],
+        shared_xaxes=True,
+        vertical_spacing=0.06,
+        horizontal_spacing=0.07,
     )
+    fixed = _scene_traces(plan, s) + _passage_traces(plan, s)
+    for trace in fixed + (_executed_traces(executed) if executed is not None else []):
+        fig.add_trace(trace, 1, 1)
+    robot_index = len(fig.data)
+    first = int(s.rows[0])
+    fig.add_trace(_robot_trace(body, plan.trajectory.states[first], float(s.times[first])), 1, 1)
+    for curve, row in _time_traces(plan, s):
+        fig.add_trace(curve, row, 2)
+    cursor_indices = _add_time_axes(fig, plan, s)
+    fig.frames = _frames(plan, body, s, robot_index, cursor_indices)
+    fig.update_layout(**_layout(plan.scene), **_controls(plan.scene, s))
     return fig
 
 
