@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import math
+import queue
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pytest
@@ -87,3 +92,46 @@ class CountingCondition:
         from ompl import base as ob
 
         return ob.PlannerTerminationCondition(self)
+
+
+def wait_until(condition: Callable[[], bool], timeout: float, every: float = 0.05) -> bool:
+    """Poll ``condition`` every ``every`` seconds until it holds (True) or ``timeout`` [s] has passed (False).
+
+    For states no process announces (a child process started, a file appeared); a test asserts on
+    the condition, never on how long it took.
+    """
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(every)
+    return True
+
+
+def read_until(stream: IO[str], done: Callable[[str], bool], timeout: float) -> list[str]:
+    """Lines of a child process's text ``stream``, read until one makes ``done`` true (it is the last).
+
+    Stops early at the end of the stream, or after ``timeout`` [s] without such a line (the lines
+    so far are returned; a reader thread keeps the stream drained until it ends).
+    """
+    lines: queue.Queue[str | None] = queue.Queue()
+
+    def pump() -> None:
+        for line in stream:
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    deadline = time.monotonic() + timeout
+    got: list[str] = []
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            line = lines.get(timeout=left)
+        except queue.Empty:
+            break
+        if line is None:
+            break
+        got.append(line)
+        if done(line):
+            break
+    return got

@@ -15,7 +15,6 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -26,7 +25,7 @@ from kat_ompl.bench.logs import format_log, merge_logs, parse_log
 from kat_ompl.bench.runner import RunSpec, run_isolated
 from kat_ompl.cli import main
 
-from .conftest import SCENES
+from .conftest import SCENES, read_until
 
 KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
 SWEEP = [
@@ -96,9 +95,8 @@ def interrupted_sweep(tmp_path_factory: pytest.TempPathFactory) -> dict:
         text=True,
         start_new_session=True,
     )
-    deadline = time.monotonic() + 300
-    while len(result_files(out)) < 2 and first.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
+    # each progress line comes after its run's file is written
+    read_until(first.stderr, lambda line: bool(progress_lines(line)) and len(result_files(out)) >= 2, 300)
     os.killpg(first.pid, signal.SIGTERM)
     first.wait(timeout=60)
     before = result_files(out)

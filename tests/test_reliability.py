@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,7 +22,7 @@ from kat_ompl.files import remove_stale_temporaries, temporary_path, write_atomi
 from kat_ompl.problem import control_setup
 from kat_ompl.world.scene import load_scene
 
-from .conftest import ROOT, SCENES
+from .conftest import ROOT, SCENES, wait_until
 
 
 def python(code: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
@@ -168,20 +167,24 @@ def test_deep_nesting_is_a_scene_error_not_a_recursion_error(tmp_path: Path) -> 
 # ---------------------------------------------------------------------------- files and signals
 
 WRITER = """
-import sys, time
+import sys
 from pathlib import Path
 from kat_ompl.files import replacing, terminate_as_exception
 with terminate_as_exception():
     with replacing(Path(sys.argv[1])) as tmp:
         tmp.write_text("half")
         print("writing", flush=True)
-        time.sleep(60)
+        sys.stdin.read()  # until the test ends it
 """
 
 
 def start_writer(target: Path) -> subprocess.Popen:
     proc = subprocess.Popen(
-        [sys.executable, "-c", WRITER, str(target)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", WRITER, str(target)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     assert proc.stdout.readline() == "writing\n"
     return proc
@@ -215,13 +218,27 @@ def test_resume_cleanup_removes_only_dead_writers_files(tmp_path: Path) -> None:
     assert mine.exists()
 
 
+KAT_ANNOUNCING = """
+import sys
+from kat_ompl.planners.kat import KAT
+solve = KAT.solve
+def announced(self, ptc):
+    print("planning", flush=True)
+    return solve(self, ptc)
+KAT.solve = announced
+from kat_ompl.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+"""The ``kat`` program, printing ``planning`` on stdout when KAT's ``solve`` starts."""
+
+
 def test_ctrl_c_during_kat_plan_is_one_line_and_exit_130(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         # se3 never finishes these windows within the limit, so the interrupt lands inside planning
         [
             sys.executable,
             "-c",
-            KAT,
+            KAT_ANNOUNCING,
             "plan",
             str(SCENES / "two_walls_85.toml"),
             "--time",
@@ -237,7 +254,7 @@ def test_ctrl_c_during_kat_plan_is_one_line_and_exit_130(tmp_path: Path) -> None
         text=True,
         preexec_fn=as_in_a_terminal,
     )
-    time.sleep(3.0)
+    assert proc.stdout.readline() == "planning\n"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
@@ -271,11 +288,10 @@ def start_bench(out: Path) -> tuple[subprocess.Popen, list[int]]:
         text=True,
         preexec_fn=as_in_a_terminal,
     )
-    deadline = time.monotonic() + 120
-    while not (kids := run_processes_of(proc.pid)) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert kids, "no run process started"
-    time.sleep(1.0)  # the run is planning
+    # the run is planning once OMPL's Benchmark has opened its console file in the run's folder
+    assert wait_until(lambda: any((out / "tmp").glob("kat-bench-*/*.console")), 120), "no run started planning"
+    kids = run_processes_of(proc.pid)
+    assert kids, "no run process"
     return proc, kids
 
 
@@ -285,10 +301,7 @@ def test_run_processes_die_with_kat_bench(tmp_path: Path, sig: signal.Signals) -
     proc, kids = start_bench(tmp_path / "out")
     proc.send_signal(sig)  # to the parent alone, not its process group
     out, err = proc.communicate(timeout=120)
-    deadline = time.monotonic() + 10
-    while any(running(k) for k in kids) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not any(running(k) for k in kids)
+    assert wait_until(lambda: not any(running(k) for k in kids), 10)
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and err == "kat: interrupted\n"
         assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["sweep.json"]
