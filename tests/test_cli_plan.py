@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kat_ompl.cli import main
 from kat_ompl.io.trajectory import HEADER
 
 from .conftest import ROOT, SCENES
@@ -112,13 +113,24 @@ def test_same_seed_same_path(tmp_path: Path) -> None:
         (["plan", str(SCENES / "one_wall_0.toml"), "--out", "missing/dir/t.csv"], "does not exist"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
-    out = kat(*args, cwd=tmp_path)
-    assert out.returncode == 2
-    errors = [ln for ln in out.stderr.splitlines() if ln.startswith("kat: error:")]
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, args: list[str], message: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """In this process (``tests/test_bad_input.py`` runs the installed command on bad input too)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    errors = [ln for ln in err.splitlines() if ln.startswith("kat: error:")]
     assert len(errors) == 1 and message in errors[0]
-    assert "Traceback" not in out.stderr
+    assert "Traceback" not in err
     assert not list(tmp_path.rglob("*.csv"))
+
+
+def test_the_program_prints_one_line_for_a_bad_option(tmp_path: Path) -> None:
+    out = kat("plan", str(SCENES / "one_wall_0.toml"), "--set", "speed_step=-1", "--out", "t.csv", cwd=tmp_path)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.count("\n") == 1 and out.stderr.startswith("kat: error: ") and "KAT.speed_step" in out.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_unsolved_run_writes_nothing(tmp_path: Path) -> None:

@@ -87,7 +87,7 @@ def test_a_start_closed_to_the_lead_path_fails_once_with_its_reason() -> None:
 
 
 def test_stage_times_account_for_the_whole_solve() -> None:
-    ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
+    ss = control_setup(load_scene(SCENES / "one_wall_30.toml"))
     planner = KAT(ss.getSpaceInformation(), seed=1)
     ss.setPlanner(planner)
     assert ss.solve(30.0)

@@ -78,6 +78,16 @@ def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
 
 
+@pytest.fixture(scope="module")
+def opening(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first 0.7 s of ``short_plan``: its fastest part (up to 1.9 m/s), a seventh of its simulation steps.
+
+    For the tests of the trial machinery (seeds, workers, Dask, the command's files) and of the drag, whose
+    largest tracking errors over the whole of ``short_plan`` all come within these 0.7 s.
+    """
+    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.7))
+
+
 def test_rotorpy_allocation_is_our_mixer() -> None:
     model = QuadrotorModel()
     vehicle = rp.make_vehicle(rp.rotorpy_params(model), aerodynamics=False)
@@ -137,21 +147,22 @@ def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     assert monitor.step(p0, level, p1, level) == 0
 
 
-def test_same_seed_same_trials(short_plan: Path) -> None:
-    a = run_trials(short_plan, NAMED["indoor"], 7, 2)
-    b = run_trials(short_plan, NAMED["indoor"], 7, 2, workers=2)
-    c = run_trials(short_plan, NAMED["indoor"], 8, 2)
+def test_same_seed_same_trials(opening: Path) -> None:
+    a = run_trials(opening, NAMED["indoor"], 7, 2)
+    b = run_trials(opening, NAMED["indoor"], 7, 2, workers=2)
+    c = run_trials(opening, NAMED["indoor"], 8, 1)
     assert [r.record() for r in a] == [r.record() for r in b]
     assert a[0].disturbance != a[1].disturbance
     assert a[0].record() != c[0].record()
 
 
-def test_trials_on_a_dask_cluster_are_the_local_trials(short_plan: Path) -> None:
+@pytest.mark.slow  # starts a Dask scheduler and a worker process
+def test_trials_on_a_dask_cluster_are_the_local_trials(opening: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="the Dask path needs dask[distributed]")
-    local = run_trials(short_plan, NAMED["indoor"], 3, 2)
+    local = run_trials(opening, NAMED["indoor"], 3, 2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            remote = run_trials(short_plan, NAMED["indoor"], 3, 2, client=client)
+            remote = run_trials(opening, NAMED["indoor"], 3, 2, client=client)
     assert [r.record() for r in remote] == [r.record() for r in local]
 
 
@@ -227,9 +238,9 @@ def test_wilson_interval_by_hand() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, capsys) -> None:
+def test_cli_writes_trials_summary_and_figure(opening: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["fly", str(short_plan), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
+    assert main(["fly", str(opening), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "all windows: 2/2 = 100%" in text
     for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
@@ -310,12 +321,12 @@ def test_position_filter_smooths_estimate_noise_and_keeps_a_steady_error() -> No
     assert np.allclose(first, later) and sum(first) < sum(hover)  # 1 cm too high: less thrust, at once
 
 
-def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> None:
+def test_aero_compensation_cancels_most_of_rotorpys_drag(opening: Path) -> None:
     """RotorPy's aerodynamics alone (deterministic): the compensated controller tracks several times closer."""
     from kat_ompl.sim.controller import TrackingGains
     from kat_ompl.sim.disturbances import Disturbance
 
-    plan = read_plan(short_plan)
+    plan = read_plan(opening)
     reference = build_reference(plan.trajectory, plan.model)
     aero = Disturbance(aerodynamics=True)
     # without path following (which absorbs the along-track part of the drag's effect)

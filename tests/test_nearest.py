@@ -13,7 +13,13 @@ from kat_ompl.planning.nearest import NearestNeighbors, SE3Embedding, embedding_
 
 
 def brute_nearest(points: dict[int, np.ndarray], q: np.ndarray) -> int:
-    return min(points, key=lambda k: float(np.min(((points[k] - q) ** 2).sum(axis=1))))
+    """The first node (in insertion order) of the smallest squared distance from any of its rows to ``q``."""
+    nodes = list(points)
+    rows = np.concatenate([points[k] for k in nodes])
+    owner = np.repeat(np.arange(len(nodes)), [len(points[k]) for k in nodes])
+    best = np.full(len(nodes), np.inf)
+    np.minimum.at(best, owner, ((rows - q) ** 2).sum(axis=1))
+    return nodes[int(np.argmin(best))]
 
 
 def exercise(nn: NearestNeighbors, make_rows, make_query, rng: np.random.Generator, steps: int) -> int:

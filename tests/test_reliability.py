@@ -61,8 +61,8 @@ def test_a_setup_leaves_nothing_for_nanobind_to_report_at_exit() -> None:
     assert run.stderr == ""
 
 
-def test_kat_scene_and_a_short_plan_have_an_empty_stderr(tmp_path: Path) -> None:
-    assert kat("scene", str(SCENES / "two_walls_50.toml")).stderr == ""
+def test_a_short_plan_has_an_empty_stderr(tmp_path: Path) -> None:
+    """Unsolved in its time (kat scene's and a solved plan's stderr: the pipe test below)."""
     run = kat("plan", str(SCENES / "one_wall_0.toml"), "--time", "0.2", cwd=tmp_path)
     assert run.returncode in (0, 1)
     assert run.stderr == ""

@@ -147,6 +147,7 @@ def _pixels(png: Path) -> np.ndarray:
         return np.asarray(im.convert("RGB"), dtype=np.int16)
 
 
+@pytest.mark.slow  # two headless Chromium page loads, end to end
 @needs_chromium
 def test_the_page_draws_the_scene_and_moves_the_robot(flight: Path, tmp_path: Path) -> None:
     f = read_plan(flight / "traj.json")
@@ -212,6 +213,7 @@ def test_executed_trials_are_drawn_over_the_plan(flight: Path, tmp_path: Path) -
     assert robot[0] > [i for i, t in enumerate(fig.data) if t.name == "executed: contact"][0]
 
 
+@pytest.mark.slow  # kat fly of a real plan, end to end (test_executed_trials_are_drawn_over_the_plan is quick)
 def test_real_kat_fly_output_is_drawn(flight: Path, tmp_path: Path) -> None:
     pytest.importorskip("rotorpy", reason="kat fly needs rotorpy (pip install 'kat_ompl[sim]')")
     fly = tmp_path / "fly"
