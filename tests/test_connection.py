@@ -109,6 +109,22 @@ def test_a_connection_between_moving_ends_goes_straight_on() -> None:
     assert all(q(t)[1][0] > 0 for t in np.linspace(0, q.duration, 50))
 
 
+def test_a_leg_that_loops_out_of_the_free_space_is_not_offered() -> None:
+    """From hover to a state 1.4 m on at 5.6 m/s: the only timed reference loops back past the bounds."""
+    scene = load_scene(SCENES / "two_walls_85.toml")
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
+    zero = np.zeros(4)
+    origin = (np.array([*scene.start.position, 0.0]), zero, zero, zero)
+    entry = (np.array([1.43, -1.41, 1.39, 0.0]), np.array([4.83, 2.41, 1.74, 0.0]), zero, zero)
+    direct = timed_reference(origin, entry, scene.model, LIMITS, 0.02)
+    assert direct is not None and min(direct(t)[0][0] for t in np.linspace(0, direct.duration, 50)) < -1.0
+    pts = np.array([origin[0], entry[0]])
+    assert through(view, pts, origin, entry, scene.model, LIMITS, 0.02, 1.0) is None
+    near = (np.array([3.0, 0.0, 2.5, 0.0]), np.array([2.0, 0.0, 0.0, 0.0]), zero, zero)  # a reachable one is
+    assert through(view, np.array([origin[0], near[0]]), origin, near, scene.model, LIMITS, 0.02, 1.0) is not None
+
+
 def test_level_out_keeps_the_speed_that_braking_loses() -> None:
     model = QuadrotorModel()
     ctrl = GeometricController(model)

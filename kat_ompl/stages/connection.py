@@ -435,13 +435,15 @@ def fly_path(
             [] if piece.local is None else [certifier.state_clearance(s) - certifier.margin for s in piece.local.states]
         )
         for attempt in range(retries + 1):
-            if attempt and route is not None:  # a routed connection again, slower at its waypoints
-                again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
-                legs = legs if again is None else again
-            elif attempt:  # fly the connection again, slower: a smaller tracking error into the local path
-                slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
-                if all(q is not None for q in slower):  # (slower legs stay inside the limits)
-                    legs = [q for q in slower if q is not None]
+            if attempt:
+                if route is not None:  # a routed connection again, slower at its waypoints
+                    again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
+                else:  # again, slower: a smaller tracking error into the local path (inside the limits)
+                    slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
+                    again = [q for q in slower if q is not None] if all(q is not None for q in slower) else None
+                if again is None or _same(again, legs):
+                    continue  # no other reference to fly (between moving ends the limits may not change it)
+                legs = again
             if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
                 break
             rec.rewind(mark)
@@ -459,6 +461,11 @@ def fly_path(
         if not rec.step(model, u, period, step):
             return fail("holding the goal did not keep the safety margin")
     return fail("" if arrived(rec.states[-1]) else "the flight did not settle at the goal")
+
+
+def _same(a: Sequence[Hermite], b: Sequence[Hermite]) -> bool:
+    """Whether two lists of reference legs are the same polynomials."""
+    return len(a) == len(b) and all(np.array_equal(p.coefficients, q.coefficients) for p, q in zip(a, b, strict=True))
 
 
 ROUTE_SCALES = (1.0, 0.5, 0.25, 0.0)
@@ -518,7 +525,8 @@ def through(
     limits' horizontal acceleration, ``L`` the shorter of the two route segments, ``turn`` the
     angle between them), at most ``max_speed``. Where a leg's reference poses are not free
     (it cuts a corner), the speeds at its two ends are halved, up to four times, then set to zero:
-    a leg between two stops is the straight route segment.
+    a leg between two stops is the straight route segment. None when a leg into or out of a moving end
+    still leaves the free space then.
     """
     n = len(pts)
     speeds = np.zeros(n)
@@ -541,21 +549,20 @@ def through(
     for halving in range(5):
         inner = [(pts[k], np.array([*(speeds[k] * dirs[k]), 0.0]), zero, zero) for k in range(1, n - 1)]
         ends = [origin, *inner, entry]
-        legs = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
-        if any(q is None for q in legs):
+        timed = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+        legs = [q for q in timed if q is not None]
+        if len(legs) < len(timed):
             return None
-        blocked = [
-            k
-            for k, q in enumerate(legs)
-            if q is not None and not _reference_clear(view, q, model, limits.reference_clearance)
-        ]
+        blocked = [k for k, q in enumerate(legs) if not _reference_clear(view, q, model, limits.reference_clearance)]
         if not blocked:
             break
         for k in blocked:
             for w in (k, k + 1):
                 if 0 < w < n - 1:
                     speeds[w] = 0.0 if halving == 3 else speeds[w] / 2.0
-    return [q for q in legs if q is not None]
+    if any(not _reference_clear(view, legs[k], model) for k in blocked):
+        return None  # a reference that leaves the free space (a moving end's loop) cannot be tracked
+    return legs
 
 
 def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Hermite | None:
