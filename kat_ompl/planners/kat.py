@@ -782,16 +782,20 @@ class _Attempt:
         # local paths that end at speed leave the connections less room between close passages (at 85
         # degrees the ballistic arc of the rolled hold leaves the two walls' local paths a few metres
         # apart with vertical speeds of opposite sign); the paper's ends, braked into S_holo*, can always
-        # be joined by a slower connection, so they are the fallback within the same attempt
-        levels: list[float | None] = [o.exit_level, None] if o.exit_level > 0 and passages else [None]
-        for level in levels:
-            locals_ = [self._local_path(i, c, level) for i, c in enumerate(crossings)]
+        # be joined by a slower connection, so they are the fallback within the same attempt, after local paths
+        # that are flown into braked and left at speed
+        levels: list[tuple[float | None, bool]] = [(None, False)]
+        if o.exit_level > 0 and passages:
+            levels = [(o.exit_level, False), (o.exit_level, True), *levels]
+        for level, braked_entry in levels:
+            locals_ = [self._local_path(i, c, level, braked_entry) for i, c in enumerate(crossings)]
             with self.stage("connection"):
                 flight = self._fly(locals_)
             if not flight.failure:
                 break
             if level is not None:
-                ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, braked into S_holo*")
+                again = "braked into S_holo* at both ends" if braked_entry else "flown into braked"
+                ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, {again}")
         self.planner.local_paths = locals_
         self.report.escape_speeds = [lp.speed for lp in locals_]
         if flight.failure:
@@ -906,8 +910,11 @@ class _Attempt:
         )
         return margin.pose, directions
 
-    def _local_path(self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None) -> LocalPath:
-        """Stage 5 for passage ``i``: the local path through its maximum-margin pose, ending as ``exit_level`` says."""
+    def _local_path(
+        self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None, braked_entry: bool
+    ) -> LocalPath:
+        """Stage 5 for passage ``i``: the local path through its maximum-margin pose, ending as ``exit_level``
+        and ``braked_entry`` say."""
         o, view = self.o, self.view
         pose, directions = crossing
         with self.stage("dual"):
@@ -928,6 +935,7 @@ class _Attempt:
                 candidates=o.speed_candidates,
                 should_stop=lambda: bool(self.ptc()),
                 exit_level=exit_level,
+                braked_entry=braked_entry,
             )
         if local is None:
             keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"

@@ -189,6 +189,7 @@ def plan_forward_backward(
     candidates: int,
     should_stop: Callable[[], bool],
     exit_level: float | None = 0.15,
+    braked_entry: bool = False,
 ) -> LocalPath | None:
     """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
 
@@ -199,15 +200,17 @@ def plan_forward_backward(
     after the hold's release the body turns level at its speed and the rollout ends once the attitude
     part of the ``S_holo*`` measure (``w_omega |W| + w_r |r - r0|``) is below ``exit_level`` (the
     flight's connection takes over at that velocity); with None, as in the paper, the stabilizers
-    brake and it ends in ``S_holo*``.
+    brake and it ends in ``S_holo*``. ``braked_entry`` brakes the backward rollout into ``S_holo*``
+    whatever ``exit_level`` says (the local path is then flown into near hover and left at speed).
     """
     model = ctrl.model
-    at_speed = exit_level is not None
+    forward_at_speed = exit_level is not None
+    at_speed = {False: forward_at_speed, True: forward_at_speed and not braked_entry}  # by direction: backward?
     level = math.inf if exit_level is None else exit_level
 
     def ends(policy: _HoldThenStabilize) -> Callable[[Vector, float], bool]:
         def done(s: Vector, t: float) -> bool:
-            if not at_speed:
+            if not at_speed[policy.backward]:
                 return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
             if not policy.released or certifier.state_clearance(s) < exit_clearance:
                 return False
@@ -226,16 +229,16 @@ def plan_forward_backward(
         if not view.state_valid(s0):
             break
         check = _Certified(certifier)
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, False, at_speed) if hold else None
-        policy = _HoldThenStabilize(ctrl, pose, release, False, at_speed)
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, False, at_speed[False]) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, False, at_speed[False])
         fwd = fly(
             model, policy, s0,
             control_period=control_period, step=step, max_time=max_time, stop=ends(policy), motion_ok=check,
         )  # fmt: skip
         if not fwd.reached:
             continue
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, True, at_speed) if hold else None
-        policy = _HoldThenStabilize(ctrl, pose, release, True, at_speed)
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, True, at_speed[True]) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, True, at_speed[True])
         bwd = fly(
             model, policy, s0,
             control_period=control_period, step=step, max_time=max_time, stop=ends(policy), backward=True,
