@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from kat_ompl.planners.kat import KAT
 from kat_ompl.planning.verify import check_path
 from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.connection import FlightLimits, through, timed_reference
+from kat_ompl.stages.connection import FlightLimits, cheapest_sequence, through, timed_reference
 from kat_ompl.world.buildings import generate_building, write_building
 from kat_ompl.world.scene import load_scene
 
@@ -123,6 +124,26 @@ def test_a_leg_that_loops_out_of_the_free_space_is_not_offered() -> None:
     assert through(view, pts, origin, entry, scene.model, LIMITS, 0.02, 1.0) is None
     near = (np.array([3.0, 0.0, 2.5, 0.0]), np.array([2.0, 0.0, 0.0, 0.0]), zero, zero)  # a reachable one is
     assert through(view, np.array([origin[0], near[0]]), origin, near, scene.model, LIMITS, 0.02, 1.0) is not None
+
+
+def test_the_local_paths_are_chosen_for_the_whole_flight_not_one_leg_at_a_time() -> None:
+    """A greedy choice takes A (the quickest first leg) and then pays for A -> C; the sequence B, C is quicker."""
+    times = {"SA": 1.0, "SB": 2.0, "AC": 5.0, "BC": 1.0, "AD": 1.0, "BD": 9.0, "CG": 1.0, "DG": 10.0}
+
+    def leg(a: Any, b: Any) -> np.ndarray:
+        return np.array([0.0, times[a + b], 0.0])
+
+    def choose(layers: list[list[str]], blocked: str = "") -> list[str]:
+        def cost(a: Any, b: Any) -> np.ndarray:
+            return np.array([1.0, 0.0, 0.0]) if a + b == blocked else leg(a, b)
+
+        return cheapest_sequence(
+            layers, "S", "G", entry=str, exit=str, own=lambda x: np.array([0.0, 0.0, -ord(x)]), leg=cost
+        )
+
+    assert choose([["A", "B"], ["C", "D"]]) == ["B", "C"]
+    assert choose([["A", "B"], ["C", "D"]], blocked="BC") == ["A", "C"]  # no way through B, C: the next quickest
+    assert choose([["A"], ["C", "D"]]) == ["A", "C"]
 
 
 def test_level_out_keeps_the_speed_that_braking_loses() -> None:

@@ -15,7 +15,7 @@ from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
 from kat_ompl.planning.certify import MotionCertifier
 from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.dual_direction import plan_forward_backward
+from kat_ompl.stages.dual_direction import local_paths, widest
 from kat_ompl.stages.escape_velocity import escape_direction
 from kat_ompl.stages.holonomic import core_probe, lift
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
@@ -128,7 +128,7 @@ def _local_path(view, model, speeds, hold: bool, margin: float = 0.02, exit_leve
         margin=margin,
     )
     pose = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
-    local = plan_forward_backward(
+    found = local_paths(
         view,
         GeometricController(model),
         NearHoverSet(),
@@ -146,7 +146,8 @@ def _local_path(view, model, speeds, hold: bool, margin: float = 0.02, exit_leve
         should_stop=lambda: False,
         exit_level=exit_level,
     )
-    return local, pose, certifier
+    assert len(found) <= 3 and all(lp.tries == found[0].tries for lp in found)
+    return widest(found), pose, certifier
 
 
 def test_dual_direction_rollouts_reach_near_hover_clear_of_the_wall_at_both_ends(problem) -> None:

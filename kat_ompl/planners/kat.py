@@ -49,8 +49,18 @@ from ..planning.certify import MotionCertifier
 from ..planning.paths import densify
 from ..planning.verify import check_path
 from ..planning.view import PlanningInterrupted, ProblemView
-from ..stages.connection import Flight, FlightLimits, Piece, fly_path, local_boundary
-from ..stages.dual_direction import LocalPath, plan_forward_backward
+from ..stages.connection import (
+    Boundary,
+    Flight,
+    FlightLimits,
+    Piece,
+    boundary,
+    cheapest_sequence,
+    direct_time,
+    fly_path,
+    local_boundary,
+)
+from ..stages.dual_direction import LocalPath, local_paths
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import (
     LiftFailed,
@@ -187,7 +197,11 @@ class KATOptions(Options):
         None,
     )
     speed_candidates: int = option(
-        4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
+        4,
+        "working escape speeds compared per passage; of those with at least half the largest room, the quickest "
+        "sequence to fly is kept",
+        1,
+        1000,
     )
     safety_margin: float = option(
         0.02, "clearance every exact path keeps from the obstacles in continuous time [m]", 0.0, 1.0
@@ -788,7 +802,7 @@ class _Attempt:
         if o.exit_level > 0 and passages:
             levels = [(o.exit_level, False), (o.exit_level, True), *levels]
         for level, braked_entry in levels:
-            locals_ = [self._local_path(i, c, level, braked_entry) for i, c in enumerate(crossings)]
+            locals_ = self._quickest([self._local_paths(i, c, level, braked_entry) for i, c in enumerate(crossings)])
             with self.stage("connection"):
                 flight = self._fly(locals_)
             if not flight.failure:
@@ -910,15 +924,15 @@ class _Attempt:
         )
         return margin.pose, directions
 
-    def _local_path(
+    def _local_paths(
         self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None, braked_entry: bool
-    ) -> LocalPath:
-        """Stage 5 for passage ``i``: the local path through its maximum-margin pose, ending as ``exit_level``
-        and ``braked_entry`` say."""
+    ) -> list[LocalPath]:
+        """Stage 5 for passage ``i``: local paths through its maximum-margin pose, ending as ``exit_level`` and
+        ``braked_entry`` say (the first ``speed_candidates`` that work)."""
         o, view = self.o, self.view
         pose, directions = crossing
         with self.stage("dual"):
-            local = plan_forward_backward(
+            found = local_paths(
                 view,
                 self.ctrl,
                 self.near_hover,
@@ -937,19 +951,56 @@ class _Attempt:
                 exit_level=exit_level,
                 braked_entry=braked_entry,
             )
-        if local is None:
+        if not found:
             keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
             raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
-        ou.OMPL_INFORM(
-            f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
-            f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"
-        )
-        return local
+        return found
+
+    def _quickest(self, found: list[list[LocalPath]]) -> list[LocalPath]:
+        """One local path per passage: the sequence that makes the flight quickest (dynamic programming).
+
+        Per passage only the local paths that leave at least half its largest room beyond the margin
+        compete. A sequence costs first the number of its connections with no direct reference that
+        stays in the free space (:func:`~kat_ompl.stages.connection.direct_time`; they are routed or
+        fail), then the durations of its local paths and of the direct references from the start hover
+        into the first, between them and out of the last to the goal hover, then the clearances (larger
+        first).
+        """
+        margin, model, limits, view, period = self.certifier.margin, self.model, self.limits, self.view, self.period
+        zero = np.zeros(4)
+        yaw = yaw_of(self.start[QUATERNION])
+        start = boundary(model, self.start, [model.hover_thrust] * 4, yaw)
+        goal = (np.array([*self.goal_pose[:3], yaw_of(self.goal_pose[QUATERNION])]), zero, zero, zero)
+
+        def leg(a: Boundary, b: Boundary) -> np.ndarray:
+            t = direct_time(view, a, b, model, limits, period)
+            return np.array([1.0, 0.0, 0.0]) if t == math.inf else np.array([0.0, t, 0.0])
+
+        def roomy(paths: list[LocalPath]) -> list[LocalPath]:
+            widest = max(lp.clearance for lp in paths)
+            return [lp for lp in paths if lp.clearance - margin >= 0.5 * (widest - margin)]
+
+        with self.stage("connection"):
+            chosen = cheapest_sequence(
+                [roomy(paths) for paths in found],
+                start,
+                goal,
+                entry=lambda lp: local_boundary(model, lp.rollout, 0, yaw),
+                exit=lambda lp: local_boundary(model, lp.rollout, -1, yaw),
+                own=lambda lp: np.array([0.0, float(lp.rollout.durations.sum()), -lp.clearance]),
+                leg=leg,
+            )
+        for i, lp in enumerate(chosen):
+            ou.OMPL_INFORM(
+                f"KAT: passage {i + 1}: escape speed {lp.speed:.2f} m/s, clearance "
+                f"{1000 * lp.clearance:.1f} mm, after {lp.tries} tries"
+            )
+        return chosen
 
     def _fly(self, locals_: list[LocalPath]) -> Flight:
         """Stage 6: one forward flight from the start through the local paths to the goal."""
         o, model = self.o, self.model
-        pieces = [Piece(entry=local_boundary(model, lp.rollout, False, 0.0), local=lp.rollout) for lp in locals_]
+        pieces = [Piece(entry=local_boundary(model, lp.rollout, 0, 0.0), local=lp.rollout) for lp in locals_]
         goal_yaw = yaw_of(self.goal_pose[QUATERNION])
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero, zero), local=None))

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 from ompl import base as ob
@@ -45,9 +45,20 @@ from ..planning.view import ProblemView
 from ..typed import Vector
 from .holonomic import simplify
 
-__all__ = ["FlightLimits", "Hermite", "fly_path", "level_pose", "through", "timed_reference", "waypoints"]
+__all__ = [
+    "FlightLimits",
+    "Hermite",
+    "cheapest_sequence",
+    "direct_time",
+    "fly_path",
+    "level_pose",
+    "through",
+    "timed_reference",
+    "waypoints",
+]
 
 E3 = np.array([0.0, 0.0, 1.0])
+T = TypeVar("T")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -289,10 +300,11 @@ class Piece:
     local: Rollout | None
 
 
-def local_boundary(model: QuadrotorModel, local: Rollout, end: bool, yaw_ref: float) -> Boundary:
-    """The boundary of a local path at its first (or last) state, with the control flown there (hover if none)."""
-    thrusts = local.controls[-1 if end else 0] if len(local.controls) else [model.hover_thrust] * 4
-    return boundary(model, local.states[-1 if end else 0], thrusts, yaw_ref)
+def local_boundary(model: QuadrotorModel, local: Rollout, k: int, yaw_ref: float) -> Boundary:
+    """The boundary of a local path at its state ``k`` (0: the first, -1: the last), with the control flown there
+    (the last one for the last state; hover if none)."""
+    thrusts = local.controls[k] if len(local.controls) else [model.hover_thrust] * 4
+    return boundary(model, local.states[k], thrusts, yaw_ref)
 
 
 def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) -> Boundary:
@@ -304,6 +316,18 @@ def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) 
     f = sum(thrusts) / model.mass
     j = f * (r @ np.array([s[11], -s[10], 0.0]))
     return np.array([*s[:3], yaw]), np.array([*s[VELOCITY], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
+
+
+def _reference_pose(q: Hermite, t: float, model: QuadrotorModel) -> tuple[np.ndarray, list[float]]:
+    """The reference's ``(x, y, z, yaw)`` at ``t`` and its pose (attitude from the thrust direction and the yaw)."""
+    p, _, a = q(t)
+    b3 = a[:3] + model.gravity * E3
+    b3 /= np.linalg.norm(b3)
+    heading = np.array([math.cos(p[3]), math.sin(p[3]), 0.0])
+    b2 = cross(b3, heading)
+    b2 /= np.linalg.norm(b2)
+    r = np.column_stack([cross(b2, b3), b2, b3])
+    return p, [*p[:3], *matrix_quaternion(r)]
 
 
 def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clearance: float = 0.0) -> bool:
@@ -321,15 +345,7 @@ def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clear
     first, last = pts[0], pts[-1]
     covered = -1.0  # path length up to which the last measured clearance answers
     for k in range(n + 1):
-        p, _, a = q(q.duration * k / n)
-        b3 = a[:3] + model.gravity * E3
-        b3 /= np.linalg.norm(b3)
-        yaw = p[3]
-        heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        b2 = cross(b3, heading)
-        b2 /= np.linalg.norm(b2)
-        r = np.column_stack([cross(b2, b3), b2, b3])
-        pose = [*p[:3], *matrix_quaternion(r)]
+        p, pose = _reference_pose(q, q.duration * k / n, model)
         if not view.pose_valid(pose):
             return False
         s = length * k / n
@@ -340,6 +356,62 @@ def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clear
                 return False
             covered = s + (c - clearance) / 2.0
     return True
+
+
+def direct_time(
+    view: ProblemView, origin: Boundary, entry: Boundary, model: QuadrotorModel, limits: FlightLimits, period: float
+) -> float:
+    """Duration [s] of the direct timed reference from ``origin`` to ``entry``; inf when there is none.
+
+    A quick estimate: the reference's poses are tested for validity at :data:`ESTIMATE_SAMPLES` times
+    only (a reference that loops out of the free space fails it), without clearance queries.
+    """
+    q = timed_reference(origin, entry, model, limits, period)
+    if q is None:
+        return math.inf
+    for k in range(ESTIMATE_SAMPLES + 1):
+        if not view.pose_valid(_reference_pose(q, q.duration * k / ESTIMATE_SAMPLES, model)[1]):
+            return math.inf
+    return q.duration
+
+
+ESTIMATE_SAMPLES = 20
+"""Poses of a reference tested by :func:`direct_time`."""
+
+
+def cheapest_sequence(
+    layers: Sequence[Sequence[T]],
+    start: Boundary,
+    goal: Boundary,
+    *,
+    entry: Callable[[T], Boundary],
+    exit: Callable[[T], Boundary],
+    own: Callable[[T], np.ndarray],
+    leg: Callable[[Boundary, Boundary], np.ndarray],
+) -> list[T]:
+    """One item per layer (a local path per passage), the sequence of the smallest total cost (dynamic programming).
+
+    A sequence costs the sum of ``own(item)`` over its items and of ``leg(a, b)`` over its connections:
+    from ``start`` into the first item's ``entry``, from each item's ``exit`` into the next one's, and from
+    the last one's into ``goal``. Costs are vectors, compared in lexicographic order (so the first entry
+    can count what must not happen, the next ones what to minimise).
+    """
+    nothing: Any = 0.0  # the cost of the empty sequence (adds to a vector of any length)
+    best: list[tuple[np.ndarray, list[T]]] = [(nothing, [])]
+    exits = [start]
+
+    def cheapest(items: Iterable[tuple[np.ndarray, list[T]]]) -> tuple[np.ndarray, list[T]]:
+        return min(items, key=lambda item: tuple(item[0]))
+
+    for layer in layers:
+        best = [
+            cheapest(
+                (c + leg(e, entry(item)) + own(item), [*seq, item]) for (c, seq), e in zip(best, exits, strict=True)
+            )
+            for item in layer
+        ]
+        exits = [exit(item) for item in layer]
+    return cheapest((c + leg(e, goal), seq) for (c, seq), e in zip(best, exits, strict=True))[1]
 
 
 END_ZONE = 0.3
@@ -452,7 +524,7 @@ def fly_path(
         if piece.local is None:
             break
         local_starts.append(rec.mark() - len(piece.local.controls))
-        origin = local_boundary(model, piece.local, True, entry[0][3])
+        origin = local_boundary(model, piece.local, -1, entry[0][3])
     goal_p = pieces[-1].entry[0][:3]
     for _ in range(max(1, math.ceil(hold_time / period))):
         if arrived(rec.states[-1]):

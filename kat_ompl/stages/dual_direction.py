@@ -25,9 +25,10 @@ it away from the obstacles; the connection stage flies into the backward end
 without having to meet it exactly (see ``connection``).
 
 Every motion of both rollouts is certified with the safety margin
-(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried
-and the local path with the largest smallest clearance is kept (the first
-that fits is by construction the one that barely fits).
+(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried,
+and all the local paths that work are returned: the paper keeps the one with the largest smallest clearance
+(:func:`widest`; the first that fits is by construction the one that barely fits), KAT the ones that make
+the flight quickest among those with room (``kat_ompl.planners.kat``).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
 
-__all__ = ["LocalPath", "free_to_level", "plan_forward_backward"]
+__all__ = ["LocalPath", "free_to_level", "local_paths", "widest"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +172,7 @@ class _Certified:
         return ok
 
 
-def plan_forward_backward(
+def local_paths(
     view: ProblemView,
     ctrl: GeometricController,
     near_hover: NearHoverSet,
@@ -190,12 +191,13 @@ def plan_forward_backward(
     should_stop: Callable[[], bool],
     exit_level: float | None = 0.15,
     braked_entry: bool = False,
-) -> LocalPath | None:
-    """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
+) -> list[LocalPath]:
+    """The first ``candidates`` local paths through ``pose`` that work, in the order found.
 
     At each speed of ``speeds`` (in the order given) the unit ``directions`` are tried
     in order (the escape direction first). Returns None when none works or
-    ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
+    ``should_stop()`` becomes true (the paper keeps the one with the largest clearance,
+    :func:`widest`). ``max_time`` bounds each rollout until it
     ends at a state at least ``exit_clearance`` [m] from the obstacles: with ``exit_level`` a number,
     after the hold's release the body turns level at its speed and the rollout ends once the attitude
     part of the ``S_holo*`` measure (``w_omega |W| + w_r |r - r0|``) is below ``exit_level`` (the
@@ -219,10 +221,10 @@ def plan_forward_backward(
 
         return done
 
-    best: LocalPath | None = None
-    tries = found = 0
+    found: list[LocalPath] = []
+    tries = 0
     for speed, direction in ((v, d) for v in speeds for d in directions):
-        if should_stop() or found >= candidates:
+        if should_stop() or len(found) >= candidates:
             break
         tries += 1
         s0 = np.concatenate([pose[:7], speed * direction, np.zeros(3)])
@@ -246,23 +248,25 @@ def plan_forward_backward(
         )  # fmt: skip
         if not bwd.reached:
             continue
-        found += 1
-        if best is not None and check.smallest <= best.clearance:
-            continue
         joined = Rollout(
             states=np.vstack([bwd.states, fwd.states[1:]]),
             controls=np.vstack([bwd.controls, fwd.controls]),
             durations=np.concatenate([bwd.durations, fwd.durations]),
             reached=True,
         )
-        best = LocalPath(
-            rollout=joined,
-            narrow_index=len(bwd.states) - 1,
-            speed=float(speed),
-            direction=direction,
-            tries=tries,
-            clearance=check.smallest,
+        found.append(
+            LocalPath(
+                rollout=joined,
+                narrow_index=len(bwd.states) - 1,
+                speed=float(speed),
+                direction=direction,
+                tries=tries,
+                clearance=check.smallest,
+            )
         )
-    if best is not None:
-        best = dataclasses.replace(best, tries=tries)
-    return best
+    return [dataclasses.replace(lp, tries=tries) for lp in found]
+
+
+def widest(found: Sequence[LocalPath]) -> LocalPath | None:
+    """The local path with the largest clearance (None when there is none)."""
+    return max(found, key=lambda lp: lp.clearance, default=None)
