@@ -26,7 +26,7 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (TOML)")
+    p.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (TOML) or bundled scene names")
     p.add_argument(
         "--planners",
         metavar="LIST",
@@ -86,8 +86,10 @@ def run_bench(args: argparse.Namespace) -> int:
         raise KATError("--workers and --scheduler: give one of them (the cluster has its own workers)")
     planners = None if args.planners is None else [p.strip() for p in args.planners.split(",")]
     ou.setLogLevel(ou.LOG_WARN)
+    from ..world.bundled import resolve_scene
+
     sweep = Sweep.create(
-        args.scenes,
+        [resolve_scene(s) for s in args.scenes],
         planners,
         args.runs,
         args.time,

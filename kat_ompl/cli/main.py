@@ -14,9 +14,9 @@ terminated (SIGTERM). Every error, argparse's included, is one line ``kat: error
 
 Subcommands:
 
-``kat scene SCENE [--export FILE] [--allow-outside-mesh]``
-    Validate a scene file, print a summary, optionally write its obstacles as
-    one mesh file.
+``kat scene SCENE [--export FILE] [--allow-outside-mesh]``, ``kat scene --list``
+    Validate a scene file (or a bundled scene, by name), print a summary,
+    optionally write its obstacles as one mesh file; or list the bundled scenes.
 """
 
 from __future__ import annotations
@@ -121,7 +121,10 @@ def _add_scene_parser(subparsers: argparse._SubParsersAction) -> None:
         help="validate a scene file and print a summary",
         description="Validate a TOML scene file (see docs/scenes.md) and print a summary.",
     )
-    parser.add_argument("scene", metavar="SCENE", help="scene file (.toml)")
+    parser.add_argument(
+        "scene", metavar="SCENE", nargs="?", help="scene file (.toml) or bundled scene name (see --list)"
+    )
+    parser.add_argument("--list", action="store_true", help="list the bundled scenes, which SCENE may name")
     parser.add_argument(
         "--export",
         metavar="FILE",
@@ -137,12 +140,24 @@ def _add_scene_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_scene(args: argparse.Namespace) -> int:
-    """Run ``kat scene``; exit 0 when the scene is valid (and exported), 2 on bad input."""
+    """Run ``kat scene``; exit 0 when the scene is valid (and exported) or listed, 2 on bad input."""
+    from ..world.bundled import SCENE_FOLDER, bundled_scenes, resolve_scene, scene_description
     from ..world.scene import EXPORT_TYPES, load_scene
 
+    if args.list:
+        if args.scene is not None or args.export is not None:
+            raise KATError("kat scene --list: give no SCENE and no --export with it")
+        scenes = bundled_scenes()
+        print(f"bundled scenes ({SCENE_FOLDER}):")
+        width = max(map(len, scenes))
+        for name, path in scenes.items():
+            print(f"  {name:<{width}}  {scene_description(path)}")
+        return 0
+    if args.scene is None:
+        raise KATError("kat scene: give a SCENE (a scene file or a bundled scene name) or --list")
     if args.export is not None:
         check_target(args.export, "--export", EXPORT_TYPES, "mesh")
-    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh, freeze=True)
+    scene = load_scene(resolve_scene(args.scene), allow_outside_mesh=args.allow_outside_mesh, freeze=True)
     for line in scene_summary(scene):
         print(line)
     from ..world.passability import impassable_windows

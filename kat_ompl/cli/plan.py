@@ -26,7 +26,7 @@ SEED_RULE = "--seed sets KAT's seed too: give the seed with --seed, not --set se
 def add_plan_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``kat plan``."""
     p = subparsers.add_parser("plan", help="plan a scene with KAT", description=DESCRIPTION)
-    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument("scene", help="scene file (TOML) or bundled scene name (kat scene --list)")
     p.add_argument("--seed", type=int, default=1, help="random seed of OMPL's RNG and of KAT's own, default 1")
     p.add_argument("--time", type=float, default=60.0, help="planning time limit [s], default 60")
     p.add_argument("--out", type=Path, help="write the trajectory CSV here (.csv), and its JSON beside it")
@@ -96,9 +96,11 @@ def run_plan(args: argparse.Namespace) -> int:
     from ..planners.kat import KAT
     from ..planning.status import status_text
     from ..problem import control_setup
+    from ..world.bundled import resolve_scene
     from ..world.scene import load_scene
 
-    scene = load_scene(args.scene, allow_outside_mesh=args.allow_outside_mesh, freeze=True)
+    scene_file = resolve_scene(args.scene)
+    scene = load_scene(scene_file, allow_outside_mesh=args.allow_outside_mesh, freeze=True)
     ou.setLogLevel(ou.LOG_INFO if args.verbose else ou.LOG_WARN)
     ou.RNG.setSeed(args.seed)
     ss = control_setup(scene)
@@ -137,7 +139,7 @@ def run_plan(args: argparse.Namespace) -> int:
         print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s, clearance {1000 * c:.1f} mm")
     if args.out is not None:
         meta = {
-            "scene": str(args.scene),
+            "scene": str(scene_file),
             "scene_name": scene.name,
             "seed": args.seed,
             "model": scene.model.as_dict(),

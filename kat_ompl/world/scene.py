@@ -54,6 +54,7 @@ from .geometry import (
     RobotGeometry,
     quaternion_from_rpy_deg,
 )
+from .meshes import read_mesh
 from .obstacles import BoxObstacle, MeshObstacle, Obstacle, WallObstacle, Window
 
 __all__ = [
@@ -408,7 +409,7 @@ def _build(data: Mapping[str, Any], file: Path | None, allow_outside_mesh: bool)
     top = _table("", data, ("bounds", "robot", "start", "goal"), ("name", "model", "obstacles"))
     name = top.get("name", file.stem if file is not None else "scene")
     bounds = _table("bounds", top["bounds"], ("low", "high"), ("max_speed", "max_angular_speed"))
-    robot = _read_robot(_table("robot", top["robot"], (), ("box", "mesh", "scale")), base)
+    robot = _read_robot(_table("robot", top["robot"], (), ("box", "mesh", "scale", "unit", "up_axis")), base)
     model = _read_model(top.get("model", {}))
     start_t = _table("start", top["start"], ("position",), ("yaw_deg",))
     goal_t = _table("goal", top["goal"], ("position",), ("yaw_deg", "tolerance"))
@@ -442,11 +443,12 @@ def _read_pose(label: str, table: dict[str, Any]) -> Pose:
 def _read_robot(table: dict[str, Any], base: _MeshFolder) -> RobotGeometry:
     if ("box" in table) == ("mesh" in table):
         raise _FieldError("robot", 'give either box = [l, w, h] or mesh = "file", not both or neither')
-    if "scale" in table and "mesh" not in table:
-        raise _FieldError("robot.scale", "only applies to a mesh robot")
+    for key in ("scale", "unit", "up_axis"):
+        if key in table and "mesh" not in table:
+            raise _FieldError(f"robot.{key}", "only applies to a mesh robot")
     try:
         if "mesh" in table:
-            mesh, file = _load_mesh("mesh", table["mesh"], base)
+            mesh, file = _load_mesh("mesh", table["mesh"], base, table)
             return RobotGeometry(source_mesh=mesh, scale=table.get("scale", 1.0), mesh_file=file)
         return RobotGeometry(box_size=table["box"])
     except _FieldError as exc:
@@ -532,8 +534,8 @@ def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
         t = _table("", item, ("type", "size", "position"), pose_keys)
         return BoxObstacle(size=t["size"], position=t["position"], quaternion=_read_orientation(t))
     if kind == "mesh":
-        t = _table("", item, ("type", "file"), ("position", "scale") + pose_keys)
-        mesh, file = _load_mesh("file", t["file"], base)
+        t = _table("", item, ("type", "file"), ("position", "scale", "unit", "up_axis") + pose_keys)
+        mesh, file = _load_mesh("file", t["file"], base, t)
         return MeshObstacle(
             source_mesh=mesh,
             position=t.get("position", (0.0, 0.0, 0.0)),
@@ -563,7 +565,8 @@ class _MeshFolder:
     allow_outside: bool
 
 
-def _load_mesh(field: str, value: Any, base: _MeshFolder) -> tuple[trimesh.Trimesh, Path]:
+def _load_mesh(field: str, value: Any, base: _MeshFolder, table: Mapping[str, Any]) -> tuple[trimesh.Trimesh, Path]:
+    """The mesh file ``value`` of the table's ``field``, in metres and z up by the table's ``unit`` and ``up_axis``."""
     file = base.folder / _text(field, value)
     if not base.allow_outside and not file.resolve().is_relative_to(base.folder.resolve()):
         raise _FieldError(
@@ -573,10 +576,4 @@ def _load_mesh(field: str, value: Any, base: _MeshFolder) -> tuple[trimesh.Trime
         )
     if not file.is_file():
         raise _FieldError(field, f"mesh file not found: {file}")
-    try:
-        mesh = trimesh.load(file, force="mesh")
-    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for unreadable files
-        raise _FieldError(field, f"cannot load mesh {file}: {_one_line(exc)}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise _FieldError(field, f"{file} is not a mesh (no triangles read)")
-    return mesh, file
+    return read_mesh(field, file, table.get("unit", "m"), table.get("up_axis", "z")), file
