@@ -34,6 +34,7 @@ from ..errors import KATError
 from ..files import Terminated, check_target, terminate_as_exception
 from ..typed import Vector
 from .fly import add_fly_parser
+from .imports import add_import_parser
 from .plan import add_plan_parser
 from .view import add_view_parser
 
@@ -183,6 +184,7 @@ def build_parser() -> Parser:
     add_bench_parser(subparsers)
     add_view_parser(subparsers)
     add_fly_parser(subparsers)
+    add_import_parser(subparsers)
     return parser
 
 

@@ -81,6 +81,9 @@ def up_axis_rotation(field: str, value: Any) -> np.ndarray:
 def read_mesh(field: str, file: Path, unit: Any = "m", up_axis: Any = "z") -> trimesh.Trimesh:
     """The triangle mesh of ``file`` in metres, z up: its vertices times ``unit``, turned by ``up_axis``.
 
+    Triangles of zero area are dropped (OMPL.app's models have some, and FCL's point distance to
+    a mesh holding them is wrongly 0).
+
     Parameters
     ----------
     field : str
@@ -108,6 +111,12 @@ def read_mesh(field: str, file: Path, unit: Any = "m", up_axis: Any = "z") -> tr
         raise _FieldError(field, f"cannot load mesh {file}: {_one_line(exc)}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise _FieldError(field, f"{file} is not a mesh (no triangles read)")
+    keep = mesh.nondegenerate_faces()
+    if not keep.all():  # FCL's distance from a point to a BVH with zero-area triangles comes out 0
+        mesh.update_faces(keep)
+        mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0:
+        raise _FieldError(field, f"{file} is not a mesh (every triangle has zero area)")
     if metres != 1.0 or rotation is not UP_AXES["z"]:
         transform = np.eye(4)
         transform[:3, :3] = rotation * metres
