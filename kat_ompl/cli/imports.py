@@ -47,7 +47,7 @@ def add_import_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_import_omplapp(args: argparse.Namespace) -> int:
     """Run ``kat import omplapp``; exit 0 when the scene is written, 2 on bad input."""
     from ..world.buildings import ROBOT_BOX
-    from ..world.meshes import UNITS
+    from ..world.meshes import unit_argument
     from ..world.omplapp import import_omplapp
 
     out = args.out if args.out is not None else args.cfg.with_suffix(".toml")
@@ -55,13 +55,7 @@ def run_import_omplapp(args: argparse.Namespace) -> int:
     box = ROBOT_BOX if args.robot_box is None else tuple(args.robot_box)
     if not all(math.isfinite(v) and v > 0 for v in box):
         raise KATError(f"--robot-box: the three sizes must be finite and > 0 [m], got {' '.join(map(str, box))}")
-    unit: str | float = args.unit
-    if args.unit not in UNITS:
-        try:
-            unit = float(args.unit)
-        except ValueError:
-            pass  # import_omplapp names the known units
-    imported = import_omplapp(args.cfg, out, unit, box)
+    imported = import_omplapp(args.cfg, out, unit_argument(args.unit), box)
     scene = imported.scene
     low, high = scene.bounds_low, scene.bounds_high
     extent = ", ".join(f"{axis} [{lo:g}, {hi:g}]" for axis, lo, hi in zip("xyz", low, high, strict=True))

@@ -21,7 +21,7 @@ import trimesh
 
 from .fields import _FieldError, _number, _one_line, _show
 
-__all__ = ["COLLADA_EXTRA", "UNITS", "UP_AXES", "read_mesh", "unit_metres", "up_axis_rotation"]
+__all__ = ["COLLADA_EXTRA", "UNITS", "UP_AXES", "read_mesh", "unit_argument", "unit_metres", "up_axis_rotation"]
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
 """Metres per file unit, by the names a scene's ``unit`` field accepts (a number > 0 is also accepted)."""
@@ -62,6 +62,19 @@ def unit_metres(field: str, value: Any) -> float:
         return _number(field, value, positive=True)
     names = ", ".join(f'"{name}"' for name in UNITS)
     raise _FieldError(field, f"expected one of {names} or a number > 0 (metres per file unit), got {_show(value)}")
+
+
+def unit_argument(text: str) -> str | float:
+    """A unit as a command line gives it: a name of :data:`UNITS`, else the number it spells, else the text.
+
+    The text that is neither is kept for :func:`unit_metres` to refuse with the known names.
+    """
+    if text in UNITS:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def up_axis_rotation(field: str, value: Any) -> np.ndarray:

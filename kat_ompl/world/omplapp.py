@@ -83,6 +83,9 @@ class OmplappProblem:
         Positions [file units], in Assimp's frame of the mesh.
     volume : tuple of two (3,) float, or None
         ``volume.min`` and ``volume.max`` [file units]; None when the file gives none.
+    rotations : dict
+        The rotations of start and goal as given (``start.theta`` [rad], ``start.axis.x``...), which a
+        scene drops.
     not_used : tuple of str
         The keys that were read but have no counterpart in a scene (``robot``, ``objective``...).
     other_sections : tuple of str
@@ -95,6 +98,7 @@ class OmplappProblem:
     start: np.ndarray
     goal: np.ndarray
     volume: tuple[np.ndarray, np.ndarray] | None
+    rotations: dict[str, float]
     not_used: tuple[str, ...]
     other_sections: tuple[str, ...]
 
@@ -168,6 +172,7 @@ def read_problem(cfg: str | Path) -> OmplappProblem:
         start=point("start"),
         goal=point("goal"),
         volume=(point("volume.min"), point("volume.max")) if given else None,
+        rotations={key: numbers[key] for key in _ROTATIONS if key in numbers},
         not_used=tuple(key for key in _NOT_USED if key in table),
         other_sections=tuple(s for s in parser.sections() if s != "problem"),
     )
