@@ -94,8 +94,8 @@ def up_axis_rotation(field: str, value: Any) -> np.ndarray:
 def read_mesh(field: str, file: Path, unit: Any = "m", up_axis: Any = "z") -> trimesh.Trimesh:
     """The triangle mesh of ``file`` in metres, z up: its vertices times ``unit``, turned by ``up_axis``.
 
-    Triangles of zero area are dropped (OMPL.app's models have some, and FCL's point distance to
-    a mesh holding them is wrongly 0).
+    Triangles of zero area are dropped (OMPL.app's models have some, and FCL's distance from a
+    point to a mesh holding a triangle collapsed to a point comes out 0).
 
     Parameters
     ----------
@@ -125,7 +125,7 @@ def read_mesh(field: str, file: Path, unit: Any = "m", up_axis: Any = "z") -> tr
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise _FieldError(field, f"{file} is not a mesh (no triangles read)")
     keep = mesh.nondegenerate_faces()
-    if not keep.all():  # FCL's distance from a point to a BVH with zero-area triangles comes out 0
+    if not keep.all():  # FCL's distance from a point to a BVH with a triangle collapsed to a point is 0
         mesh.update_faces(keep)
         mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:

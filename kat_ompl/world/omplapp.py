@@ -290,7 +290,8 @@ def _metres(values: np.ndarray) -> list[float]:
 def scene_toml(data: Mapping[str, Any], comments: Sequence[str] = ()) -> str:
     """The text of a scene file with these tables: ``# comments``, top-level values, tables, arrays of tables.
 
-    Strings are TOML basic strings, numbers as Python writes them (``repr``), lists inline.
+    Strings are TOML basic strings, booleans ``true`` and ``false``, other numbers floats as Python
+    writes them (``repr``), lists inline.
     """
     plain = {k: v for k, v in data.items() if not isinstance(v, (dict, list))}
     lines = [f"# {line}" for line in comments] + [f"{k} = {_toml_value(v)}" for k, v in plain.items()]
@@ -303,6 +304,8 @@ def scene_toml(data: Mapping[str, Any], comments: Sequence[str] = ()) -> str:
 
 
 def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, str):
         return json.dumps(value)  # a JSON string is a TOML basic string
     if isinstance(value, (list, tuple)):
