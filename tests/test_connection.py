@@ -18,7 +18,14 @@ from kat_ompl.planners.kat import KAT
 from kat_ompl.planning.verify import check_path
 from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.connection import FlightLimits, cheapest_sequence, through, timed_reference
+from kat_ompl.stages.connection import (
+    FlightLimits,
+    cheapest_sequence,
+    level_pose,
+    route_along,
+    through,
+    timed_reference,
+)
 from kat_ompl.world.buildings import generate_building, write_building
 from kat_ompl.world.scene import load_scene
 
@@ -67,6 +74,36 @@ def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
     slower = through(view, pts, origin, entry, scene.model, limits, 0.02, 0.0)  # the last retry: stops
     assert slower is not None and all(np.linalg.norm(q.end[1][:3]) == 0.0 for q in slower)
     assert sum(q.duration for q in legs) < sum(q.duration for q in slower)
+
+
+def test_the_holonomic_path_guides_a_route_where_the_body_fits_level() -> None:
+    """Through the door the guide gives a route of a few corners; straight through the wall it gives none."""
+    building = generate_building("two_rooms_door", 0)
+    scene = building.scene()
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
+    view.probe_clearance([*scene.start.position, 1.0, 0.0, 0.0, 0.0])
+    ((low, high),) = building.doors
+    door = (np.array(low) + np.array(high)) / 2.0
+    a, b = np.array([*scene.start.position, 0.0]), np.array([*scene.goal.position, 0.0])
+    corners = [a, [door[0] - 0.6, door[1], a[2], 0.0], [door[0] + 0.6, door[1], a[2], 0.0], b]
+    guide = np.vstack([np.linspace(p, q, 100) for p, q in zip(corners[:-1], corners[1:], strict=True)])
+    pts = route_along(view, guide, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05)
+    assert pts is not None and 2 <= len(pts) <= len(corners) + 2
+    assert np.allclose(pts[0], a) and np.allclose(pts[-1], b)
+    for p, q in zip(pts[:-1], pts[1:], strict=True):
+        assert all(view.pose_valid(level_pose(x[:3], x[3])) for x in np.linspace(p, q, 200))
+    straight = np.linspace(a, b, 300)
+    assert route_along(view, straight, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05) is None
+
+
+def test_a_failed_lift_plans_the_holonomic_path_in_se3_instead(tmp_path: Path) -> None:
+    ss = control_setup(load_scene(write_building("two_rooms_door", 0, tmp_path)))
+    planner = KAT(ss.getSpaceInformation(), seed=1, lift_time=1e-6)  # no lift finishes in a microsecond
+    ss.setPlanner(planner)
+    assert ss.solve(60.0).asString() == "Exact solution"
+    assert planner.report.stage_times["holonomic"] > 0.0  # RRTConnect in SE(3), after the lift's failure
+    assert planner.holonomic_path is not None and len(planner.holonomic_path) > 2
 
 
 def test_a_start_closed_to_the_lead_path_fails_once_with_its_reason() -> None:

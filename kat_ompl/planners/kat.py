@@ -27,7 +27,7 @@ import dataclasses
 import gc
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -75,7 +75,7 @@ from ..stages.holonomic import (
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import NarrowPassage, cluster, find_narrow_points
 from ..typed import Vector
-from .registry import GEOMETRIC_PLANNERS
+from .registry import GEOMETRIC_PLANNERS, PlannerFactory
 
 __all__ = [
     "KAT",
@@ -217,7 +217,11 @@ class KATOptions(Options):
         0.2,
     )
     connection_time: float = option(
-        3.0, "time limit of one connection's route search (RRTConnect on level poses) [s]", 0.0, None, low_open=True
+        3.0,
+        "time limit of one route search (RRTConnect on level poses; in SE(3) when the lift fails) [s]",
+        0.0,
+        None,
+        low_open=True,
     )
     max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
     thrust_fraction: float = option(
@@ -728,6 +732,8 @@ class _Attempt:
         )
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []
+        self.guide: np.ndarray | None = None
+        """The route guide of the connections (:meth:`_guide`): the holonomic path, else the lead path."""
         self.current = "setup"
         """The stage running now (for the failure of an interrupted attempt)."""
 
@@ -823,7 +829,48 @@ class _Attempt:
         return ro.states, ro.controls, ro.durations
 
     def _holonomic(self) -> np.ndarray:
-        """Stage 1: the dense SE(3) holonomic path (lead path and lift, or directly in SE(3))."""
+        """Stage 1: the dense SE(3) holonomic path (lead path and lift, or directly in SE(3)).
+
+        When the lift fails (the lead path runs where the body fits in no attitude near it), the path is
+        planned directly in SE(3) with OMPL's RRTConnect (which finds routes through buildings in
+        tenths of a second, and none through a narrow window) for at most ``connection_time``, the time
+        of a route search; when that fails too, :class:`_LiftFailed`.
+        """
+        try:
+            return self._stage_one()
+        except _LiftFailed as exc:
+            ou.OMPL_INFORM(f"KAT: {exc}; planning in SE(3) instead")
+            t0 = time.perf_counter()
+            dense, planner = self._in_se3(_capped(self.ptc, self.o.connection_time), GEOMETRIC_PLANNERS["rrtconnect"])
+            if dense is None:
+                raise _LiftFailed(
+                    f"{exc}; and no SE(3) route in connection_time ({self.o.connection_time} s)"
+                ) from None
+            return self._keep(dense, planner, t0)
+
+    def _in_se3(self, ptc: ob.PlannerTerminationCondition, factory: PlannerFactory) -> tuple[np.ndarray | None, Any]:
+        """A dense holonomic path planned directly in SE(3) (None when none is found), and the planner."""
+        o, view = self.o, self.view
+        with self.stage("holonomic"):
+            ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, self.goal.getThreshold())
+            path, planner = solve_path(ss, factory, ptc, o.simplify_time, view.interrupt)
+            return (None if path is None else densify(path, o.path_spacing)), planner
+
+    def _keep(self, dense: np.ndarray, planner: Any, t0: float) -> np.ndarray:
+        self.guide = self._guide(dense[:, :3], [yaw_of(q) for q in dense[:, QUATERNION]])
+        self.report.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
+        self.planner.holonomic_path = dense
+        ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
+        return dense
+
+    def _guide(self, points: np.ndarray, yaws: Sequence[float]) -> np.ndarray:
+        """The route guide of the connections: ``(n, 4)`` of ``(x, y, z, yaw)``, the yaw unwrapped from the start's."""
+        yaw = np.unwrap(np.asarray(yaws, dtype=float))
+        yaw += 2 * math.pi * round((yaw_of(self.start[QUATERNION]) - yaw[0]) / (2 * math.pi))
+        return np.column_stack([points, yaw])
+
+    def _stage_one(self) -> np.ndarray:
+        """Stage 1 as the mode says: the lead path and its lift, or directly in SE(3)."""
         o, view = self.o, self.view
         t0 = time.perf_counter()
         ptc = _capped(self.ptc, o.holonomic_time)
@@ -844,6 +891,7 @@ class _Attempt:
                 )
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
+            self.guide = self._guide(lead[:, :3], [yaw_of(self.start[QUATERNION])] * len(lead))
             outer = view.interrupt
             deadline = time.monotonic() + o.lift_time
             view.interrupt = lambda: outer() or time.monotonic() > deadline
@@ -874,18 +922,10 @@ class _Attempt:
             if dense is None:
                 raise _LiftFailed("stage 1: the lead path could not be lifted to SE(3)")
         else:
-            with self.stage("holonomic"):
-                ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
-                path, planner = solve_path(
-                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-                )
-                dense = None if path is None else densify(path, o.path_spacing)
+            dense, planner = self._in_se3(ptc, GEOMETRIC_PLANNERS[o.holonomic_planner])
             if dense is None:
                 raise _Failed("stage 1: no holonomic path found in SE(3)")
-        self.report.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
-        self.planner.holonomic_path = dense
-        ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
-        return dense
+        return self._keep(dense, planner, t0)
 
     def _crossing(self, i: int, passage: NarrowPassage) -> tuple[np.ndarray, list[np.ndarray]]:
         """Stages 3 and 4 for passage ``i``: the maximum-margin pose and the directions to cross it in."""
@@ -1030,4 +1070,5 @@ class _Attempt:
             ptc=self.ptc,
             simplify_time=o.simplify_time,
             route_time=o.connection_time,
+            guide=self.guide,
         )

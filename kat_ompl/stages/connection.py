@@ -52,6 +52,7 @@ __all__ = [
     "direct_time",
     "fly_path",
     "level_pose",
+    "route_along",
     "through",
     "timed_reference",
     "waypoints",
@@ -232,21 +233,10 @@ def timed_reference(
     return Hermite(start, end, steps * period)
 
 
-def waypoints(
-    view: ProblemView,
-    a: np.ndarray,
-    b: np.ndarray,
-    low: Vector,
-    high: Vector,
-    ptc: ob.PlannerTerminationCondition,
-    simplify_time: float,
-    clearance: float = 0.0,
-) -> np.ndarray | None:
-    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None.
-
-    With ``clearance`` [m] > 0 and a clearance query, the route's poses keep that far from the obstacles
-    (its two ends excepted, within ``clearance`` of them).
-    """
+def _level_setup(
+    view: ProblemView, a: np.ndarray, b: np.ndarray, low: Vector, high: Vector, clearance: float
+) -> og.SimpleSetup:
+    """Level poses ``(x, y, z, yaw)`` from ``a`` to ``b``, valid where the body is free (and ``clearance`` clear)."""
     space = ob.RealVectorStateSpace(4)
     bounds = ob.RealVectorBounds(4)
     for i in range(3):
@@ -274,14 +264,72 @@ def waypoints(
     for i in range(4):
         start[i], goal[i] = float(a[i]), float(b[i])
     ss.setStartAndGoalStates(start, goal, 1e-6)
-    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
-    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
-        return None
+    return ss
+
+
+def _solution(ss: og.SimpleSetup, a: np.ndarray, b: np.ndarray, view: ProblemView, simplify_time: float) -> np.ndarray:
     simplify(ss, simplify_time, view.interrupt)
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(4)] for i in range(path.getStateCount())])
     pts[0], pts[-1] = a, b
     return pts
+
+
+def waypoints(
+    view: ProblemView,
+    a: np.ndarray,
+    b: np.ndarray,
+    low: Vector,
+    high: Vector,
+    ptc: ob.PlannerTerminationCondition,
+    simplify_time: float,
+    clearance: float = 0.0,
+) -> np.ndarray | None:
+    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None.
+
+    With ``clearance`` [m] > 0 and a clearance query, the route's poses keep that far from the obstacles
+    (its two ends excepted, within ``clearance`` of them).
+    """
+    ss = _level_setup(view, a, b, low, high, clearance)
+    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
+        return None
+    return _solution(ss, a, b, view, simplify_time)
+
+
+def route_along(
+    view: ProblemView,
+    guide: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    low: Vector,
+    high: Vector,
+    simplify_time: float,
+    clearance: float = 0.0,
+) -> np.ndarray | None:
+    """Waypoints as :func:`waypoints` gives them, from a path already planned: the part of ``guide``
+    ``(n, 4)`` between its points nearest ``a`` and ``b``, simplified by OMPL's path simplifier, when
+    level poses along all of it (checked at ``view.resolution``) are valid and keep ``clearance``; else None.
+    """
+    i0 = int(np.argmin(np.linalg.norm(guide[:, :3] - a[:3], axis=1)))
+    i1 = i0 + int(np.argmin(np.linalg.norm(guide[i0:, :3] - b[:3], axis=1)))
+    ss = _level_setup(view, a, b, low, high, clearance)
+    ss.setup()
+    si = ss.getSpaceInformation()
+    path = og.PathGeometric(si)
+    for point in [a, *guide[i0 : i1 + 1 : max(1, (i1 - i0) // ROUTE_GUIDE_POINTS)], b]:
+        state = si.allocState()
+        for j in range(4):
+            state[j] = float(point[j])
+        path.append(state)
+    if not path.check():
+        return None
+    ss.getProblemDefinition().addSolutionPath(path)
+    return _solution(ss, a, b, view, simplify_time)
+
+
+ROUTE_GUIDE_POINTS = 200
+"""Largest number of a guide path's points :func:`route_along` keeps (motions between them are checked)."""
 
 
 Boundary = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -475,12 +523,15 @@ def fly_path(
     simplify_time: float,
     route_time: float,
     retries: int = 3,
+    guide: np.ndarray | None = None,
 ) -> Flight:
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
     Each connection's reference starts at the previous piece's last reference state (the start
     state for the first) and ends at ``piece.entry``; a connection that needs a route has
-    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``).
+    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``); when a
+    ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` is given (the holonomic path), its part between the
+    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`).
     """
     rec = _Recorder(start, certifier)
     origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[QUATERNION]))
@@ -498,7 +549,7 @@ def fly_path(
             entry[2],
             entry[3],
         )
-        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time, route_time)
+        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time, route_time, guide)
         if found is None:
             return fail(f"no connection {where} (blocked, or not flyable within the flight limits)")
         legs, route = found
@@ -556,6 +607,7 @@ def _legs(
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
     route_time: float,
+    guide: np.ndarray | None,
 ) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
@@ -567,13 +619,21 @@ def _legs(
         return None
     if _reference_clear(view, direct, model, limits.reference_clearance):
         return [direct], None
+    # a route in the open first (half the time), else where the references may go (a route closer than the
+    # margin cannot be flown); when RRTConnect finds neither in its time, the guide's own route
+    clearances = [limits.reference_clearance]
+    if limits.route_clearance > 0.0 and view.has_clearance:
+        clearances.insert(0, limits.route_clearance)
     pts = None
-    if limits.route_clearance > 0.0 and view.has_clearance:  # half the route's time for a route in the open
-        half = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
-        pts = waypoints(view, origin[0], entry[0], low, high, half, simplify_time, limits.route_clearance)
-    if pts is None:  # else where the references may go (a route closer than the margin cannot be flown)
-        rest = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
-        pts = waypoints(view, origin[0], entry[0], low, high, rest, simplify_time, limits.reference_clearance)
+    for clearance in clearances:
+        budget = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
+        pts = waypoints(view, origin[0], entry[0], low, high, budget, simplify_time, clearance)
+        if pts is not None:
+            break
+    for clearance in clearances:
+        if guide is None or pts is not None:
+            break
+        pts = route_along(view, guide, origin[0], entry[0], low, high, simplify_time, clearance)
     if pts is None:
         return None
     legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
