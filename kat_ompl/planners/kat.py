@@ -27,7 +27,7 @@ import dataclasses
 import gc
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -49,8 +49,18 @@ from ..planning.certify import MotionCertifier
 from ..planning.paths import densify
 from ..planning.verify import check_path
 from ..planning.view import PlanningInterrupted, ProblemView
-from ..stages.connection import Flight, FlightLimits, Piece, fly_path, local_boundary
-from ..stages.dual_direction import LocalPath, plan_forward_backward
+from ..stages.connection import (
+    Boundary,
+    Flight,
+    FlightLimits,
+    Piece,
+    boundary,
+    cheapest_sequence,
+    direct_time,
+    fly_path,
+    local_boundary,
+)
+from ..stages.dual_direction import LocalPath, local_paths
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import (
     LiftFailed,
@@ -65,7 +75,7 @@ from ..stages.holonomic import (
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import NarrowPassage, cluster, find_narrow_points
 from ..typed import Vector
-from .registry import GEOMETRIC_PLANNERS
+from .registry import GEOMETRIC_PLANNERS, PlannerFactory
 
 __all__ = [
     "KAT",
@@ -187,7 +197,11 @@ class KATOptions(Options):
         None,
     )
     speed_candidates: int = option(
-        4, "working escape speeds compared; the local path with the largest clearance is kept", 1, 1000
+        4,
+        "working escape speeds compared per passage; of those with at least half the largest room, the quickest "
+        "sequence to fly is kept",
+        1,
+        1000,
     )
     safety_margin: float = option(
         0.02, "clearance every exact path keeps from the obstacles in continuous time [m]", 0.0, 1.0
@@ -203,7 +217,11 @@ class KATOptions(Options):
         0.2,
     )
     connection_time: float = option(
-        3.0, "time limit of one connection's route search (RRTConnect on level poses) [s]", 0.0, None, low_open=True
+        3.0,
+        "time limit of one route search (RRTConnect on level poses; in SE(3) when the lift fails) [s]",
+        0.0,
+        None,
+        low_open=True,
     )
     max_speed: float = option(8.0, "largest reference speed of the connections [m/s]", 0.0, None, low_open=True)
     thrust_fraction: float = option(
@@ -714,6 +732,8 @@ class _Attempt:
         )
         self.local_starts: list[int] = []
         self.local_lengths: list[int] = []
+        self.guide: np.ndarray | None = None
+        """The route guide of the connections (:meth:`_guide`): the holonomic path, else the lead path."""
         self.current = "setup"
         """The stage running now (for the failure of an interrupted attempt)."""
 
@@ -782,16 +802,20 @@ class _Attempt:
         # local paths that end at speed leave the connections less room between close passages (at 85
         # degrees the ballistic arc of the rolled hold leaves the two walls' local paths a few metres
         # apart with vertical speeds of opposite sign); the paper's ends, braked into S_holo*, can always
-        # be joined by a slower connection, so they are the fallback within the same attempt
-        levels: list[float | None] = [o.exit_level, None] if o.exit_level > 0 and passages else [None]
-        for level in levels:
-            locals_ = [self._local_path(i, c, level) for i, c in enumerate(crossings)]
+        # be joined by a slower connection, so they are the fallback within the same attempt, after local paths
+        # that are flown into braked and left at speed
+        levels: list[tuple[float | None, bool]] = [(None, False)]
+        if o.exit_level > 0 and passages:
+            levels = [(o.exit_level, False), (o.exit_level, True), *levels]
+        for level, braked_entry in levels:
+            locals_ = self._quickest([self._local_paths(i, c, level, braked_entry) for i, c in enumerate(crossings)])
             with self.stage("connection"):
                 flight = self._fly(locals_)
             if not flight.failure:
                 break
             if level is not None:
-                ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, braked into S_holo*")
+                again = "braked into S_holo* at both ends" if braked_entry else "flown into braked"
+                ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, {again}")
         self.planner.local_paths = locals_
         self.report.escape_speeds = [lp.speed for lp in locals_]
         if flight.failure:
@@ -805,7 +829,48 @@ class _Attempt:
         return ro.states, ro.controls, ro.durations
 
     def _holonomic(self) -> np.ndarray:
-        """Stage 1: the dense SE(3) holonomic path (lead path and lift, or directly in SE(3))."""
+        """Stage 1: the dense SE(3) holonomic path (lead path and lift, or directly in SE(3)).
+
+        When the lift fails (the lead path runs where the body fits in no attitude near it), the path is
+        planned directly in SE(3) with OMPL's RRTConnect (which finds routes through buildings in
+        tenths of a second, and none through a narrow window) for at most ``connection_time``, the time
+        of a route search; when that fails too, :class:`_LiftFailed`.
+        """
+        try:
+            return self._stage_one()
+        except _LiftFailed as exc:
+            ou.OMPL_INFORM(f"KAT: {exc}; planning in SE(3) instead")
+            t0 = time.perf_counter()
+            dense, planner = self._in_se3(_capped(self.ptc, self.o.connection_time), GEOMETRIC_PLANNERS["rrtconnect"])
+            if dense is None:
+                raise _LiftFailed(
+                    f"{exc}; and no SE(3) route in connection_time ({self.o.connection_time} s)"
+                ) from None
+            return self._keep(dense, planner, t0)
+
+    def _in_se3(self, ptc: ob.PlannerTerminationCondition, factory: PlannerFactory) -> tuple[np.ndarray | None, Any]:
+        """A dense holonomic path planned directly in SE(3) (None when none is found), and the planner."""
+        o, view = self.o, self.view
+        with self.stage("holonomic"):
+            ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, self.goal.getThreshold())
+            path, planner = solve_path(ss, factory, ptc, o.simplify_time, view.interrupt)
+            return (None if path is None else densify(path, o.path_spacing)), planner
+
+    def _keep(self, dense: np.ndarray, planner: Any, t0: float) -> np.ndarray:
+        self.guide = self._guide(dense[:, :3], [yaw_of(q) for q in dense[:, QUATERNION]])
+        self.report.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
+        self.planner.holonomic_path = dense
+        ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
+        return dense
+
+    def _guide(self, points: np.ndarray, yaws: Sequence[float]) -> np.ndarray:
+        """The route guide of the connections: ``(n, 4)`` of ``(x, y, z, yaw)``, the yaw unwrapped from the start's."""
+        yaw = np.unwrap(np.asarray(yaws, dtype=float))
+        yaw += 2 * math.pi * round((yaw_of(self.start[QUATERNION]) - yaw[0]) / (2 * math.pi))
+        return np.column_stack([points, yaw])
+
+    def _stage_one(self) -> np.ndarray:
+        """Stage 1 as the mode says: the lead path and its lift, or directly in SE(3)."""
         o, view = self.o, self.view
         t0 = time.perf_counter()
         ptc = _capped(self.ptc, o.holonomic_time)
@@ -826,6 +891,7 @@ class _Attempt:
                 )
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
+            self.guide = self._guide(lead[:, :3], [yaw_of(self.start[QUATERNION])] * len(lead))
             outer = view.interrupt
             deadline = time.monotonic() + o.lift_time
             view.interrupt = lambda: outer() or time.monotonic() > deadline
@@ -856,18 +922,10 @@ class _Attempt:
             if dense is None:
                 raise _LiftFailed("stage 1: the lead path could not be lifted to SE(3)")
         else:
-            with self.stage("holonomic"):
-                ss = se3_setup(view, self.low, self.high, self.start[:7], self.goal_pose, tol)
-                path, planner = solve_path(
-                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-                )
-                dense = None if path is None else densify(path, o.path_spacing)
+            dense, planner = self._in_se3(ptc, GEOMETRIC_PLANNERS[o.holonomic_planner])
             if dense is None:
                 raise _Failed("stage 1: no holonomic path found in SE(3)")
-        self.report.holonomic_nodes = int(getattr(planner, "num_nodes", 0))
-        self.planner.holonomic_path = dense
-        ou.OMPL_INFORM(f"KAT: holonomic path of {len(dense)} poses in {time.perf_counter() - t0:.2f} s")
-        return dense
+        return self._keep(dense, planner, t0)
 
     def _crossing(self, i: int, passage: NarrowPassage) -> tuple[np.ndarray, list[np.ndarray]]:
         """Stages 3 and 4 for passage ``i``: the maximum-margin pose and the directions to cross it in."""
@@ -906,12 +964,15 @@ class _Attempt:
         )
         return margin.pose, directions
 
-    def _local_path(self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None) -> LocalPath:
-        """Stage 5 for passage ``i``: the local path through its maximum-margin pose, ending as ``exit_level`` says."""
+    def _local_paths(
+        self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None, braked_entry: bool
+    ) -> list[LocalPath]:
+        """Stage 5 for passage ``i``: local paths through its maximum-margin pose, ending as ``exit_level`` and
+        ``braked_entry`` say (the first ``speed_candidates`` that work)."""
         o, view = self.o, self.view
         pose, directions = crossing
         with self.stage("dual"):
-            local = plan_forward_backward(
+            found = local_paths(
                 view,
                 self.ctrl,
                 self.near_hover,
@@ -928,20 +989,58 @@ class _Attempt:
                 candidates=o.speed_candidates,
                 should_stop=lambda: bool(self.ptc()),
                 exit_level=exit_level,
+                braked_entry=braked_entry,
             )
-        if local is None:
+        if not found:
             keeps = f"keeps the {o.safety_margin} m margin" if view.has_clearance else "is collision-free"
             raise _Failed(f"passage {i + 1}: no escape speed up to {o.speed_max} m/s {keeps}")
-        ou.OMPL_INFORM(
-            f"KAT: passage {i + 1}: escape speed {local.speed:.2f} m/s, clearance "
-            f"{1000 * local.clearance:.1f} mm, after {local.tries} tries"
-        )
-        return local
+        return found
+
+    def _quickest(self, found: list[list[LocalPath]]) -> list[LocalPath]:
+        """One local path per passage: the sequence that makes the flight quickest (dynamic programming).
+
+        Per passage only the local paths that leave at least half its largest room beyond the margin
+        compete. A sequence costs first the number of its connections with no direct reference that
+        stays in the free space (:func:`~kat_ompl.stages.connection.direct_time`; they are routed or
+        fail), then the durations of its local paths and of the direct references from the start hover
+        into the first, between them and out of the last to the goal hover, then the clearances (larger
+        first).
+        """
+        margin, model, limits, view, period = self.certifier.margin, self.model, self.limits, self.view, self.period
+        zero = np.zeros(4)
+        yaw = yaw_of(self.start[QUATERNION])
+        start = boundary(model, self.start, [model.hover_thrust] * 4, yaw)
+        goal = (np.array([*self.goal_pose[:3], yaw_of(self.goal_pose[QUATERNION])]), zero, zero, zero)
+
+        def leg(a: Boundary, b: Boundary) -> np.ndarray:
+            t = direct_time(view, a, b, model, limits, period)
+            return np.array([1.0, 0.0, 0.0]) if t == math.inf else np.array([0.0, t, 0.0])
+
+        def roomy(paths: list[LocalPath]) -> list[LocalPath]:
+            widest = max(lp.clearance for lp in paths)
+            return [lp for lp in paths if lp.clearance - margin >= 0.5 * (widest - margin)]
+
+        with self.stage("connection"):
+            chosen = cheapest_sequence(
+                [roomy(paths) for paths in found],
+                start,
+                goal,
+                entry=lambda lp: local_boundary(model, lp.rollout, 0, yaw),
+                exit=lambda lp: local_boundary(model, lp.rollout, -1, yaw),
+                own=lambda lp: np.array([0.0, float(lp.rollout.durations.sum()), -lp.clearance]),
+                leg=leg,
+            )
+        for i, lp in enumerate(chosen):
+            ou.OMPL_INFORM(
+                f"KAT: passage {i + 1}: escape speed {lp.speed:.2f} m/s, clearance "
+                f"{1000 * lp.clearance:.1f} mm, after {lp.tries} tries"
+            )
+        return chosen
 
     def _fly(self, locals_: list[LocalPath]) -> Flight:
         """Stage 6: one forward flight from the start through the local paths to the goal."""
         o, model = self.o, self.model
-        pieces = [Piece(entry=local_boundary(model, lp.rollout, False, 0.0), local=lp.rollout) for lp in locals_]
+        pieces = [Piece(entry=local_boundary(model, lp.rollout, 0, 0.0), local=lp.rollout) for lp in locals_]
         goal_yaw = yaw_of(self.goal_pose[QUATERNION])
         zero = np.zeros(4)
         pieces.append(Piece(entry=(np.array([*self.goal_pose[:3], goal_yaw]), zero, zero, zero), local=None))
@@ -971,4 +1070,5 @@ class _Attempt:
             ptc=self.ptc,
             simplify_time=o.simplify_time,
             route_time=o.connection_time,
+            guide=self.guide,
         )
