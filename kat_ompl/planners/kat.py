@@ -218,7 +218,8 @@ class KATOptions(Options):
     )
     connection_time: float = option(
         3.0,
-        "time limit of one route search (RRTConnect on level poses; in SE(3) when the lift fails) [s]",
+        "time limit of one route search (RRTConnect on level poses; in SE(3) when the lift fails) in the first "
+        "attempt, doubled in each later one up to 8 times [s]",
         0.0,
         None,
         low_open=True,
@@ -833,20 +834,24 @@ class _Attempt:
 
         When the lift fails (the lead path runs where the body fits in no attitude near it), the path is
         planned directly in SE(3) with OMPL's RRTConnect (which finds routes through buildings in
-        tenths of a second, and none through a narrow window) for at most ``connection_time``, the time
-        of a route search; when that fails too, :class:`_LiftFailed`.
+        tenths of a second, and none through a narrow window) for the time of a route search
+        (:meth:`_route_time`); when that fails too, :class:`_LiftFailed`.
         """
         try:
             return self._stage_one()
         except _LiftFailed as exc:
             ou.OMPL_INFORM(f"KAT: {exc}; planning in SE(3) instead")
             t0 = time.perf_counter()
-            dense, planner = self._in_se3(_capped(self.ptc, self.o.connection_time), GEOMETRIC_PLANNERS["rrtconnect"])
+            budget = self._route_time()
+            dense, planner = self._in_se3(_capped(self.ptc, budget), GEOMETRIC_PLANNERS["rrtconnect"])
             if dense is None:
-                raise _LiftFailed(
-                    f"{exc}; and no SE(3) route in connection_time ({self.o.connection_time} s)"
-                ) from None
+                raise _LiftFailed(f"{exc}; and no SE(3) route in {budget:g} s") from None
             return self._keep(dense, planner, t0)
+
+    def _route_time(self) -> float:
+        """The time of one route search [s]: ``connection_time``, doubled on each later attempt up to 8 times it
+        (a route that takes RRTConnect longer is then found by a later attempt)."""
+        return self.o.connection_time * 2.0 ** min(max(self.planner.report.attempts - 1, 0), 3)
 
     def _in_se3(self, ptc: ob.PlannerTerminationCondition, factory: PlannerFactory) -> tuple[np.ndarray | None, Any]:
         """A dense holonomic path planned directly in SE(3) (None when none is found), and the planner."""
@@ -1069,6 +1074,6 @@ class _Attempt:
             high=self.high,
             ptc=self.ptc,
             simplify_time=o.simplify_time,
-            route_time=o.connection_time,
+            route_time=self._route_time(),
             guide=self.guide,
         )

@@ -657,8 +657,8 @@ def through(
     limits' horizontal acceleration, ``L`` the shorter of the two route segments, ``turn`` the
     angle between them), at most ``max_speed``. Where a leg's reference poses are not free
     (it cuts a corner), the speeds at its two ends are halved, up to four times, then set to zero:
-    a leg between two stops is the straight route segment. None when a leg into or out of a moving end
-    still leaves the free space then.
+    a leg between two stops is the straight route segment, and where it still tilts the body into an
+    edge it is flown :data:`GENTLER` times slower. None when a leg still leaves the free space then.
     """
     n = len(pts)
     speeds = np.zeros(n)
@@ -692,9 +692,19 @@ def through(
             for w in (k, k + 1):
                 if 0 < w < n - 1:
                     speeds[w] = 0.0 if halving == 3 else speeds[w] / 2.0
+    for k in blocked:  # a leg between two stops that tilts into an edge: flown slower, it tilts less
+        for factor in GENTLER if _norm(ends[k][1]) < 1e-9 and _norm(ends[k + 1][1]) < 1e-9 else ():
+            slower = timed_reference(ends[k], ends[k + 1], model, limits, period, factor)
+            if slower is not None and _reference_clear(view, slower, model, limits.reference_clearance):
+                legs[k] = slower
+                break
     if any(not _reference_clear(view, legs[k], model) for k in blocked):
         return None  # a reference that leaves the free space (a moving end's loop) cannot be tracked
     return legs
+
+
+GENTLER = (1.5, 2.25, 3.4, 5.0)
+"""Duration factors :func:`through` tries on a blocked leg between two stops."""
 
 
 def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Hermite | None:
