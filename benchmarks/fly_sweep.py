@@ -40,9 +40,10 @@ from typing import Any
 from fly_success import _gains, _plan, _reuse, _row
 
 from kat_ompl.dynamics.model import QuadrotorModel
+from kat_ompl.io.trajectory import read_plan
 from kat_ompl.planners.kat import KATOptions
 from kat_ompl.sim.disturbances import NAMED, Disturbance
-from kat_ompl.sim.execute import TrialResult, load_plan, run_trials
+from kat_ompl.sim.execute import TrialResult, run_trials
 from kat_ompl.sim.summary import rate_text, summarize, wilson_interval, write_outputs
 from kat_ompl.sim.trackers import CONTROLLERS, controller_record
 from kat_ompl.viz.plot import plt, save
@@ -87,7 +88,7 @@ class Flights:
         """The first ``trials`` trials of ``plan`` under ``disturbance`` (called ``tag``) with ``controller``."""
         gains = _gains(disturbance, self.gains)
         if plan not in self.models:
-            self.models[plan] = load_plan(plan).model
+            self.models[plan] = read_plan(plan).model
         record = controller_record(controller, self.models[plan], gains)
         header: dict[str, Any] = {"plan": str(plan), "scene": scene.name, "seed": 1, "disturbance_name": tag,
                                   "disturbance": disturbance.as_dict(), "controller": record}  # fmt: skip

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 from ompl import base as ob
@@ -45,9 +45,21 @@ from ..planning.view import ProblemView
 from ..typed import Vector
 from .holonomic import simplify
 
-__all__ = ["FlightLimits", "Hermite", "fly_path", "level_pose", "through", "timed_reference", "waypoints"]
+__all__ = [
+    "FlightLimits",
+    "Hermite",
+    "cheapest_sequence",
+    "direct_time",
+    "fly_path",
+    "level_pose",
+    "route_along",
+    "through",
+    "timed_reference",
+    "waypoints",
+]
 
 E3 = np.array([0.0, 0.0, 1.0])
+T = TypeVar("T")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -221,21 +233,10 @@ def timed_reference(
     return Hermite(start, end, steps * period)
 
 
-def waypoints(
-    view: ProblemView,
-    a: np.ndarray,
-    b: np.ndarray,
-    low: Vector,
-    high: Vector,
-    ptc: ob.PlannerTerminationCondition,
-    simplify_time: float,
-    clearance: float = 0.0,
-) -> np.ndarray | None:
-    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None.
-
-    With ``clearance`` [m] > 0 and a clearance query, the route's poses keep that far from the obstacles
-    (its two ends excepted, within ``clearance`` of them).
-    """
+def _level_setup(
+    view: ProblemView, a: np.ndarray, b: np.ndarray, low: Vector, high: Vector, clearance: float
+) -> og.SimpleSetup:
+    """Level poses ``(x, y, z, yaw)`` from ``a`` to ``b``, valid where the body is free (and ``clearance`` clear)."""
     space = ob.RealVectorStateSpace(4)
     bounds = ob.RealVectorBounds(4)
     for i in range(3):
@@ -263,14 +264,72 @@ def waypoints(
     for i in range(4):
         start[i], goal[i] = float(a[i]), float(b[i])
     ss.setStartAndGoalStates(start, goal, 1e-6)
-    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
-    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
-        return None
+    return ss
+
+
+def _solution(ss: og.SimpleSetup, a: np.ndarray, b: np.ndarray, view: ProblemView, simplify_time: float) -> np.ndarray:
     simplify(ss, simplify_time, view.interrupt)
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(4)] for i in range(path.getStateCount())])
     pts[0], pts[-1] = a, b
     return pts
+
+
+def waypoints(
+    view: ProblemView,
+    a: np.ndarray,
+    b: np.ndarray,
+    low: Vector,
+    high: Vector,
+    ptc: ob.PlannerTerminationCondition,
+    simplify_time: float,
+    clearance: float = 0.0,
+) -> np.ndarray | None:
+    """Level-pose waypoints ``(n, 4)`` of ``(x, y, z, yaw)`` from ``a`` to ``b`` (OMPL's RRTConnect), or None.
+
+    With ``clearance`` [m] > 0 and a clearance query, the route's poses keep that far from the obstacles
+    (its two ends excepted, within ``clearance`` of them).
+    """
+    ss = _level_setup(view, a, b, low, high, clearance)
+    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+    if not ss.solve(ptc) or not ss.haveExactSolutionPath():
+        return None
+    return _solution(ss, a, b, view, simplify_time)
+
+
+def route_along(
+    view: ProblemView,
+    guide: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    low: Vector,
+    high: Vector,
+    simplify_time: float,
+    clearance: float = 0.0,
+) -> np.ndarray | None:
+    """Waypoints as :func:`waypoints` gives them, from a path already planned: the part of ``guide``
+    ``(n, 4)`` between its points nearest ``a`` and ``b``, simplified by OMPL's path simplifier, when
+    level poses along all of it (checked at ``view.resolution``) are valid and keep ``clearance``; else None.
+    """
+    i0 = int(np.argmin(np.linalg.norm(guide[:, :3] - a[:3], axis=1)))
+    i1 = i0 + int(np.argmin(np.linalg.norm(guide[i0:, :3] - b[:3], axis=1)))
+    ss = _level_setup(view, a, b, low, high, clearance)
+    ss.setup()
+    si = ss.getSpaceInformation()
+    path = og.PathGeometric(si)
+    for point in [a, *guide[i0 : i1 + 1 : max(1, (i1 - i0) // ROUTE_GUIDE_POINTS)], b]:
+        state = si.allocState()
+        for j in range(4):
+            state[j] = float(point[j])
+        path.append(state)
+    if not path.check():
+        return None
+    ss.getProblemDefinition().addSolutionPath(path)
+    return _solution(ss, a, b, view, simplify_time)
+
+
+ROUTE_GUIDE_POINTS = 200
+"""Largest number of a guide path's points :func:`route_along` keeps (motions between them are checked)."""
 
 
 Boundary = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -289,10 +348,11 @@ class Piece:
     local: Rollout | None
 
 
-def local_boundary(model: QuadrotorModel, local: Rollout, end: bool, yaw_ref: float) -> Boundary:
-    """The boundary of a local path at its first (or last) state, with the control flown there (hover if none)."""
-    thrusts = local.controls[-1 if end else 0] if len(local.controls) else [model.hover_thrust] * 4
-    return boundary(model, local.states[-1 if end else 0], thrusts, yaw_ref)
+def local_boundary(model: QuadrotorModel, local: Rollout, k: int, yaw_ref: float) -> Boundary:
+    """The boundary of a local path at its state ``k`` (0: the first, -1: the last), with the control flown there
+    (the last one for the last state; hover if none)."""
+    thrusts = local.controls[k] if len(local.controls) else [model.hover_thrust] * 4
+    return boundary(model, local.states[k], thrusts, yaw_ref)
 
 
 def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) -> Boundary:
@@ -304,6 +364,18 @@ def boundary(model: QuadrotorModel, s: Vector, thrusts: Vector, yaw_ref: float) 
     f = sum(thrusts) / model.mass
     j = f * (r @ np.array([s[11], -s[10], 0.0]))
     return np.array([*s[:3], yaw]), np.array([*s[VELOCITY], 0.0]), np.array([*a, 0.0]), np.array([*j, 0.0])
+
+
+def _reference_pose(q: Hermite, t: float, model: QuadrotorModel) -> tuple[np.ndarray, list[float]]:
+    """The reference's ``(x, y, z, yaw)`` at ``t`` and its pose (attitude from the thrust direction and the yaw)."""
+    p, _, a = q(t)
+    b3 = a[:3] + model.gravity * E3
+    b3 /= np.linalg.norm(b3)
+    heading = np.array([math.cos(p[3]), math.sin(p[3]), 0.0])
+    b2 = cross(b3, heading)
+    b2 /= np.linalg.norm(b2)
+    r = np.column_stack([cross(b2, b3), b2, b3])
+    return p, [*p[:3], *matrix_quaternion(r)]
 
 
 def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clearance: float = 0.0) -> bool:
@@ -321,15 +393,7 @@ def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clear
     first, last = pts[0], pts[-1]
     covered = -1.0  # path length up to which the last measured clearance answers
     for k in range(n + 1):
-        p, _, a = q(q.duration * k / n)
-        b3 = a[:3] + model.gravity * E3
-        b3 /= np.linalg.norm(b3)
-        yaw = p[3]
-        heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        b2 = cross(b3, heading)
-        b2 /= np.linalg.norm(b2)
-        r = np.column_stack([cross(b2, b3), b2, b3])
-        pose = [*p[:3], *matrix_quaternion(r)]
+        p, pose = _reference_pose(q, q.duration * k / n, model)
         if not view.pose_valid(pose):
             return False
         s = length * k / n
@@ -340,6 +404,62 @@ def _reference_clear(view: ProblemView, q: Hermite, model: QuadrotorModel, clear
                 return False
             covered = s + (c - clearance) / 2.0
     return True
+
+
+def direct_time(
+    view: ProblemView, origin: Boundary, entry: Boundary, model: QuadrotorModel, limits: FlightLimits, period: float
+) -> float:
+    """Duration [s] of the direct timed reference from ``origin`` to ``entry``; inf when there is none.
+
+    A quick estimate: the reference's poses are tested for validity at :data:`ESTIMATE_SAMPLES` times
+    only (a reference that loops out of the free space fails it), without clearance queries.
+    """
+    q = timed_reference(origin, entry, model, limits, period)
+    if q is None:
+        return math.inf
+    for k in range(ESTIMATE_SAMPLES + 1):
+        if not view.pose_valid(_reference_pose(q, q.duration * k / ESTIMATE_SAMPLES, model)[1]):
+            return math.inf
+    return q.duration
+
+
+ESTIMATE_SAMPLES = 20
+"""Poses of a reference tested by :func:`direct_time`."""
+
+
+def cheapest_sequence(
+    layers: Sequence[Sequence[T]],
+    start: Boundary,
+    goal: Boundary,
+    *,
+    entry: Callable[[T], Boundary],
+    exit: Callable[[T], Boundary],
+    own: Callable[[T], np.ndarray],
+    leg: Callable[[Boundary, Boundary], np.ndarray],
+) -> list[T]:
+    """One item per layer (a local path per passage), the sequence of the smallest total cost (dynamic programming).
+
+    A sequence costs the sum of ``own(item)`` over its items and of ``leg(a, b)`` over its connections:
+    from ``start`` into the first item's ``entry``, from each item's ``exit`` into the next one's, and from
+    the last one's into ``goal``. Costs are vectors, compared in lexicographic order (so the first entry
+    can count what must not happen, the next ones what to minimise).
+    """
+    nothing: Any = 0.0  # the cost of the empty sequence (adds to a vector of any length)
+    best: list[tuple[np.ndarray, list[T]]] = [(nothing, [])]
+    exits = [start]
+
+    def cheapest(items: Iterable[tuple[np.ndarray, list[T]]]) -> tuple[np.ndarray, list[T]]:
+        return min(items, key=lambda item: tuple(item[0]))
+
+    for layer in layers:
+        best = [
+            cheapest(
+                (c + leg(e, entry(item)) + own(item), [*seq, item]) for (c, seq), e in zip(best, exits, strict=True)
+            )
+            for item in layer
+        ]
+        exits = [exit(item) for item in layer]
+    return cheapest((c + leg(e, goal), seq) for (c, seq), e in zip(best, exits, strict=True))[1]
 
 
 END_ZONE = 0.3
@@ -403,12 +523,15 @@ def fly_path(
     simplify_time: float,
     route_time: float,
     retries: int = 3,
+    guide: np.ndarray | None = None,
 ) -> Flight:
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
     Each connection's reference starts at the previous piece's last reference state (the start
     state for the first) and ends at ``piece.entry``; a connection that needs a route has
-    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``).
+    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``); when a
+    ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` is given (the holonomic path), its part between the
+    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`).
     """
     rec = _Recorder(start, certifier)
     origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[QUATERNION]))
@@ -426,7 +549,7 @@ def fly_path(
             entry[2],
             entry[3],
         )
-        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time, route_time)
+        found = _legs(view, origin, entry, model, limits, period, low, high, ptc, simplify_time, route_time, guide)
         if found is None:
             return fail(f"no connection {where} (blocked, or not flyable within the flight limits)")
         legs, route = found
@@ -435,13 +558,15 @@ def fly_path(
             [] if piece.local is None else [certifier.state_clearance(s) - certifier.margin for s in piece.local.states]
         )
         for attempt in range(retries + 1):
-            if attempt and route is not None:  # a routed connection again, slower at its waypoints
-                again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
-                legs = legs if again is None else again
-            elif attempt:  # fly the connection again, slower: a smaller tracking error into the local path
-                slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
-                if all(q is not None for q in slower):  # (slower legs stay inside the limits)
-                    legs = [q for q in slower if q is not None]
+            if attempt:
+                if route is not None:  # a routed connection again, slower at its waypoints
+                    again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
+                else:  # again, slower: a smaller tracking error into the local path (inside the limits)
+                    slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
+                    again = [q for q in slower if q is not None] if all(q is not None for q in slower) else None
+                if again is None or _same(again, legs):
+                    continue  # no other reference to fly (between moving ends the limits may not change it)
+                legs = again
             if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
                 break
             rec.rewind(mark)
@@ -450,7 +575,7 @@ def fly_path(
         if piece.local is None:
             break
         local_starts.append(rec.mark() - len(piece.local.controls))
-        origin = local_boundary(model, piece.local, True, entry[0][3])
+        origin = local_boundary(model, piece.local, -1, entry[0][3])
     goal_p = pieces[-1].entry[0][:3]
     for _ in range(max(1, math.ceil(hold_time / period))):
         if arrived(rec.states[-1]):
@@ -459,6 +584,11 @@ def fly_path(
         if not rec.step(model, u, period, step):
             return fail("holding the goal did not keep the safety margin")
     return fail("" if arrived(rec.states[-1]) else "the flight did not settle at the goal")
+
+
+def _same(a: Sequence[Hermite], b: Sequence[Hermite]) -> bool:
+    """Whether two lists of reference legs are the same polynomials."""
+    return len(a) == len(b) and all(np.array_equal(p.coefficients, q.coefficients) for p, q in zip(a, b, strict=True))
 
 
 ROUTE_SCALES = (1.0, 0.5, 0.25, 0.0)
@@ -477,6 +607,7 @@ def _legs(
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
     route_time: float,
+    guide: np.ndarray | None,
 ) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
@@ -488,13 +619,21 @@ def _legs(
         return None
     if _reference_clear(view, direct, model, limits.reference_clearance):
         return [direct], None
+    # a route in the open first (half the time), else where the references may go (a route closer than the
+    # margin cannot be flown); when RRTConnect finds neither in its time, the guide's own route
+    clearances = [limits.reference_clearance]
+    if limits.route_clearance > 0.0 and view.has_clearance:
+        clearances.insert(0, limits.route_clearance)
     pts = None
-    if limits.route_clearance > 0.0 and view.has_clearance:  # half the route's time for a route in the open
-        half = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
-        pts = waypoints(view, origin[0], entry[0], low, high, half, simplify_time, limits.route_clearance)
-    if pts is None:  # else where the references may go (a route closer than the margin cannot be flown)
-        rest = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
-        pts = waypoints(view, origin[0], entry[0], low, high, rest, simplify_time, limits.reference_clearance)
+    for clearance in clearances:
+        budget = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
+        pts = waypoints(view, origin[0], entry[0], low, high, budget, simplify_time, clearance)
+        if pts is not None:
+            break
+    for clearance in clearances:
+        if guide is None or pts is not None:
+            break
+        pts = route_along(view, guide, origin[0], entry[0], low, high, simplify_time, clearance)
     if pts is None:
         return None
     legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
@@ -518,7 +657,8 @@ def through(
     limits' horizontal acceleration, ``L`` the shorter of the two route segments, ``turn`` the
     angle between them), at most ``max_speed``. Where a leg's reference poses are not free
     (it cuts a corner), the speeds at its two ends are halved, up to four times, then set to zero:
-    a leg between two stops is the straight route segment.
+    a leg between two stops is the straight route segment, and where it still tilts the body into an
+    edge it is flown :data:`GENTLER` times slower. None when a leg still leaves the free space then.
     """
     n = len(pts)
     speeds = np.zeros(n)
@@ -541,21 +681,30 @@ def through(
     for halving in range(5):
         inner = [(pts[k], np.array([*(speeds[k] * dirs[k]), 0.0]), zero, zero) for k in range(1, n - 1)]
         ends = [origin, *inner, entry]
-        legs = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
-        if any(q is None for q in legs):
+        timed = [timed_reference(a, b, model, limits, period) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+        legs = [q for q in timed if q is not None]
+        if len(legs) < len(timed):
             return None
-        blocked = [
-            k
-            for k, q in enumerate(legs)
-            if q is not None and not _reference_clear(view, q, model, limits.reference_clearance)
-        ]
+        blocked = [k for k, q in enumerate(legs) if not _reference_clear(view, q, model, limits.reference_clearance)]
         if not blocked:
             break
         for k in blocked:
             for w in (k, k + 1):
                 if 0 < w < n - 1:
                     speeds[w] = 0.0 if halving == 3 else speeds[w] / 2.0
-    return [q for q in legs if q is not None]
+    for k in blocked:  # a leg between two stops that tilts into an edge: flown slower, it tilts less
+        for factor in GENTLER if _norm(ends[k][1]) < 1e-9 and _norm(ends[k + 1][1]) < 1e-9 else ():
+            slower = timed_reference(ends[k], ends[k + 1], model, limits, period, factor)
+            if slower is not None and _reference_clear(view, slower, model, limits.reference_clearance):
+                legs[k] = slower
+                break
+    if any(not _reference_clear(view, legs[k], model) for k in blocked):
+        return None  # a reference that leaves the free space (a moving end's loop) cannot be tracked
+    return legs
+
+
+GENTLER = (1.5, 2.25, 3.4, 5.0)
+"""Duration factors :func:`through` tries on a blocked leg between two stops."""
 
 
 def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: float, factor: float) -> Hermite | None:

@@ -44,15 +44,13 @@ from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.rotations import quat_to_matrix, tilt_angle
 from ..errors import KATError
 from ..files import write_atomic
-from ..io.trajectory import HEADER, Trajectory, read_csv
-from ..world.scene import Scene, WallObstacle, load_scene
+from ..io.trajectory import Plan, read_object, read_plan
+from ..world.scene import Scene, WallObstacle
 
 __all__ = [
     "ExecutedTrials",
-    "Flight",
     "build_figure",
     "frame_rows",
-    "load_flight",
     "load_trials",
     "nearest_rows",
     "page_html",
@@ -70,129 +68,6 @@ MAX_PLOT_POINTS = 4000
 
 _ROBOT_NAME = "robot"
 _FIGURE_DIV = "kat-plot"
-
-
-@dataclasses.dataclass(frozen=True)
-class Flight:
-    """A planned flight as ``kat plan --out`` wrote it, with its scene.
-
-    Attributes
-    ----------
-    json_path : Path
-        The ``traj.json`` read.
-    meta : dict
-        Its contents.
-    scene : Scene
-        The scene the flight was planned in.
-    trajectory : Trajectory
-        The CSV beside the JSON.
-    passages : (m,) float
-        Window passage times [s].
-    """
-
-    json_path: Path
-    meta: dict[str, Any]
-    scene: Scene
-    trajectory: Trajectory
-    passages: np.ndarray
-
-
-def _read_object(path: Path, what: str) -> dict[str, Any]:
-    """The JSON object in ``path`` (``what`` names the expected file in the error)."""
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise KATError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise KATError(f"{path}: not valid JSON: {exc}") from None
-    if not isinstance(meta, dict):
-        raise KATError(f"{path}: expected a JSON object {what}")
-    return meta
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    meta = _read_object(path, "as written by kat plan --out")
-    for key in ("csv", "scene"):
-        if not isinstance(meta.get(key), str) or not meta[key]:
-            raise KATError(f"{path}: missing field {key!r} (is this a traj.json written by kat plan --out?)")
-    return meta
-
-
-def _read_trajectory(json_path: Path, csv_name: str) -> Trajectory:
-    path = json_path.parent / csv_name
-    try:
-        with open(path, encoding="utf-8") as f:
-            header = f.readline().strip().split(",")
-    except OSError as exc:
-        raise KATError(f"{json_path}: cannot read its trajectory {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise KATError(f"{path}: not a trajectory CSV (not text)") from None
-    if header != HEADER:
-        raise KATError(f"{path}: not a trajectory CSV: expected the header {','.join(HEADER)}")
-    try:
-        traj = read_csv(path)
-    except ValueError as exc:
-        raise KATError(f"{path}: malformed trajectory CSV: {exc}") from None
-    if traj.states.shape[0] < 2 or traj.states.shape[1] != 13:
-        raise KATError(f"{path}: a trajectory needs at least 2 rows of {len(HEADER)} columns")
-    if not np.isfinite(traj.states).all() or not np.isfinite(traj.controls).all():
-        raise KATError(f"{path}: malformed trajectory CSV: non-finite values")
-    if not (traj.durations > 0).all():
-        raise KATError(f"{path}: malformed trajectory CSV: every row but the last needs dt > 0")
-    return traj
-
-
-def _scene_path(json_path: Path, given: str) -> Path:
-    """The scene file named in the JSON: as given (relative to the current folder), else beside the JSON."""
-    path = Path(given)
-    for candidate in (path, json_path.parent / path):
-        if candidate.is_file():
-            return candidate
-    raise KATError(
-        f"{json_path}: scene file {given} not found (looked in the current folder and beside the JSON); "
-        "give it with --scene"
-    )
-
-
-def _check_robot(json_path: Path, meta: dict[str, Any], scene: Scene) -> None:
-    """The JSON's robot must be the scene's robot (the scene file may have changed since planning)."""
-    robot = meta.get("robot")
-    if not isinstance(robot, dict) or robot.get("type") != "box":
-        return
-    size = scene.robot.box_size
-    if size is None or not np.allclose(robot.get("size", []), size):
-        raise KATError(
-            f"{json_path}: the flight's robot (box {robot.get('size')}) is not the scene's robot "
-            f"({scene.robot.describe()}); the scene file changed since planning"
-        )
-
-
-def load_flight(json_path: str | Path, scene_path: str | Path | None = None) -> Flight:
-    """Read ``traj.json``, the CSV it names and the scene.
-
-    Parameters
-    ----------
-    json_path : str or Path
-        A JSON written by ``kat plan --out``.
-    scene_path : str or Path, optional
-        The scene file; default the JSON's ``scene``, looked up relative to
-        the current folder, then to the JSON's folder.
-
-    Raises
-    ------
-    KATError
-        A missing or malformed JSON or CSV, a missing scene, or a scene whose
-        robot is not the flight's.
-    """
-    json_path = Path(json_path)
-    meta = _read_json(json_path)
-    traj = _read_trajectory(json_path, meta["csv"])
-    scene = load_scene(scene_path if scene_path is not None else _scene_path(json_path, meta["scene"]))
-    _check_robot(json_path, meta, scene)
-    raw = meta.get("window_passage_times", [])
-    if not isinstance(raw, list) or not all(isinstance(t, (int, float)) and math.isfinite(t) for t in raw):
-        raise KATError(f"{json_path}: window_passage_times: expected a list of numbers")
-    return Flight(json_path, meta, scene, traj, np.array(raw, dtype=float))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,23 +98,23 @@ class ExecutedTrials:
     paths: list[np.ndarray]
 
 
-def load_trials(folder: str | Path, flight: Flight) -> ExecutedTrials:
-    """Read ``fly.json`` and ``paths.npz`` of a ``kat fly`` output folder, for ``flight``.
+def load_trials(folder: str | Path, plan: Plan) -> ExecutedTrials:
+    """Read ``fly.json`` and ``paths.npz`` of a ``kat fly`` output folder, for ``plan``.
 
     Raises
     ------
     KATError
-        A missing or malformed file, or trials flown in another scene than the flight's.
+        A missing or malformed file, or trials flown in another scene than the plan's.
     """
     folder = Path(folder)
     json_path, npz_path = folder / "fly.json", folder / "paths.npz"
-    doc = _read_object(json_path, "as written by kat fly --out")
+    doc = read_object(json_path, "as written by kat fly --out")
     records = doc.get("trials")
     if not isinstance(records, list) or not records:
         raise KATError(f"{json_path}: trials: expected a non-empty list (is this a fly.json written by kat fly?)")
-    if doc.get("scene") != flight.scene.name:
+    if doc.get("scene") != plan.scene.name:
         raise KATError(
-            f"{json_path}: scene: the trials were flown in {doc.get('scene')!r}, the plan is in {flight.scene.name!r}"
+            f"{json_path}: scene: the trials were flown in {doc.get('scene')!r}, the plan is in {plan.scene.name!r}"
         )
     trials, passed, failed_at = [], [], []
     for n, rec in enumerate(records):
@@ -397,35 +272,52 @@ def _executed_traces(executed: ExecutedTrials) -> list[go.Scatter3d]:
     return traces
 
 
-def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.Figure:
-    """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
+@dataclasses.dataclass(frozen=True)
+class _Series:
+    """What the figure shows of a plan, row by row, and which rows it animates.
 
-    Trace order: obstacles, window outlines, path, start and goal, window
-    passages, the executed trials if given (passed, touched, contact
-    points; see :func:`load_trials`), robot (the only trace frames change in
-    3D), four thrusts, speed, tilt, three time cursors.
+    Attributes
+    ----------
+    times : (n,) float
+        Row times [s].
+    speed : (n,) float
+        [m/s]
+    tilt : (n,) float
+        Angle of the thrust axis from upright [deg].
+    rows : (k,) int
+        The animation frames' rows (:func:`frame_rows`).
+    pass_rows : (m,) int
+        The rows nearest to the window passages.
     """
-    scene, traj, passages = flight.scene, flight.trajectory, flight.passages
-    states, times = traj.states, traj.times
-    speed = np.linalg.norm(states[:, VELOCITY], axis=1)
-    tilt = np.degrees([tilt_angle(q) for q in states[:, QUATERNION]])
-    body = scene.robot.mesh()
-    n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
-    rows = frame_rows(times, passages, n_frames)
 
-    fig = make_subplots(
-        rows=3,
-        cols=2,
-        column_widths=[0.6, 0.4],
-        specs=[[{"type": "scene", "rowspan": 3}, {"type": "xy"}], [None, {"type": "xy"}], [None, {"type": "xy"}]],
-        shared_xaxes=True,
-        vertical_spacing=0.06,
-        horizontal_spacing=0.07,
+    times: np.ndarray
+    speed: np.ndarray
+    tilt: np.ndarray
+    rows: np.ndarray
+    pass_rows: np.ndarray
+
+
+def _series(plan: Plan, body: trimesh.Trimesh) -> _Series:
+    """The rows of ``plan`` the figure shows; fewer frames for a robot mesh of many vertices."""
+    states, times = plan.trajectory.states, plan.trajectory.times
+    n_frames = min(MAX_FRAMES, max(2, FRAME_VERTEX_BUDGET // len(body.vertices)))
+    return _Series(
+        times=times,
+        speed=np.linalg.norm(states[:, VELOCITY], axis=1),
+        tilt=np.degrees([tilt_angle(q) for q in states[:, QUATERNION]]),
+        rows=frame_rows(times, plan.passage_times, n_frames),
+        pass_rows=nearest_rows(times, plan.passage_times),
     )
+
+
+def _scene_traces(plan: Plan, s: _Series) -> list[go.Mesh3d | go.Scatter3d]:
+    """The 3D traces that stay put: obstacles, window outlines, path, start and goal."""
+    scene, states = plan.scene, plan.trajectory.states
+    traces: list[go.Mesh3d | go.Scatter3d] = []
     mesh = scene.mesh()
     if len(mesh.faces):
         v, f = mesh.vertices, mesh.faces
-        fig.add_trace(
+        traces.append(
             go.Mesh3d(
                 x=v[:, 0],
                 y=v[:, 1],
@@ -438,13 +330,11 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
                 opacity=0.45,
                 flatshading=True,
                 hoverinfo="skip",
-            ),
-            1,
-            1,
+            )
         )
     outline = _window_outlines(scene)
     if len(outline):
-        fig.add_trace(
+        traces.append(
             go.Scatter3d(
                 x=outline[:, 0],
                 y=outline[:, 1],
@@ -453,12 +343,10 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
                 name="windows",
                 line={"color": "#d62728", "width": 6},
                 hoverinfo="skip",
-            ),
-            1,
-            1,
+            )
         )
-    k = _stride(len(times), MAX_PATH_POINTS)
-    fig.add_trace(
+    k = _stride(len(s.times), MAX_PATH_POINTS)
+    traces.append(
         go.Scatter3d(
             x=states[k, 0],
             y=states[k, 1],
@@ -467,19 +355,17 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
             name="path",
             showlegend=False,
             line={
-                "color": np.round(speed[k], 3).tolist(),
+                "color": np.round(s.speed[k], 3).tolist(),
                 "colorscale": "Viridis",
                 "width": 5,
                 "colorbar": {"title": {"text": "speed<br>[m/s]"}, "x": 0.53, "len": 0.5, "thickness": 14},
             },
-            customdata=np.column_stack([times[k], speed[k]]),
+            customdata=np.column_stack([s.times[k], s.speed[k]]),
             hovertemplate="t %{customdata[0]:.2f} s<br>speed %{customdata[1]:.2f} m/s<extra></extra>",
-        ),
-        1,
-        1,
+        )
     )
     ends = np.array([scene.start.position, scene.goal.position])
-    fig.add_trace(
+    traces.append(
         go.Scatter3d(
             x=ends[:, 0],
             y=ends[:, 1],
@@ -489,54 +375,61 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
             text=["start", "goal"],
             marker={"size": 4, "color": "black"},
             hoverinfo="text",
-        ),
-        1,
-        1,
-    )
-    pass_rows = nearest_rows(times, passages)
-    if len(passages):
-        escapes = flight.meta.get("escape_speeds")
-        labels = [f"window {i + 1}: t {times[r]:.2f} s, speed {speed[r]:.2f} m/s" for i, r in enumerate(pass_rows)]
-        if isinstance(escapes, list) and len(escapes) == len(labels):
-            labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
-        fig.add_trace(
-            go.Scatter3d(
-                x=states[pass_rows, 0],
-                y=states[pass_rows, 1],
-                z=states[pass_rows, 2],
-                mode="markers",
-                name="window passages",
-                text=labels,
-                hoverinfo="text",
-                marker={"size": 5, "color": "#d62728", "symbol": "diamond"},
-            ),
-            1,
-            1,
         )
-    for trace in _executed_traces(executed) if executed is not None else []:
-        fig.add_trace(trace, 1, 1)
-    robot_index = len(fig.data)
-    fig.add_trace(
-        go.Mesh3d(
-            **_robot_vertices(body, states[rows[0]]),
-            i=body.faces[:, 0],
-            j=body.faces[:, 1],
-            k=body.faces[:, 2],
-            name=_ROBOT_NAME,
-            color="#1f77b4",
-            flatshading=True,
-            hoverinfo="name",
-            meta=[float(times[rows[0]]), *map(float, states[rows[0], :3]), 0],
-        ),
-        1,
-        1,
+    )
+    return traces
+
+
+def _passage_traces(plan: Plan, s: _Series) -> list[go.Scatter3d]:
+    """The window passages' markers (none without passages), hover naming time, speed and escape speed."""
+    if not len(s.pass_rows):
+        return []
+    states = plan.trajectory.states
+    escapes = plan.details.get("escape_speeds")
+    labels = [f"window {i + 1}: t {s.times[r]:.2f} s, speed {s.speed[r]:.2f} m/s" for i, r in enumerate(s.pass_rows)]
+    if isinstance(escapes, list) and len(escapes) == len(labels):
+        labels = [f"{text} (escape speed {v} m/s)" for text, v in zip(labels, escapes, strict=True)]
+    marker = {"size": 5, "color": "#d62728", "symbol": "diamond"}
+    return [
+        go.Scatter3d(
+            x=states[s.pass_rows, 0],
+            y=states[s.pass_rows, 1],
+            z=states[s.pass_rows, 2],
+            mode="markers",
+            name="window passages",
+            text=labels,
+            hoverinfo="text",
+            marker=marker,
+        )
+    ]
+
+
+def _robot_frame(body: trimesh.Trimesh, state: np.ndarray, t: float, frame: int) -> go.Mesh3d:
+    """The robot's vertices at ``state`` and the ``meta`` the page reads: time ``t`` [s], position [m], ``frame``."""
+    return go.Mesh3d(**_robot_vertices(body, state), meta=[t, *map(float, state[:3]), frame])
+
+
+def _robot_trace(body: trimesh.Trimesh, state: np.ndarray, t: float) -> go.Mesh3d:
+    """The robot trace as first drawn (frame 0): its vertices, faces and look."""
+    return _robot_frame(body, state, t, 0).update(
+        i=body.faces[:, 0],
+        j=body.faces[:, 1],
+        k=body.faces[:, 2],
+        name=_ROBOT_NAME,
+        color="#1f77b4",
+        flatshading=True,
+        hoverinfo="name",
     )
 
+
+def _time_traces(plan: Plan, s: _Series) -> list[tuple[go.Scatter, int]]:
+    """The time plots' curves, each with its subplot row: four thrusts (row 1), speed (2), tilt (3)."""
+    traj = plan.trajectory
     k = _stride(len(traj.durations), MAX_PLOT_POINTS)
-    for i in range(4):
-        fig.add_trace(
+    traces = [
+        (
             go.Scatter(
-                x=times[k],
+                x=s.times[k],
                 y=traj.controls[k, i],
                 name=f"f{i + 1}",
                 mode="lines",
@@ -544,26 +437,31 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
                 line={"width": 1, "shape": "hv"},
             ),
             1,
-            2,
         )
-    k = _stride(len(times), MAX_PLOT_POINTS)
-    fig.add_trace(
-        go.Scatter(x=times[k], y=speed[k], name="speed", mode="lines", line={"color": "#2ca02c"}, showlegend=False),
-        2,
-        2,
-    )
-    fig.add_trace(
-        go.Scatter(x=times[k], y=tilt[k], name="tilt", mode="lines", line={"color": "#9467bd"}, showlegend=False), 3, 2
-    )
-    model = scene.model
-    spans = [
-        (model.min_thrust - 0.3, model.max_thrust + 0.3),
-        (0.0, 1.1 * max(float(speed.max()), 0.1)),
-        (0.0, max(95.0, float(tilt.max()) + 5.0)),
+        for i in range(4)
     ]
-    t0 = float(times[rows[0]])
+    k = _stride(len(s.times), MAX_PLOT_POINTS)
+    plain = {"mode": "lines", "showlegend": False}
+    traces.append((go.Scatter(x=s.times[k], y=s.speed[k], name="speed", line={"color": "#2ca02c"}, **plain), 2))
+    traces.append((go.Scatter(x=s.times[k], y=s.tilt[k], name="tilt", line={"color": "#9467bd"}, **plain), 3))
+    return traces
+
+
+def _time_spans(plan: Plan, s: _Series) -> list[tuple[float, float]]:
+    """The y ranges of the three time plots: thrust [N], speed [m/s], tilt [deg]."""
+    model = plan.scene.model
+    return [
+        (model.min_thrust - 0.3, model.max_thrust + 0.3),
+        (0.0, 1.1 * max(float(s.speed.max()), 0.1)),
+        (0.0, max(95.0, float(s.tilt.max()) + 5.0)),
+    ]
+
+
+def _add_time_axes(fig: go.Figure, plan: Plan, s: _Series) -> list[int]:
+    """Add a time cursor to each time plot, set their ranges and titles, mark the passages; the cursors' indices."""
+    t0 = float(s.times[s.rows[0]])
     cursor_indices = []
-    for row, (lo, hi) in enumerate(spans, start=1):
+    for row, (lo, hi) in enumerate(_time_spans(plan, s), start=1):
         cursor_indices.append(len(fig.data))
         fig.add_trace(
             go.Scatter(
@@ -579,23 +477,36 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
             2,
         )
         fig.update_yaxes(range=[lo, hi], row=row, col=2)
-        for t in passages:
+        for t in plan.passage_times:
             fig.add_vline(x=float(t), line={"color": "#d62728", "dash": "dash", "width": 1}, row=row, col=2)
     fig.update_yaxes(title_text="thrust [N]", row=1, col=2)
     fig.update_yaxes(title_text="speed [m/s]", row=2, col=2)
     fig.update_yaxes(title_text="tilt [deg]", row=3, col=2)
-    fig.update_xaxes(title_text="t [s]", range=[float(times[0]), float(times[-1])], row=3, col=2)
+    fig.update_xaxes(title_text="t [s]", range=[float(s.times[0]), float(s.times[-1])], row=3, col=2)
+    return cursor_indices
 
+
+def _frames(
+    plan: Plan, body: trimesh.Trimesh, s: _Series, robot_index: int, cursor_indices: list[int]
+) -> list[go.Frame]:
+    """One animation frame per row of ``s.rows``: the robot moved there, the time cursors at its time."""
+    states = plan.trajectory.states
     frames = []
-    for n, r in enumerate(rows):
-        t = float(times[r])
-        data = [go.Mesh3d(**_robot_vertices(body, states[r]), meta=[t, *map(float, states[r, :3]), n])]
+    for n, r in enumerate(s.rows):
+        t = float(s.times[r])
+        data = [_robot_frame(body, states[r], t, n)]
         data += [go.Scatter(x=[t, t]) for _ in cursor_indices]
         frames.append(go.Frame(name=str(n), data=data, traces=[robot_index, *cursor_indices]))
-    fig.frames = frames
+    return frames
 
-    jump = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
-    real_time_ms = 1000.0 * float(times[-1] - times[0]) / max(1, len(rows) - 1)
+
+_JUMP = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
+"""Animation arguments that show a frame at once."""
+
+
+def _play_buttons(s: _Series) -> list[dict[str, Any]]:
+    """Play at 1x and 4x the flight's time, pause, and a jump to each window passage."""
+    real_time_ms = 1000.0 * float(s.times[-1] - s.times[0]) / max(1, len(s.rows) - 1)
     buttons: list[dict[str, Any]] = [
         {
             "label": f"▶ {speed_up}×",
@@ -612,31 +523,22 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
         }
         for speed_up in (1, 4)
     ]
-    buttons.append({"label": "❚❚", "method": "animate", "args": [[None], jump]})
+    buttons.append({"label": "❚❚", "method": "animate", "args": [[None], _JUMP]})
     buttons += [
-        {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(rows, r)))], jump]}
-        for i, r in enumerate(pass_rows)
+        {"label": f"window {i + 1}", "method": "animate", "args": [[str(int(np.searchsorted(s.rows, r)))], _JUMP]}
+        for i, r in enumerate(s.pass_rows)
     ]
-    low, high = scene.bounds_low, scene.bounds_high
-    extent = np.asarray(high - low)
-    fig.update_layout(
-        height=760,
-        margin={"l": 10, "r": 10, "t": 30, "b": 10},
-        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
-        legend2={"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
-        scene={
-            "xaxis": {"range": [low[0], high[0]], "title": {"text": "x [m]"}},
-            "yaxis": {"range": [low[1], high[1]], "title": {"text": "y [m]"}},
-            "zaxis": {"range": [low[2], high[2]], "title": {"text": "z [m]"}},
-            "aspectmode": "manual",
-            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
-            "camera": _OVERVIEW,
-        },
-        updatemenus=[
+    return buttons
+
+
+def _controls(scene: Scene, s: _Series) -> dict[str, Any]:
+    """The layout's ``updatemenus`` (play buttons, camera buttons) and ``sliders`` (the time slider)."""
+    return {
+        "updatemenus": [
             {
                 "type": "buttons",
                 "direction": "left",
-                "buttons": buttons,
+                "buttons": _play_buttons(s),
                 "showactive": False,
                 "x": 0.0,
                 "y": 0.0,
@@ -655,7 +557,7 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
                 "yanchor": "bottom",
             },
         ],
-        sliders=[
+        "sliders": [
             {
                 "active": 0,
                 "x": 0.0,
@@ -665,12 +567,64 @@ def build_figure(flight: Flight, executed: ExecutedTrials | None = None) -> go.F
                 "pad": {"t": 40},
                 "currentvalue": {"prefix": "t = ", "suffix": " s"},
                 "steps": [
-                    {"label": f"{times[r]:.2f}", "method": "animate", "args": [[str(n)], jump]}
-                    for n, r in enumerate(rows)
+                    {"label": f"{s.times[r]:.2f}", "method": "animate", "args": [[str(n)], _JUMP]}
+                    for n, r in enumerate(s.rows)
                 ],
             }
         ],
+    }
+
+
+def _layout(scene: Scene) -> dict[str, Any]:
+    """The page's size, margins, legends and the 3D scene's axes (the scene's bounds, true to scale) and camera."""
+    low, high = scene.bounds_low, scene.bounds_high
+    extent = np.asarray(high - low)
+    return {
+        "height": 760,
+        "margin": {"l": 10, "r": 10, "t": 30, "b": 10},
+        "legend": {"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
+        "legend2": {"orientation": "h", "x": 1.0, "xanchor": "right", "y": 1.0, "yanchor": "bottom"},
+        "scene": {
+            "xaxis": {"range": [low[0], high[0]], "title": {"text": "x [m]"}},
+            "yaxis": {"range": [low[1], high[1]], "title": {"text": "y [m]"}},
+            "zaxis": {"range": [low[2], high[2]], "title": {"text": "z [m]"}},
+            "aspectmode": "manual",
+            "aspectratio": dict(zip("xyz", (extent / extent.max() * 2.0).tolist(), strict=True)),
+            "camera": _OVERVIEW,
+        },
+    }
+
+
+def build_figure(plan: Plan, executed: ExecutedTrials | None = None) -> go.Figure:
+    """The page's figure: the 3D scene and the time plots, with one animation frame per :func:`frame_rows` row.
+
+    Trace order: obstacles, window outlines, path, start and goal, window
+    passages, the executed trials if given (passed, touched, contact
+    points; see :func:`load_trials`), robot (the only trace frames change in
+    3D), four thrusts, speed, tilt, three time cursors.
+    """
+    body = plan.scene.robot.mesh()
+    s = _series(plan, body)
+    fig = make_subplots(
+        rows=3,
+        cols=2,
+        column_widths=[0.6, 0.4],
+        specs=[[{"type": "scene", "rowspan": 3}, {"type": "xy"}], [None, {"type": "xy"}], [None, {"type": "xy"}]],
+        shared_xaxes=True,
+        vertical_spacing=0.06,
+        horizontal_spacing=0.07,
     )
+    fixed = _scene_traces(plan, s) + _passage_traces(plan, s)
+    for trace in fixed + (_executed_traces(executed) if executed is not None else []):
+        fig.add_trace(trace, 1, 1)
+    robot_index = len(fig.data)
+    first = int(s.rows[0])
+    fig.add_trace(_robot_trace(body, plan.trajectory.states[first], float(s.times[first])), 1, 1)
+    for curve, row in _time_traces(plan, s):
+        fig.add_trace(curve, row, 2)
+    cursor_indices = _add_time_axes(fig, plan, s)
+    fig.frames = _frames(plan, body, s, robot_index, cursor_indices)
+    fig.update_layout(**_layout(plan.scene), **_controls(plan.scene, s))
     return fig
 
 
@@ -740,9 +694,9 @@ Red: the windows and their passages.</p>
 """
 
 
-def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
-    """The whole self-contained HTML page of ``flight`` (plotly.js inlined), with its executed trials if given."""
-    fig = build_figure(flight, executed)
+def page_html(plan: Plan, executed: ExecutedTrials | None = None) -> str:
+    """The whole self-contained HTML page of ``plan`` (plotly.js inlined), with its executed trials if given."""
+    fig = build_figure(plan, executed)
     times = [float(f.data[0].meta[0]) for f in fig.frames]
     script = _STATE_SCRIPT % {"robot": json.dumps(_ROBOT_NAME), "times": json.dumps(times)}
     figure = fig.to_html(
@@ -753,7 +707,7 @@ def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
         post_script=script,
         config={"responsive": True, "displaylogo": False},
     )
-    meta, traj = flight.meta, flight.trajectory
+    traj = plan.trajectory
     speed = np.linalg.norm(traj.states[:, VELOCITY], axis=1)
     tilt = max(math.degrees(tilt_angle(q)) for q in traj.states[:, QUATERNION])
     parts = [
@@ -762,11 +716,11 @@ def page_html(flight: Flight, executed: ExecutedTrials | None = None) -> str:
         f"max tilt {tilt:.1f} deg",
         f"{traj.states.shape[0]} states, {len(times)} frames",
     ]
-    parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(flight.passages)]
+    parts += [f"window {i + 1} at t {t:.2f} s" for i, t in enumerate(plan.passage_times)]
     if executed is not None:
         ok = int(executed.passed.sum())
         parts.append(f"executed ({executed.disturbance}): {ok} of {len(executed.trials)} trials passed")
-    title = f"KAT flight: {meta.get('scene_name', flight.scene.name)}, seed {meta.get('seed', '?')}"
+    title = f"KAT flight: {plan.scene.name}, seed {'?' if plan.seed is None else plan.seed}"
     return _PAGE % {"title": html.escape(title), "summary": html.escape("; ".join(parts)), "figure": figure}
 
 
@@ -785,20 +739,20 @@ def write_view(
     html_path : str or Path, optional
         Default: ``json_path`` with the suffix ``.html``. Written atomically.
     scene_path : str or Path, optional
-        See :func:`load_flight`.
+        See :func:`kat_ompl.io.trajectory.read_plan`.
     trials : str or Path, optional
         A ``kat fly --out`` folder: its executed trials are drawn over the plan.
 
     Raises
     ------
     KATError
-        Bad input (see :func:`load_flight` and :func:`load_trials`) or a missing output folder.
+        Bad input (see :func:`kat_ompl.io.trajectory.read_plan` and :func:`load_trials`) or a missing output folder.
     """
     json_path = Path(json_path)
     out = Path(html_path) if html_path is not None else json_path.with_suffix(".html")
     if not out.parent.resolve().is_dir():
         raise KATError(f"{out}: the folder {out.parent} does not exist")
-    flight = load_flight(json_path, scene_path)
-    executed = load_trials(trials, flight) if trials is not None else None
-    write_atomic(out, page_html(flight, executed))
+    plan = read_plan(json_path, scene_path)
+    executed = load_trials(trials, plan) if trials is not None else None
+    write_atomic(out, page_html(plan, executed))
     return out
