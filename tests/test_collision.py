@@ -360,3 +360,45 @@ def test_broad_phase_is_used_from_the_threshold_on_and_agrees_with_single_obstac
         assert broad.check(p, q) == loop.check(p, q)
     assert CollisionChecker([], ROBOT, broad_phase=True).clearance((0, 0, 0), LEVEL) == math.inf
     assert PointClearance([], broad_phase=True)(0.0, 0.0, 0.0) == math.inf
+
+
+class Stop(Exception):
+    """Raised by the poll of the polling tests."""
+
+
+def test_a_poll_that_raises_ends_the_query_and_the_checker_stays_usable() -> None:
+    """``polling(poll)``: every ``POLL_WORK`` units the poll runs inside the query, in FCL's callbacks too.
+
+    Its exception ends the query and propagates (FCL alone would print and swallow it); afterwards the
+    checker answers as a fresh one, and outside the block nothing polls.
+    """
+    from kat_ompl.world.collision import POLL_WORK, PointClearance
+
+    rng = np.random.default_rng(8)
+    centres = rng.uniform((0.0, 0.0, 0.0), (0.2, 0.2, 0.04), (3000, 3))  # a dense block of 1 cm boxes
+    boxes = BoxObstacle.axis_aligned(np.full((3000, 3), 0.01), centres)
+    checker = CollisionChecker(boxes, ROBOT)
+    poses = [((x, 0.1, 0.3), q) for x in np.linspace(-0.3, 0.5, 40) for q in (LEVEL, yaw(30))]
+    calls = []
+
+    def poll() -> None:
+        calls.append(checker.work)
+        if len(calls) == 3:
+            raise Stop
+
+    stopped = 0
+    with checker.polling(poll):
+        for p, q in poses:
+            try:
+                checker.check(p, q)
+            except Stop:
+                stopped += 1
+    assert stopped == 1 and len(calls) > 3
+    assert all(b - a <= POLL_WORK + 128 for a, b in zip(calls, calls[1:], strict=False))
+    fresh, points = CollisionChecker(boxes, ROBOT), PointClearance(boxes)
+    shared = checker.point_clearance()
+    after = len(calls)
+    for p, q in poses:
+        assert checker.check(p, q) == fresh.check(p, q)
+        assert shared(*p) == points(*p)
+    assert len(calls) == after  # no poll outside the block

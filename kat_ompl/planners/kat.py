@@ -508,11 +508,13 @@ class KAT(ob.Planner):
         """
         gc.freeze()
         try:
-            return self._solve(ptc)
+            with contextlib.ExitStack() as polls:
+                return self._solve(ptc, polls)
         finally:
             gc.unfreeze()
 
-    def _solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
+    def _solve(self, ptc: ob.PlannerTerminationCondition, polls: contextlib.ExitStack) -> ob.PlannerStatus:
+        """:meth:`solve`; long queries poll ``ptc`` inside too, until ``polls`` closes (:meth:`ProblemView.polling`)."""
         t_start = time.perf_counter()
         self.checkValidity()
         self.report = KATReport()
@@ -536,6 +538,7 @@ class KAT(ob.Planner):
         seed = o.seed if o.seed >= 0 else self._ompl_rng.uniformInt(0, 2**31 - 2)
         rng = np.random.default_rng(seed)
         view = ProblemView(self._csi, o.resolution, self.body_radius(), interrupt=lambda: bool(ptc()))
+        polls.enter_context(view.polling())
         view.probe_clearance(start[:7])
         impassable = capabilities(self._csi.getStateValidityChecker()).impassable_windows
         blocked = [] if impassable is None else impassable(o.safety_margin)

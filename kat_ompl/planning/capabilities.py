@@ -10,7 +10,9 @@ own :class:`~kat_ompl.problem.setups.SceneValidityChecker` offers all of it:
   lifted lead path of stage 1;
 * ``body_radius``: radius [m] of a sphere around the body centre that holds the robot;
 * ``impassable_windows(margin) -> list[str]``: openings that no attitude can pass with
-  ``margin`` [m] (a quick, exact refusal of an impossible problem).
+  ``margin`` [m] (a quick, exact refusal of an impossible problem);
+* ``polling(poll)``: a context manager within which a long query calls ``poll()`` after a
+  bounded amount of work, so that a deadline is heard of inside it (dense clusters of obstacles).
 
 :class:`ClearanceChecker` and the others are the :class:`typing.Protocol` of each method;
 :func:`capabilities` is the only place that probes a checker for them.
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any, Protocol, runtime_checkable
 
 from ompl import base as ob
@@ -30,6 +33,7 @@ __all__ = [
     "CheckerCapabilities",
     "ClearanceChecker",
     "PointClearanceChecker",
+    "PollingChecker",
     "WindowChecker",
     "capabilities",
 ]
@@ -50,6 +54,14 @@ class PointClearanceChecker(Protocol):
     """A checker with a workspace distance query ``point_clearance(x, y, z)`` [m]."""
 
     def point_clearance(self, x: float, y: float, z: float) -> float: ...
+
+
+@runtime_checkable
+class PollingChecker(Protocol):
+    """A checker whose long queries can poll a deadline: within ``with polling(poll):``, they call ``poll()``
+    after a bounded amount of work, and an exception it raises ends the query."""
+
+    def polling(self, poll: Callable[[], None]) -> AbstractContextManager[None]: ...
 
 
 @runtime_checkable
@@ -80,12 +92,15 @@ class CheckerCapabilities:
         The robot's body radius [m].
     impassable_windows : callable or None
         ``impassable_windows(margin) -> list[str]``.
+    polling : callable or None
+        ``polling(poll)``, a context manager within which long queries call ``poll()``.
     """
 
     clearance: bool
     point_clearance: Callable[[float, float, float], float] | None
     body_radius: float | None
     impassable_windows: Callable[[float], list[str]] | None
+    polling: Callable[[Callable[[], None]], AbstractContextManager[None]] | None = None
 
     def radius(self, default: float = DEFAULT_BODY_RADIUS) -> float:
         """The body radius [m], ``default`` when the checker gives none."""
@@ -103,4 +118,5 @@ def capabilities(checker: Any) -> CheckerCapabilities:
         point_clearance=checker.point_clearance if isinstance(checker, PointClearanceChecker) else None,
         body_radius=float(checker.body_radius) if isinstance(checker, BodyRadius) else None,
         impassable_windows=checker.impassable_windows if isinstance(checker, WindowChecker) else None,
+        polling=checker.polling if isinstance(checker, PollingChecker) else None,
     )

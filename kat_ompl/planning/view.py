@@ -9,9 +9,10 @@ whose validity checker is a plain Python function.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 from ompl import control as oc
@@ -91,6 +92,26 @@ class ProblemView:
     def probe_clearance(self, pose: Vector) -> None:
         """Decide whether the validity checker gives real clearance, from one valid pose."""
         self.has_clearance = capabilities(self._checker).clearance and self.clearance(pose) > 0.0
+
+    @contextlib.contextmanager
+    def polling(self) -> Iterator[None]:
+        """Within the block, the validity checker's long queries poll :attr:`interrupt` too, if it can (``polling``).
+
+        The package's checker then calls :meth:`_interrupted` every ``POLL_WORK`` units of its own work
+        (:mod:`kat_ompl.world.collision`), inside a query as well: a query among a dense cluster of
+        obstacles can look at thousands of them, and the polls between queries alone would come late.
+        """
+        polling = capabilities(self._checker).polling
+        if polling is None:
+            yield
+            return
+        with polling(self._interrupted):
+            yield
+
+    def _interrupted(self) -> None:
+        """Raise :class:`PlanningInterrupted` if :attr:`interrupt` says so."""
+        if self.interrupt():
+            raise PlanningInterrupted
 
     def _count(self) -> None:
         """Count one query; every :data:`POLL_EVERY` queries raise :class:`PlanningInterrupted` if interrupted."""

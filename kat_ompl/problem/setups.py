@@ -14,7 +14,10 @@ stage on ``SE3StateSpace``.
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any
 
 import numpy as np
@@ -107,6 +110,14 @@ class SceneValidityChecker(ob.StateValidityChecker):
     def clearance(self, state: Any) -> float:
         p, q = self._pose(state)
         return float(self._checker.clearance(p, q))
+
+    def polling(self, poll: Callable[[], None]) -> AbstractContextManager[None]:
+        """:meth:`CollisionChecker.polling` of the collision checker (and so of the point clearance sharing it).
+
+        Nothing for a collision checker without it (a stand-in of a test, say).
+        """
+        polling = getattr(self._checker, "polling", None)
+        return contextlib.nullcontext() if polling is None else polling(poll)
 
     def point_clearance(self, x: float, y: float, z: float) -> float:
         """Distance [m] from the point to the obstacles, 0 inside one (``inf`` when not configured)."""

@@ -54,28 +54,57 @@ the two point tests)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterable, Iterator
+from typing import TYPE_CHECKING, Any
 
 import fcl
 import numpy as np
 
+from ..dynamics.rotations import quat_to_matrix
 from ..typed import Vector
+from .obstacles import VoxelObstacle
 
 if TYPE_CHECKING:
     from .geometry import RobotGeometry
     from .obstacles import Obstacle
 
-__all__ = ["BROAD_PHASE_MIN", "DISTANCE_MEMO", "CollisionChecker", "CollisionResult", "PointClearance"]
+__all__ = [
+    "BROAD_PHASE_MIN",
+    "CLEARANCE_TOLERANCE",
+    "CLUSTER_SIZE",
+    "DISTANCE_MEMO",
+    "EXACT_DISTANCES",
+    "POLL_WORK",
+    "CollisionChecker",
+    "CollisionResult",
+    "PointClearance",
+]
 
 BROAD_PHASE_MIN = 16
-"""Fewest obstacles for which the queries go through the broad phase (:class:`_BroadPhase`) instead of a loop."""
+"""Fewest obstacles (or boxes of voxel maps) for which the queries go through the broad phase instead of a loop."""
+CLUSTER_SIZE = 8
+"""Most boxes in one leaf of the broad phase's tree, except where a cell is too small to split (:func:`_clusters`)."""
+_NUMPY_CLUSTER = 24
+"""Clusters of more boxes than this are sifted with numpy (bounds of all their boxes at once) instead of one by one."""
+EXACT_DISTANCES = 64
+"""FCL distance computations a clearance query makes before it prunes at :data:`CLEARANCE_TOLERANCE`."""
+CLEARANCE_TOLERANCE = 0.01
+"""Relative tolerance of a clearance query past :data:`EXACT_DISTANCES`: it then returns a lower bound
+within this fraction of the minimum (dense clusters of small obstacles, where thousands lie within
+millimetres of the same distance)."""
+POLL_WORK = 2048
+"""Units of work between two calls of the poll set with :meth:`CollisionChecker.polling`: one box looked at
+is one unit, an FCL test :data:`_FCL_WORK` units."""
+_FCL_WORK = 16
+"""Units of work (:data:`POLL_WORK`) of one FCL test (collision or distance, with the BVH built on first use)."""
 _Box = tuple[float, float, float, float, float, float]
 """``(lx, ly, lz, hx, hy, hz)`` [m]."""
 _GROW = 1e-6
-"""Margin [m] by which the broad phase's boxes exceed the bounding boxes, so that rounding never drops a candidate."""
+"""Margin [m] by which the broad phase's boxes exceed the bounding boxes, so that rounding never drops a candidate;
+the numpy bounds of :data:`_NUMPY_CLUSTER` clusters are lowered by as much."""
 DISTANCE_MEMO = 4096
 """Free poses whose distance :class:`CollisionChecker` remembers (stages query some states again); cleared when full."""
 
@@ -122,39 +151,188 @@ def _gap(box: _Box, x: float, y: float, z: float) -> float:
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-class _BroadPhase:
-    """FCL's dynamic AABB tree (``DynamicAABBTreeCollisionManager``) over axis-aligned boxes.
+class _Work:
+    """The work of the queries over one :class:`_Index`, counted, and the poll called every :data:`POLL_WORK` units."""
 
-    It only proposes candidates; the caller's ``visit`` function makes the exact test, so the
-    answers are those of a loop over every box. Each box is registered as an ``fcl.Box`` proxy
-    grown by :data:`_GROW` and found again in the callbacks by its centre (python-fcl hands the
-    callbacks new wrapper objects, not the registered ones); boxes with the same centre share one
-    proxy that holds them all. A query moves a probe of the caller's to the query point: an FCL
+    def __init__(self) -> None:
+        self.done = 0
+        self.poll: Callable[[], None] | None = None
+        self._next = POLL_WORK
+
+    def spend(self, units: int) -> None:
+        """Count ``units`` of work; once :data:`POLL_WORK` more are done since the last poll, poll (it may raise)."""
+        done = self.done = self.done + units
+        if done >= self._next:
+            self._next = done + POLL_WORK
+            if self.poll is not None:
+                self.poll()
+
+
+def _sift_units(count: int) -> int:
+    """Units of work (:data:`POLL_WORK`) of looking at the bounds of ``count`` boxes with numpy at once."""
+    return 4 + count // 16
+
+
+class _Pruning:
+    """How a distance query prunes: exactly until it has made :data:`EXACT_DISTANCES` FCL distance computations,
+    then at :data:`CLEARANCE_TOLERANCE`, so that its answer is a lower bound within that fraction of the minimum."""
+
+    __slots__ = ("computed", "shrink")
+
+    def __init__(self) -> None:
+        self.computed, self.shrink = 0, 1.0
+
+    def reset(self) -> None:
+        self.computed, self.shrink = 0, 1.0
+
+    def computing(self) -> None:
+        """Count one FCL distance computation."""
+        self.computed += 1
+        if self.computed >= EXACT_DISTANCES:
+            self.shrink = 1.0 / (1.0 + CLEARANCE_TOLERANCE)
+
+    def cut(self, best: float) -> float:
+        """Obstacles whose lower bound is at least this need no distance computation, given the best so far."""
+        return best * self.shrink
+
+
+_MAX_DEPTH = 20
+"""Deepest level of :func:`_clusters`' cells (2^20 cells a side)."""
+_MAX_CLUSTER = 1024
+"""Most boxes in one cluster of a cell that is not split further (a dense cell is cut into clusters of this many)."""
+
+
+def _clusters(boxes: np.ndarray) -> list[np.ndarray]:
+    """The broad phase's clusters: indices of boxes that lie close together, about :data:`CLUSTER_SIZE` to a cluster.
+
+    Cells of an octree over the boxes' centres are split while they hold more than :data:`CLUSTER_SIZE`
+    boxes, down to cells four times the median box size; a box larger than its cell is a cluster of its
+    own, and an unsplit cell with more than :data:`_MAX_CLUSTER` boxes becomes several clusters. So a
+    sparse world gets clusters of a few boxes, and a dense block of small boxes a few large clusters that
+    the queries sift with numpy.
+    """
+    low, high = boxes[:, :3], boxes[:, 3:]
+    centres = (low + high) / 2
+    extent = (high - low).max(axis=1)
+    origin = low.min(axis=0)
+    cell = max(float((high.max(axis=0) - origin).max()), 1e-9)
+    floor = 4.0 * float(np.median(extent))
+    out: list[np.ndarray] = []
+    left = np.arange(len(boxes))
+    for depth in range(_MAX_DEPTH + 1):
+        large = extent[left] > cell
+        out.extend(left[large, None])
+        left = left[~large]
+        if not len(left):
+            break
+        keys = np.floor((centres[left] - origin) / cell).astype(np.int64)
+        codes = (keys[:, 0] << 42) | (keys[:, 1] << 21) | keys[:, 2]
+        _, group, counts = np.unique(codes, return_inverse=True, return_counts=True)
+        order = np.argsort(group, kind="stable")
+        final = cell <= floor or depth == _MAX_DEPTH
+        split = []
+        for members, count in zip(np.split(left[order], np.cumsum(counts)[:-1]), counts.tolist(), strict=True):
+            if count <= CLUSTER_SIZE:
+                out.append(members)
+            elif final:
+                out.extend(np.array_split(members, -(-count // _MAX_CLUSTER)))
+            else:
+                split.append(members)
+        if not split:
+            break
+        left = np.concatenate(split)
+        cell /= 2.0
+    return out
+
+
+class _Cluster:
+    """One leaf of the broad phase: the indices of its boxes and, for more than :data:`_NUMPY_CLUSTER`, their bounds.
+
+    Attributes
+    ----------
+    members : tuple of int
+    index : (m,) int or None
+        ``members`` as an array, for a cluster sifted with numpy (else None).
+    low, high, centre, half : (m, 3) float
+        Bounds, centres and half sizes of its boxes [m] (empty for a small cluster).
+    whole : _Cluster
+        For a numpy cluster, the bounds of all its boxes together as a cluster of one box (else itself).
+    """
+
+    __slots__ = ("centre", "half", "high", "index", "low", "members", "whole")
+
+    def __init__(self, members: np.ndarray, boxes: np.ndarray) -> None:
+        self.members: tuple[int, ...] = tuple(members.tolist())
+        self.index: np.ndarray | None = None
+        self.low = self.high = self.centre = self.half = np.zeros((0, 3))
+        self.whole: _Cluster = self
+        if len(members) > _NUMPY_CLUSTER:
+            self.index = members
+            self.low, self.high = boxes[members, :3], boxes[members, 3:]
+            self.centre = (self.low + self.high) / 2
+            self.half = (self.high - self.low) / 2
+            self.whole = _Cluster.around(self.low.min(axis=0), self.high.max(axis=0))
+
+    @classmethod
+    def around(cls, low: np.ndarray, high: np.ndarray) -> _Cluster:
+        """A cluster of one box with these bounds and no members: the bounds of a whole numpy cluster."""
+        box = cls.__new__(cls)
+        box.members, box.index = (), None
+        box.low, box.high = low[None, :], high[None, :]
+        box.centre, box.half = (box.low + box.high) / 2, (box.high - box.low) / 2
+        box.whole = box
+        return box
+
+
+class _BroadPhase:
+    """FCL's dynamic AABB tree (``DynamicAABBTreeCollisionManager``) over clusters of axis-aligned boxes.
+
+    It only proposes candidates; the caller's functions make the exact tests, so the answers are those
+    of a loop over every box. Each cluster of boxes (:func:`_clusters`) is registered as an ``fcl.Box``
+    proxy of its bounds grown by :data:`_GROW` and found again in the callbacks by its centre
+    (python-fcl hands the callbacks new wrapper objects, not the registered ones); clusters with the
+    same centre share one proxy. A query moves a probe of the caller's to the query point: an FCL
     object whose axis-aligned box is the reach around the point (a tiny sphere for
     :class:`PointClearance`, a box that holds the robot at its pose for :class:`CollisionChecker`),
-    so that one tree serves both.
+    so that one tree serves both. The boxes of a cluster are looked at one by one, or, past
+    :data:`_NUMPY_CLUSTER` boxes, sifted with numpy by the caller's bounds first.
+
+    Every box looked at and every exact test is counted in ``work`` (:class:`_Work`), whose poll may
+    raise: FCL would swallow an exception raised in its callbacks, so the search is stopped there
+    and the exception raised again when FCL returns.
 
     Parameters
     ----------
     boxes : (n, 6) float
-        ``(lx, ly, lz, hx, hy, hz)`` of every box [m]; ``visit`` receives indices into it.
+        ``(lx, ly, lz, hx, hy, hz)`` of every box [m]; the callers' functions receive indices into it.
+    work : _Work
     """
 
-    def __init__(self, boxes: np.ndarray) -> None:
-        centres = (boxes[:, :3] + boxes[:, 3:]) / 2
-        halves = np.maximum(centres - boxes[:, :3], boxes[:, 3:] - centres)
+    def __init__(self, boxes: np.ndarray, work: _Work) -> None:
+        self._work = work
+        clusters = _clusters(boxes)
+        order = np.concatenate(clusters)
+        starts = np.cumsum([0] + [len(c) for c in clusters[:-1]])
+        low = np.minimum.reduceat(boxes[order, :3], starts, axis=0)
+        high = np.maximum.reduceat(boxes[order, 3:], starts, axis=0)
+        centres = (low + high) / 2
+        halves = np.maximum(centres - low, high - centres)
         # grouped by the bytes of the centre, which are those of the proxy's translation in the callbacks
         groups: dict[bytes, list[int]] = {}
-        for i, key in enumerate(map(np.ndarray.tobytes, centres)):
-            groups.setdefault(key, []).append(i)
+        for c, key in enumerate(map(np.ndarray.tobytes, centres)):
+            groups.setdefault(key, []).append(c)
         sizes = (2.0 * (halves + _GROW)).tolist()
-        self._groups: dict[bytes, tuple[int, ...]] = {}
+        self._groups: dict[bytes, _Cluster] = {}
         proxies = []
-        for key, members in groups.items():
-            size = sizes[members[0]] if len(members) == 1 else (2.0 * (halves[members].max(axis=0) + _GROW)).tolist()
+        for key, ids in groups.items():
+            if len(ids) == 1:
+                members, size = clusters[ids[0]], sizes[ids[0]]
+            else:
+                members = np.concatenate([clusters[c] for c in ids])
+                size = (2.0 * (halves[ids].max(axis=0) + _GROW)).tolist()
             proxy = fcl.CollisionObject(fcl.Box(*size))
-            proxy.setTranslation(centres[members[0]])  # cheaper than an fcl.Transform
-            self._groups[key] = tuple(members)
+            proxy.setTranslation(centres[ids[0]])  # cheaper than an fcl.Transform
+            self._groups[key] = _Cluster(members, boxes)
             proxies.append(proxy)
         self._proxies = proxies  # the manager keeps raw pointers: hold the Python objects
         self._manager = fcl.DynamicAABBTreeCollisionManager()
@@ -162,145 +340,251 @@ class _BroadPhase:
         self._manager.setup()
         self._t = np.zeros(3)
         self._contains: Callable[[int], bool] = _never
+        self._sift: Callable[[_Cluster], np.ndarray] = _none
         self._closer: Callable[[int, float], float] = _keep
+        self._bound: Callable[[_Cluster], np.ndarray] = _unbounded
+        self._cut: Callable[[float], float] = _same
         self._found = False
         self._best = math.inf
+        self._error: BaseException | None = None
 
     def _move(self, probe: fcl.CollisionObject, x: float, y: float, z: float) -> None:
         t = self._t
         t[0], t[1], t[2] = x, y, z
         probe.setTranslation(t)
 
+    def _raise_stored(self) -> None:
+        """Raise again the exception a callback stopped the search for."""
+        error, self._error = self._error, None
+        if error is not None:
+            raise error
+
     def any_containing(
-        self, probe: fcl.CollisionObject, x: float, y: float, z: float, contains: Callable[[int], bool]
+        self,
+        probe: fcl.CollisionObject,
+        x: float,
+        y: float,
+        z: float,
+        contains: Callable[[int], bool],
+        sift: Callable[[_Cluster], np.ndarray],
     ) -> bool:
         """Whether ``contains(i)`` is true for some box ``i`` within the probe's reach of ``(x, y, z)`` [m].
 
-        ``probe`` is moved to the point; ``contains`` is called only for boxes its axis-aligned box
-        overlaps (to within :data:`_GROW`), until it first returns True.
+        ``probe`` is moved to the point; ``contains`` is called only for boxes of the clusters its
+        axis-aligned box overlaps (to within :data:`_GROW`), and in a numpy cluster only for the boxes
+        ``sift(cluster)`` marks (a superset of those ``contains`` accepts; asked first of the cluster's
+        ``whole``), until it first returns True.
         """
         self._move(probe, x, y, z)
-        self._contains = contains
+        self._contains, self._sift = contains, sift
         self._found = False
         self._manager.collide(probe, None, self._on_overlap)
+        self._raise_stored()
         return self._found
 
     def nearest(
-        self, probe: fcl.CollisionObject, x: float, y: float, z: float, closer: Callable[[int, float], float]
+        self,
+        probe: fcl.CollisionObject,
+        x: float,
+        y: float,
+        z: float,
+        closer: Callable[[int, float], float],
+        bound: Callable[[_Cluster], np.ndarray],
+        cut: Callable[[float], float],
     ) -> float:
         """The smallest value ``closer`` reaches, visiting the boxes nearest ``(x, y, z)`` first.
 
         ``probe`` is moved to the point. ``closer(i, best)`` returns ``min(best, d_i)`` for a value
-        ``d_i`` no smaller than the distance from the probe's axis-aligned box to box ``i``; boxes
-        farther than the best value so far are not visited, and the search stops at 0. Returns
-        ``inf`` when no box is visited.
+        ``d_i`` no smaller than the distance from the probe's axis-aligned box to box ``i``;
+        ``bound(cluster)`` gives lower bounds of those values for the boxes of a numpy cluster (asked
+        first of its ``whole``), which are visited in their order. Clusters and boxes whose bound is
+        at least ``cut(best)`` are not visited (``cut(best) = best`` prunes exactly), and the search
+        stops at 0. Returns ``inf`` when no box is visited.
         """
         self._move(probe, x, y, z)
-        self._closer = closer
+        self._closer, self._bound, self._cut = closer, bound, cut
         self._best = math.inf
         self._manager.distance(probe, None, self._on_near)
+        self._raise_stored()
         return self._best
 
     def _on_overlap(self, o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: object) -> bool:
-        contains = self._contains
-        for i in self._groups[o1.getTranslation().tobytes()]:
-            if contains(i):
-                self._found = True
-                return True
-        return False
+        try:
+            cluster = self._groups[o1.getTranslation().tobytes()]
+            if cluster.index is None:
+                self._work.spend(len(cluster.members))
+                candidates: Iterable[int] = cluster.members
+            elif self._sift(cluster.whole)[0]:  # (else no box of it can touch)
+                self._work.spend(_sift_units(len(cluster.members)))
+                candidates = cluster.index[self._sift(cluster)].tolist()
+            else:
+                return False
+            contains = self._contains
+            for i in candidates:
+                if contains(i):
+                    self._found = True
+                    return True
+            return False
+        except BaseException as exc:  # noqa: BLE001 - FCL would swallow it: raised again once FCL returns
+            self._error = exc
+            return True
 
     def _on_near(self, o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: object) -> tuple[bool, float]:
-        best = self._best
-        closer = self._closer
-        for i in self._groups[o1.getTranslation().tobytes()]:
-            best = closer(i, best)
-        self._best = best
-        return best <= 0.0, best
+        try:
+            cluster = self._groups[o1.getTranslation().tobytes()]
+            best, closer, cut = self._best, self._closer, self._cut
+            if cluster.index is None:
+                self._work.spend(len(cluster.members))
+                for i in cluster.members:
+                    best = closer(i, best)
+            elif self._bound(cluster.whole)[0] < cut(best):  # (else every box of it is beyond the cut)
+                self._work.spend(_sift_units(len(cluster.members)))
+                lower = self._bound(cluster)
+                members = cluster.members
+                for k, low in zip(np.argsort(lower).tolist(), np.sort(lower).tolist(), strict=True):
+                    if low >= cut(best):
+                        break  # this box and the ones after it are farther than the nearest one so far
+                    best = closer(members[k], best)
+            self._best = best
+            return best <= 0.0, cut(best)
+        except BaseException as exc:  # noqa: BLE001 - FCL would swallow it: raised again once FCL returns
+            self._error = exc
+            return True, 0.0
 
 
 def _never(i: int) -> bool:
     return False
 
 
+def _none(cluster: _Cluster) -> np.ndarray:
+    return np.zeros(len(cluster.low), dtype=bool)
+
+
 def _keep(i: int, best: float) -> float:
     return best
 
 
-class _Objects:
-    """The obstacles' FCL objects, each built on first use (a large scene builds only those near a query)."""
+def _unbounded(cluster: _Cluster) -> np.ndarray:
+    return np.full(len(cluster.members), math.inf)
 
-    def __init__(self, obstacles: Sequence[Obstacle], eager: bool) -> None:
-        self._obstacles = obstacles
-        self._objects: list[fcl.CollisionObject | None] = [ob.fcl_object() if eager else None for ob in obstacles]
 
-    def __getitem__(self, i: int) -> fcl.CollisionObject:
-        obj = self._objects[i]
-        if obj is None:
-            obj = self._objects[i] = self._obstacles[i].fcl_object()
-        return obj
+def _same(best: float) -> float:
+    return best
+
+
+def _norms(gaps: np.ndarray) -> np.ndarray:
+    """Row norms of an (m, 3) array."""
+    return np.sqrt(np.einsum("ij,ij->i", gaps, gaps))
 
 
 class _Index:
-    """What the queries over one tuple of obstacles share, built once: boxes, FCL objects, broad phase.
+    """What the queries over one tuple of obstacles share, built once: their boxes, FCL objects, broad phase, work.
 
-    A :class:`CollisionChecker` and the :class:`PointClearance` of its
+    The queries see *parts*: each obstacle is one part, except a :class:`~kat_ompl.world.obstacles.VoxelObstacle`,
+    each of whose boxes is a part (taken from its arrays, with no object per box). A
+    :class:`CollisionChecker` and the :class:`PointClearance` of its
     :meth:`~CollisionChecker.point_clearance` use the same one.
 
     Parameters
     ----------
     obstacles : tuple of Obstacle
     broad_phase : bool or None
-        As for :class:`CollisionChecker`.
+        As for :class:`CollisionChecker`, by the number of parts.
 
     Attributes
     ----------
     obstacles : tuple of Obstacle
     array : (n, 6) float
-        ``(lx, ly, lz, hx, hy, hz)`` of every obstacle's bounding box [m] (its ``bounds``, in one pass).
+        ``(lx, ly, lz, hx, hy, hz)`` of every part's bounding box [m] (an obstacle's ``bounds``, a voxel's box).
     boxes : list of tuple
         The rows of ``array`` as tuples of floats, for the loops.
     first_vertices : (n, 3) float
-        The first of each obstacle's ``vertices`` [m].
+        A vertex of each part [m] (the first of an obstacle's ``vertices``, a corner of a voxel).
     broad : _BroadPhase or None
         The tree over ``array``, or None for the loop.
-    objects : _Objects
-        The FCL objects: built on first use with the broad phase, at once without.
+    work : _Work
+        The work of every query over these parts, and its poll.
     """
 
     def __init__(self, obstacles: tuple[Obstacle, ...], broad_phase: bool | None) -> None:
         self.obstacles = obstacles
-        if obstacles:
-            vertices = [ob.vertices for ob in obstacles]
-            starts = np.cumsum([0] + [len(v) for v in vertices[:-1]])
-            stacked = np.concatenate(vertices)
-            low = np.minimum.reduceat(stacked, starts, axis=0)
-            high = np.maximum.reduceat(stacked, starts, axis=0)
-            self.array = np.hstack([low, high])
-            self.first_vertices = stacked[starts]
-        else:
-            self.array, self.first_vertices = np.zeros((0, 6)), np.zeros((0, 3))
-        self.boxes: list[_Box] = list(map(tuple, self.array.tolist()))
-        use_broad = len(obstacles) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
-        self.broad = _BroadPhase(self.array) if use_broad and obstacles else None
-        self.objects = _Objects(obstacles, eager=self.broad is None)
+        arrays, firsts, owners, local = [], [], [], []
+        plain: list[Obstacle] = []
+        for ob in (*obstacles, None):
+            if ob is not None and not isinstance(ob, VoxelObstacle):
+                plain.append(ob)
+                continue
+            if plain:  # a run of plain obstacles: bounds from their vertices, in one pass
+                vertices = [p.vertices for p in plain]
+                starts = np.cumsum([0] + [len(v) for v in vertices[:-1]])
+                stacked = np.concatenate(vertices)
+                low = np.minimum.reduceat(stacked, starts, axis=0)
+                arrays.append(np.hstack([low, np.maximum.reduceat(stacked, starts, axis=0)]))
+                firsts.append(stacked[starts])
+                owners += plain
+                local.append(np.full(len(plain), -1))
+                plain = []
+            if ob is not None:
+                arrays.append(ob.part_bounds)
+                firsts.append(ob.part_corners)
+                owners += [ob] * len(ob)
+                local.append(np.arange(len(ob)))
+        self.array: np.ndarray = np.concatenate(arrays) if arrays else np.zeros((0, 6))
+        self.first_vertices = np.concatenate(firsts) if firsts else np.zeros((0, 3))
+        self._owners: list[Obstacle] = owners
+        self._local = np.concatenate(local) if local else np.zeros(0, dtype=int)
+        rows: list[Any] = self.array.tolist()
+        self.boxes: list[_Box] = list(map(tuple, rows))
+        self.work = _Work()
+        use_broad = len(owners) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
+        self.broad = _BroadPhase(self.array, self.work) if use_broad and owners else None
+        self._objects: list[fcl.CollisionObject | None] = [None] * len(owners)
+        if self.broad is None:  # the loop: every object at once
+            for i in range(len(owners)):
+                self.fcl_object(i)
+
+    def fcl_object(self, i: int) -> fcl.CollisionObject:
+        """Part ``i``'s FCL object, built on first use (a large world builds only those near a query)."""
+        obj = self._objects[i]
+        if obj is None:
+            owner = self._owners[i]
+            obj = owner.part_fcl_object(int(self._local[i])) if isinstance(owner, VoxelObstacle) else owner.fcl_object()
+            self._objects[i] = obj
+        return obj
+
+    def contains(self, i: int, x: float, y: float, z: float) -> bool:
+        """Whether the world point is inside part ``i``."""
+        owner = self._owners[i]
+        if isinstance(owner, VoxelObstacle):
+            return owner.part_contains(int(self._local[i]), x, y, z)
+        return owner.contains(x, y, z)
+
+    def voxel(self, i: int) -> tuple[VoxelObstacle, int] | None:
+        """The voxel map part ``i`` belongs to and its box's index in it, or None for a whole obstacle."""
+        owner = self._owners[i]
+        return (owner, int(self._local[i])) if isinstance(owner, VoxelObstacle) else None
 
 
 class CollisionChecker:
     """Collision and clearance queries of one robot against fixed obstacles.
 
-    From :data:`BROAD_PHASE_MIN` obstacles on, candidates come from FCL's dynamic AABB tree
-    (:class:`_BroadPhase`) instead of a loop over every obstacle; the answers are the same.
+    From :data:`BROAD_PHASE_MIN` parts on (obstacles, each box of a voxel map counted), candidates
+    come from FCL's dynamic AABB tree (:class:`_BroadPhase`) instead of a loop over every part; the
+    answers are the same. A clearance query that needs more than :data:`EXACT_DISTANCES` FCL distance
+    computations prunes at :data:`CLEARANCE_TOLERANCE` and returns a lower bound within that fraction
+    of the minimum (``docs/scenes.md``).
 
     Parameters
     ----------
     obstacles : iterable of Obstacle
-        :class:`~kat_ompl.world.scene.BoxObstacle`, :class:`~kat_ompl.world.scene.MeshObstacle`
-        or :class:`~kat_ompl.world.scene.WallObstacle` objects (anything with ``bounds``,
-        ``vertices``, ``fcl_object()`` and ``contains(x, y, z)``).
+        :class:`~kat_ompl.world.scene.BoxObstacle`, :class:`~kat_ompl.world.scene.MeshObstacle`,
+        :class:`~kat_ompl.world.scene.WallObstacle` or :class:`~kat_ompl.world.scene.VoxelObstacle`
+        objects (anything with ``bounds``, ``vertices``, ``fcl_object()`` and ``contains(x, y, z)``,
+        or a voxel map's arrays).
     robot : RobotGeometry
         The robot's collision geometry.
     broad_phase : bool or None
-        Use the broad phase (True), the loop (False), or decide by the obstacle count (None).
+        Use the broad phase (True), the loop (False), or decide by the part count (None).
     """
 
     def __init__(self, obstacles: Iterable[Obstacle], robot: RobotGeometry, broad_phase: bool | None = None) -> None:
@@ -323,6 +607,7 @@ class CollisionChecker:
             self._body_point = (x, y, z)
         index = self._index = _Index(self.obstacles, broad_phase)
         self._boxes = index.boxes
+        self._work = index.work
         # an obstacle small enough to fit in the robot may be inside it, and then so is its first vertex
         fits = robot.is_solid & ((index.array[:, 3:] - index.array[:, :3]).max(axis=1) <= 2.0 * radius)
         self._fits: list[bool] = fits.tolist()
@@ -340,20 +625,43 @@ class CollisionChecker:
         body = robot.mesh().vertices
         low, high = body.min(axis=0), body.max(axis=0)
         self._body_box: tuple[float, ...] = (*((low + high) / 2).tolist(), *((high - low) / 2).tolist())
+        self._body_centre, self._body_half = (low + high) / 2, (high - low) / 2
         # the last pose's probe: (pose, (probe, centre)); the empty pose matches none
         self._probed: tuple[tuple[float, ...], tuple[fcl.CollisionObject, float, float, float]]
         self._probed = ((), (self._object, 0.0, 0.0, 0.0))
-        self._objects = index.objects
+        # the last pose's frame for the numpy clusters: (pose, (position, rotation, |rotation|, reach low, high))
+        self._framed: tuple[tuple[float, ...], tuple[np.ndarray, ...]] = ((), ())
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
         # the last pose (x, y, z, qw, qx, qy, qz) the exact tests found free: a clearance query of it,
         # which usually follows its validity check, needs only the distance
         self._free: tuple[float, ...] = ()
         self._distances: dict[tuple[float, ...], float] = {}  # (x, y, z, qw, qx, qy, qz) -> distance
+        self._pruning = _Pruning()
 
     def point_clearance(self) -> PointClearance:
         """The :class:`PointClearance` of the same obstacles, sharing this checker's boxes, FCL objects, broad phase."""
         return PointClearance._of(self._index)
+
+    @property
+    def work(self) -> int:
+        """Units of work (:data:`POLL_WORK`) done so far by the queries of this checker and its point clearance."""
+        return self._work.done
+
+    @contextlib.contextmanager
+    def polling(self, poll: Callable[[], None]) -> Iterator[None]:
+        """Within the block, call ``poll()`` every :data:`POLL_WORK` units of query work (point clearance included).
+
+        So that a caller with a deadline hears of it inside a long query, not only between queries:
+        an exception ``poll`` raises ends the query it was called in and propagates from it (the checker
+        stays usable). The poll of an enclosing block is restored at the end.
+        """
+        work = self._work
+        outer, work.poll = work.poll, poll
+        try:
+            yield
+        finally:
+            work.poll = outer
 
     def _place(self, x: float, y: float, z: float, quaternion: Vector) -> None:
         t = self._translation
@@ -377,7 +685,7 @@ class CollisionChecker:
         if self._broad is not None:
             self._pose = (x, y, z, quaternion)
             self._placed = False
-            if self._broad.any_containing(*self._probe(x, y, z, quaternion), self._hits):
+            if self._broad.any_containing(*self._probe(x, y, z, quaternion), self._hits, self._sift):
                 return True
             self._free = (x, y, z, *quaternion)
             return False
@@ -434,8 +742,50 @@ class CollisionChecker:
             high.append(min(mid + half, p + r))
         return (low[0], low[1], low[2], high[0], high[1], high[2])
 
+    def _frame(self) -> tuple[np.ndarray, ...]:
+        """The current pose for numpy: position, rotation (body to world), its absolute values, reach low and high."""
+        x, y, z, quaternion = self._pose
+        key = (x, y, z, *quaternion)
+        if key != self._framed[0]:
+            reach = np.array(self._reach(x, y, z, quaternion))
+            rotation = quat_to_matrix(quaternion)
+            self._framed = (key, (np.array([x, y, z]), rotation, np.abs(rotation), reach[:3], reach[3:]))
+        return self._framed[1]
+
+    def _body_gaps(self, cluster: _Cluster) -> np.ndarray:
+        """(m, 3): per body axis, how far each box's bounds, turned into the body frame, are from the robot's box [m].
+
+        Negative or zero on every axis where they overlap; the norm of the positive parts is a lower bound
+        of the distance (the robot lies in its body-frame box, each box in its turned bounds).
+        """
+        p, rotation, absolute, _, _ = self._frame()
+        centre = (cluster.centre - p) @ rotation  # R^T (c - p), row by row
+        half = cluster.half @ absolute
+        return np.abs(centre - self._body_centre) - half - self._body_half
+
+    def _sift(self, cluster: _Cluster) -> np.ndarray:
+        """Which boxes of a numpy cluster may touch the robot at the current pose (all that :meth:`_hits` accepts)."""
+        p, _, _, low, high = self._frame()
+        r = self._radius
+        grown = ((cluster.low - r - _GROW <= p) & (p <= cluster.high + r + _GROW)).all(axis=1)
+        reach = ((cluster.low <= high + _GROW) & (cluster.high >= low - _GROW)).all(axis=1)
+        body = (self._body_gaps(cluster) <= _GROW).all(axis=1)
+        out: np.ndarray = grown & reach & body
+        return out
+
+    def _bound(self, cluster: _Cluster) -> np.ndarray:
+        """Lower bounds [m] of the robot's distance to the boxes of a numpy cluster, at the current pose.
+
+        The larger of two, each less :data:`_GROW`: the gap between the reach box and the box's bounds in
+        the world, and the gap between the robot's box and the box's bounds turned into the body frame.
+        """
+        _, _, _, low, high = self._frame()
+        world = np.maximum(np.maximum(low - cluster.high, cluster.low - high), 0.0)
+        body = np.maximum(self._body_gaps(cluster), 0.0)
+        return np.maximum(_norms(world), _norms(body)) - _GROW
+
     def _hits(self, i: int) -> bool:
-        """The loop's test of obstacle ``i`` at the current pose: grown bounding box, then :meth:`_touches`."""
+        """The loop's test of part ``i`` at the current pose: grown bounding box, then :meth:`_touches`."""
         x, y, z, _ = self._pose
         lx, ly, lz, hx, hy, hz = self._boxes[i]
         r = self._radius  # the loop's grown boxes, bit for bit: lx - r is lx + (-r)
@@ -444,21 +794,21 @@ class CollisionChecker:
         return self._touches(i)
 
     def _touches(self, i: int) -> bool:
-        """Exact test of obstacle ``i`` at the current pose: FCL surfaces, then the two point tests."""
+        """Exact test of part ``i`` at the current pose: FCL surfaces, then the two point tests."""
         x, y, z, quaternion = self._pose
         if not self._placed:
             self._place(x, y, z, quaternion)
             self._placed = True
-        if fcl.collide(self._object, self._objects[i], self._request):
+        self._work.spend(_FCL_WORK)
+        if fcl.collide(self._object, self._index.fcl_object(i), self._request):
             return True
-        contains = self.obstacles[i].contains
         point = self._body_point
         if point is None:
-            if contains(x, y, z):
+            if self._index.contains(i, x, y, z):
                 return True
         else:
             px, py, pz = _rotate(quaternion, *point)
-            if contains(x + px, y + py, z + pz):
+            if self._index.contains(i, x + px, y + py, z + pz):
                 return True
         if not self._fits[i]:
             return False
@@ -468,7 +818,8 @@ class CollisionChecker:
     def clearance(self, position: Vector, quaternion: Vector) -> float:
         """Minimum distance [m] between the robot and the obstacles.
 
-        ``0.0`` in collision (never negative), ``inf`` without obstacles.
+        ``0.0`` in collision (never negative), ``inf`` without obstacles. Past :data:`EXACT_DISTANCES`
+        FCL distance computations in one query, a lower bound within :data:`CLEARANCE_TOLERANCE` of it.
         """
         if self._collides(position, quaternion):
             return 0.0
@@ -498,26 +849,32 @@ class CollisionChecker:
         return d
 
     def _measure(self, x: float, y: float, z: float, quaternion: Vector) -> float:
-        """Distance of a free pose from FCL."""
+        """Distance of a free pose from FCL (a lower bound within the tolerance once :class:`_Pruning` loosens)."""
         self._place(x, y, z, quaternion)
         self._pose = (x, y, z, quaternion)
+        pruning = self._pruning
+        pruning.reset()
         if self._broad is not None:
-            return max(self._broad.nearest(*self._probe(x, y, z, quaternion), self._closer), 0.0)
-        # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
-        best = math.inf
-        radius = self._radius
-        for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
-            if gap - radius >= best:
-                break  # this box and the ones after it are farther than the nearest obstacle so far
-            best = self._closer(i, best)
-        return max(best, 0.0)
+            best = self._broad.nearest(*self._probe(x, y, z, quaternion), self._closer, self._bound, pruning.cut)
+        else:
+            # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
+            best = math.inf
+            radius = self._radius
+            for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
+                if gap - radius >= pruning.cut(best):
+                    break  # this box and the ones after it are farther than the nearest obstacle so far
+                best = self._closer(i, best)
+        return max(pruning.cut(best), 0.0)
 
     def _closer(self, i: int, best: float) -> float:
-        """``min(best, distance to obstacle i)``; no FCL call when even the bounding sphere is farther."""
+        """``min(best, distance to part i)``; no FCL call when even the bounding sphere is farther than the cut."""
         x, y, z, _ = self._pose
-        if _gap(self._boxes[i], x, y, z) - self._radius >= best:
+        pruning = self._pruning
+        if _gap(self._boxes[i], x, y, z) - self._radius >= pruning.cut(best):
             return best
-        d: float = fcl.distance(self._object, self._objects[i], self._distance_request, self._distance_result)
+        self._work.spend(_FCL_WORK)
+        pruning.computing()
+        d: float = fcl.distance(self._object, self._index.fcl_object(i), self._distance_request, self._distance_result)
         return d if d < best else best
 
 
@@ -527,7 +884,7 @@ class PointClearance:
     Parameters
     ----------
     obstacles : iterable of obstacles
-        Scene obstacles (``bounds``, ``fcl_object()`` and ``contains(x, y, z)``).
+        Scene obstacles (``bounds``, ``fcl_object()`` and ``contains(x, y, z)``, or voxel maps).
     broad_phase : bool or None
         As for :class:`CollisionChecker`.
     """
@@ -543,10 +900,10 @@ class PointClearance:
         return query
 
     def _use(self, index: _Index) -> None:
+        self._index = index
         self._boxes = index.boxes
-        self._obstacles = index.obstacles
         self._broad = index.broad
-        self._objects = index.objects
+        self._work = index.work
         self._point = fcl.CollisionObject(fcl.Sphere(1e-9))  # also the broad phase's probe
         self._request = fcl.DistanceRequest()
         # one result for every query, set so that python-fcl never copies nearest points into it
@@ -554,30 +911,49 @@ class PointClearance:
         self._result.min_distance = -math.inf
         self._t = np.zeros(3)
         self._xyz = (0.0, 0.0, 0.0)
+        self._p = np.zeros(3)
+        self._pruning = _Pruning()
 
     def __call__(self, x: float, y: float, z: float) -> float:
         self._xyz = (x, y, z)
+        pruning = self._pruning
+        pruning.reset()
         if self._broad is not None:  # it moves the point
-            return max(self._broad.nearest(self._point, x, y, z, self._closer), 0.0)
+            self._p = np.array([x, y, z])
+            best = self._broad.nearest(self._point, x, y, z, self._closer, self._bound, pruning.cut)
+            return max(pruning.cut(best), 0.0)
         t = self._t
         t[0], t[1], t[2] = x, y, z
         self._point.setTranslation(t)
         # nearest bounding box first, so that the obstacles beyond the nearest distance cost no query
         best = math.inf
         for gap, i in sorted((_gap(box, x, y, z), i) for i, box in enumerate(self._boxes)):
-            if gap >= best:
+            if gap >= pruning.cut(best):
                 break  # this box and the ones after it are farther than the nearest obstacle so far
             best = self._closer(i, best)
             if best <= 0.0:
                 break
-        return max(best, 0.0)
+        return max(pruning.cut(best), 0.0)
+
+    def _bound(self, cluster: _Cluster) -> np.ndarray:
+        """Lower bounds [m] of the point's distance to the boxes of a numpy cluster: the gaps to their bounds."""
+        p = self._p
+        gaps = np.maximum(np.maximum(cluster.low - p, p - cluster.high), 0.0)
+        return _norms(gaps) - _GROW
 
     def _closer(self, i: int, best: float) -> float:
-        """``min(best, distance to obstacle i)``: 0 inside it; no FCL call when its bounding box is farther."""
+        """``min(best, distance to part i)``: 0 inside it; no FCL call when its bounding box is farther than the cut."""
         x, y, z = self._xyz
-        if _gap(self._boxes[i], x, y, z) >= best:
+        pruning = self._pruning
+        if _gap(self._boxes[i], x, y, z) >= pruning.cut(best):
             return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
-        if self._obstacles[i].contains(x, y, z):
+        voxel = self._index.voxel(i)
+        if voxel is not None:  # a box of a voxel map: its distance in closed form
+            d = voxel[0].part_distance(voxel[1], x, y, z)
+            return d if d < best else best
+        if self._index.contains(i, x, y, z):
             return 0.0
-        d: float = fcl.distance(self._point, self._objects[i], self._request, self._result)
+        self._work.spend(_FCL_WORK)
+        pruning.computing()
+        d = fcl.distance(self._point, self._index.fcl_object(i), self._request, self._result)
         return d if d < best else best

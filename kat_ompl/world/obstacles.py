@@ -1,7 +1,9 @@
-"""Obstacles: boxes, triangle meshes and walls with one window, each a closed solid with a mesh and an exact point test.
+"""Obstacles: boxes, triangle meshes, walls with one window and voxel maps, each with a mesh and an exact point test.
 
 A wall's mesh is the slab with its window cut out, triangulated here by hand (trimesh boolean
-operations would need ``manifold3d``).
+operations would need ``manifold3d``). A voxel map (:class:`VoxelObstacle`: an OctoMap's occupied
+leaves, a point cloud's occupied voxels) is one obstacle made of many axis-aligned boxes, kept as
+arrays: the collision checker tests each box as a solid of its own.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import fcl
 import numpy as np
 import trimesh
 
+from ..dynamics.rotations import quat_to_matrix
 from .fields import (
     _FieldError,
     _fmt,
@@ -30,7 +33,7 @@ from .geometry import (
 )
 from .inside import SolidTest
 
-__all__ = ["BoxObstacle", "MeshObstacle", "WallObstacle", "Window"]
+__all__ = ["BoxObstacle", "MeshObstacle", "VoxelObstacle", "WallObstacle", "Window"]
 
 _BOX_TEMPLATE = trimesh.creation.box()
 _BOX_CORNERS = np.array(_BOX_TEMPLATE.vertices)
@@ -512,4 +515,187 @@ class WallObstacle(_Solid):
         )
 
 
-Obstacle = BoxObstacle | MeshObstacle | WallObstacle
+_BOX_DIRECTIONS = np.rint(_BOX_TEMPLATE.face_normals).astype(np.int64)
+"""(12, 3) int: the outward axis of each triangle of :data:`_BOX_FACES` (two triangles per side of the box)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class VoxelObstacle:
+    """The occupied cells of a voxel map as one obstacle: axis-aligned boxes in the map's frame, placed in the world.
+
+    An OctoMap's occupied leaves or a point cloud's occupied voxels (:mod:`kat_ompl.world.maps` reads
+    both). The boxes are kept as arrays, not as one object each: the collision checker tests every
+    box as a solid of its own (:meth:`part_bounds`, :meth:`part_contains`, :meth:`part_fcl_object`),
+    and builds the FCL object of a box only when a query reaches it, sharing one BVH among the boxes
+    of one size.
+
+    Attributes
+    ----------
+    low, high : (n, 3) float
+        Lower and upper corners of the boxes in the map's frame [m], ``low < high``; read-only.
+    position : (3,) float
+        Translation of the map's frame in the world [m].
+    quaternion : (4,) float
+        Rotation ``[w, x, y, z]`` of the map's frame (map to world).
+    source : str
+        What the boxes are, for :meth:`describe`: ``"octomap"`` or ``"points"``.
+    file : Path or None
+        The map file.
+    note : str
+        The rest of the one-line summary, e.g. ``0.08 m leaves, unknown space free``.
+    """
+
+    kind: ClassVar[str] = "voxels"
+    low: np.ndarray
+    high: np.ndarray
+    position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    quaternion: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_IDENTITY))
+    source: str = "voxels"
+    file: Path | None = None
+    note: str = ""
+    _rotation: np.ndarray = dataclasses.field(init=False, repr=False)
+    _world: np.ndarray = dataclasses.field(init=False, repr=False)
+    _models: dict[bytes, fcl.BVHModel] = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "position", _vector("position", self.position, 3))
+        _set(self, "quaternion", _unit_quaternion("quaternion", self.quaternion))
+        low, high = (np.array(a, dtype=float) for a in (self.low, self.high))
+        if low.ndim != 2 or low.shape[1:] != (3,) or high.shape != low.shape:
+            raise ValueError(f"expected low and high of shape (n, 3), got {low.shape} and {high.shape}")
+        if not len(low):
+            raise _FieldError("file", "the map has no occupied cells")
+        if not (np.isfinite(low).all() and np.isfinite(high).all() and (high > low).all()):
+            raise ValueError("low and high must be finite, with high > low")
+        for array in (low, high):
+            array.flags.writeable = False
+        _set(self, "low", low)
+        _set(self, "high", high)
+        rotation = quat_to_matrix(self.quaternion)
+        rotation.flags.writeable = False
+        _set(self, "_rotation", rotation)
+        # the boxes' axis-aligned bounds in the world: the centre placed, the half sizes through |R|
+        centre = (low + high) / 2 @ rotation.T + self.position
+        half = (high - low) / 2 @ np.abs(rotation).T
+        world = np.hstack([centre - half, centre + half])
+        world.flags.writeable = False
+        _set(self, "_world", world)
+        _set(self, "_models", {})
+
+    def __len__(self) -> int:
+        """The number of boxes."""
+        return len(self.low)
+
+    @property
+    def part_bounds(self) -> np.ndarray:
+        """(n, 6) float, read-only: ``(lx, ly, lz, hx, hy, hz)`` of each box's axis-aligned bounds in the world [m]."""
+        return self._world
+
+    @property
+    def part_corners(self) -> np.ndarray:
+        """(n, 3) float: one corner of each box (its ``low`` corner) in the world [m]."""
+        return self.low @ self._rotation.T + self.position
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float: axis-aligned bounding box ``[low, high]`` of all the boxes in the world [m]."""
+        return np.array([self._world[:, :3].min(axis=0), self._world[:, 3:].max(axis=0)])
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(8 n, 3) float: the corners of every box in the world [m], eight per box."""
+        size = self.high - self.low
+        corners = (self.low[:, None, :] + (_BOX_CORNERS + 0.5) * size[:, None, :]).reshape(-1, 3)
+        return corners @ self._rotation.T + self.position
+
+    def _map_point(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """The world point in the map's frame."""
+        px, py, pz = self.position.tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._rotation.tolist()
+        dx, dy, dz = x - px, y - py, z - pz
+        return (
+            r00 * dx + r10 * dy + r20 * dz,
+            r01 * dx + r11 * dy + r21 * dz,
+            r02 * dx + r12 * dy + r22 * dz,
+        )
+
+    def part_contains(self, j: int, x: float, y: float, z: float) -> bool:
+        """Whether the world point is inside box ``j`` (boundary included)."""
+        u, v, w = self._map_point(x, y, z)
+        lx, ly, lz = self.low[j].tolist()
+        hx, hy, hz = self.high[j].tolist()
+        return lx <= u <= hx and ly <= v <= hy and lz <= w <= hz
+
+    def part_distance(self, j: int, x: float, y: float, z: float) -> float:
+        """Distance [m] from the world point to box ``j`` (0 inside it)."""
+        u, v, w = self._map_point(x, y, z)
+        lx, ly, lz = self.low[j].tolist()
+        hx, hy, hz = self.high[j].tolist()
+        du = lx - u if u < lx else (u - hx if u > hx else 0.0)
+        dv = ly - v if v < ly else (v - hy if v > hy else 0.0)
+        dw = lz - w if w < lz else (w - hz if w > hz else 0.0)
+        return math.sqrt(du * du + dv * dv + dw * dw)
+
+    def part_fcl_object(self, j: int) -> fcl.CollisionObject:
+        """FCL object of box ``j``: a BVH of its size (one for all the boxes of that size), placed by a transform."""
+        size = self.high[j] - self.low[j]
+        key = size.tobytes()
+        model = self._models.get(key)
+        if model is None:
+            model = self._models[key] = _bvh(_BOX_CORNERS * size, _BOX_FACES)
+        centre = self._rotation @ ((self.low[j] + self.high[j]) / 2) + self.position
+        return fcl.CollisionObject(model, fcl.Transform(self._rotation, centre))
+
+    def contains(self, x: float, y: float, z: float) -> bool:
+        """Whether the world point is inside some box (boundary included); a pass over every box."""
+        p = np.array(self._map_point(x, y, z))
+        return bool(((self.low <= p) & (p <= self.high)).all(axis=1).any())
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The boxes as one triangle mesh in the world, without the sides two boxes of one size share.
+
+        Two boxes of the same size side by side on the grid of that size (as an octree's leaves of one
+        depth are) hide each other's facing sides; both are left out, so the mesh is the surface of
+        the union (a closed surface, though not always a manifold one where boxes meet at an edge).
+        """
+        size = self.high - self.low
+        hidden = np.zeros((len(self.low), 6), dtype=bool)  # per box: -x, +x, -y, +y, -z, +z side hidden
+        shapes, group = np.unique(np.round(size, 9), axis=0, return_inverse=True)  # sizes equal to 1 nm
+        order = np.argsort(group, kind="stable")
+        for shape, rows in zip(shapes, np.split(order, np.cumsum(np.bincount(group))[:-1]), strict=True):
+            cells = np.rint(self.low[rows] / shape).astype(np.int64)
+            if not np.allclose(cells * shape, self.low[rows], rtol=0.0, atol=1e-9):
+                continue  # not on the grid of their size: every side is kept
+            cells -= cells.min(axis=0) - 1  # >= 1, so that a neighbour's cell is >= 0
+            span = cells.max(axis=0) + 2
+            if float(np.prod(span.astype(float))) >= 2.0**62:
+                continue
+            codes = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+            known = np.sort(codes)
+            for axis in range(3):
+                step = int(np.prod(span[axis + 1 :]))
+                for side, sign in ((2 * axis, -1), (2 * axis + 1, 1)):
+                    neighbour = codes + sign * step
+                    at = np.minimum(np.searchsorted(known, neighbour), len(known) - 1)
+                    hidden[rows, side] = known[at] == neighbour
+        side_of = np.argmax(np.abs(_BOX_DIRECTIONS), axis=1) * 2 + (_BOX_DIRECTIONS.sum(axis=1) > 0)
+        keep = ~hidden[:, side_of]  # (n, 12): the triangles of the visible sides
+        corners = (self.low[:, None, :] + (_BOX_CORNERS + 0.5) * size[:, None, :]).reshape(-1, 3)
+        faces = (_BOX_FACES[None, :, :] + 8 * np.arange(len(self.low))[:, None, None])[keep]
+        used = np.zeros(len(corners), dtype=bool)
+        used[faces.ravel()] = True  # the corners of hidden sides only are left out
+        renumber = np.cumsum(used) - 1
+        vertices = corners[used] @ self._rotation.T + self.position
+        return trimesh.Trimesh(vertices, renumber[faces], process=False)
+
+    def describe(self) -> str:
+        """One-line summary."""
+        name = self.file.name if self.file else self.source
+        extent = self.bounds
+        return (
+            f"{self.source} {name}: {len(self.low):,} boxes{', ' + self.note if self.note else ''}, "
+            f"within {_fmt(extent[0])} .. {_fmt(extent[1])} m"
+        )
+
+
+Obstacle = BoxObstacle | MeshObstacle | WallObstacle | VoxelObstacle
