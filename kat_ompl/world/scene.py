@@ -36,6 +36,7 @@ import trimesh
 from ..dynamics.model import QuadrotorModel
 from ..errors import DynamicsError, SceneError
 from ..files import write_atomic
+from . import maps
 from .collision import CollisionChecker
 from .fields import (
     _FieldError,
@@ -54,7 +55,7 @@ from .geometry import (
     RobotGeometry,
     quaternion_from_rpy_deg,
 )
-from .obstacles import BoxObstacle, MeshObstacle, Obstacle, WallObstacle, Window
+from .obstacles import BoxObstacle, MeshObstacle, Obstacle, VoxelObstacle, WallObstacle, Window
 
 __all__ = [
     "BoxObstacle",
@@ -63,6 +64,7 @@ __all__ = [
     "Pose",
     "RobotGeometry",
     "Scene",
+    "VoxelObstacle",
     "WallObstacle",
     "Window",
     "EXPORT_TYPES",
@@ -521,7 +523,7 @@ def _read_obstacles(items: list[Any], base: _MeshFolder) -> list[Obstacle]:
 def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
     if not isinstance(item, Mapping):
         raise _FieldError("type", f"expected a table with a type, got {_show(item)}")
-    kinds = ("box", "mesh", "wall")
+    kinds = ("box", "mesh", "wall", "octomap", "points")
     kind = item.get("type")
     if kind is None:
         raise _FieldError("type", f"missing required field (one of {', '.join(kinds)})")
@@ -541,6 +543,8 @@ def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
             scale=t.get("scale", 1.0),
             file=file,
         )
+    if kind in ("octomap", "points"):
+        return _read_voxels(kind, item, base, pose_keys)
     t = _table("", item, ("type", "position", "size", "thickness", "window"), ("normal",))
     w = _table("window", t["window"], ("width", "height", "angle_deg"), ("offset",))
     return WallObstacle(
@@ -552,6 +556,30 @@ def _read_obstacle(item: Any, base: _MeshFolder) -> Obstacle:
         window_angle_deg=w["angle_deg"],
         normal=t.get("normal", (1.0, 0.0, 0.0)),
         window_offset=w.get("offset", (0.0, 0.0)),
+    )
+
+
+def _read_voxels(kind: str, item: Mapping[str, Any], base: _MeshFolder, pose_keys: tuple[str, ...]) -> VoxelObstacle:
+    """A voxel map: ``type = "octomap"`` (optional ``unknown``) or ``"points"`` (``voxel``), placed like a mesh."""
+    octomap = kind == "octomap"
+    required, optional = ("type", "file") if octomap else ("type", "file", "voxel"), ("unknown",) if octomap else ()
+    t = _table("", item, required, (*optional, "position", *pose_keys))
+    file = maps.locate(t["file"], base.folder, base.allow_outside)
+    if octomap:
+        unknown = t.get("unknown", maps.UNKNOWN[0])
+        if unknown not in maps.UNKNOWN:
+            raise _FieldError("unknown", f"expected one of {', '.join(map(repr, maps.UNKNOWN))}, got {_show(unknown)}")
+        boxes = maps.read_octomap(file, unknown)
+    else:
+        boxes = maps.read_points(file, _number("voxel", t["voxel"], positive=True))
+    return VoxelObstacle(
+        low=boxes.low,
+        high=boxes.high,
+        position=t.get("position", (0.0, 0.0, 0.0)),
+        quaternion=_read_orientation(t),
+        source=kind,
+        file=file,
+        note=boxes.note,
     )
 
 
