@@ -378,7 +378,10 @@ def test_a_poll_that_raises_ends_the_query_and_the_checker_stays_usable() -> Non
     centres = rng.uniform((0.0, 0.0, 0.0), (0.2, 0.2, 0.04), (3000, 3))  # a dense block of 1 cm boxes
     boxes = BoxObstacle.axis_aligned(np.full((3000, 3), 0.01), centres)
     checker = CollisionChecker(boxes, ROBOT)
-    poses = [((x, 0.1, 0.3), q) for x in np.linspace(-0.3, 0.5, 40) for q in (LEVEL, yaw(30))]
+    rolled = (math.cos(0.2), math.sin(0.2), 0.0, 0.0)
+    poses = [
+        ((x, 0.1, z), q) for x in np.linspace(-0.3, 0.5, 40) for z in (0.3, 0.15) for q in (LEVEL, yaw(30), rolled)
+    ]
     calls = []
 
     def poll() -> None:
@@ -393,7 +396,7 @@ def test_a_poll_that_raises_ends_the_query_and_the_checker_stays_usable() -> Non
                 checker.check(p, q)
             except Stop:
                 stopped += 1
-    assert stopped == 1 and len(calls) > 3
+    assert stopped == 1 and len(calls) > 10
     assert all(b - a <= POLL_WORK + 128 for a, b in zip(calls, calls[1:], strict=False))
     fresh, points = CollisionChecker(boxes, ROBOT), PointClearance(boxes)
     shared = checker.point_clearance()

@@ -86,7 +86,7 @@ __all__ = [
 BROAD_PHASE_MIN = 16
 """Fewest obstacles (or boxes of voxel maps) for which the queries go through the broad phase instead of a loop."""
 CLUSTER_SIZE = 8
-"""Most boxes in one leaf of the broad phase's tree, except where a cell is too small to split (:func:`_clusters`)."""
+"""Boxes in one leaf of the broad phase's tree, but in dense cells and where they lie apart (:func:`_clusters`)."""
 _NUMPY_CLUSTER = 24
 """Clusters of more boxes than this are sifted with numpy (bounds of all their boxes at once) instead of one by one."""
 EXACT_DISTANCES = 64
@@ -196,53 +196,71 @@ class _Pruning:
         return best * self.shrink
 
 
-_MAX_DEPTH = 20
-"""Deepest level of :func:`_clusters`' cells (2^20 cells a side)."""
 _MAX_CLUSTER = 1024
-"""Most boxes in one cluster of a cell that is not split further (a dense cell is cut into clusters of this many)."""
+"""Most boxes in one cluster of a dense cell (a dense cell is cut into clusters of at most this many)."""
+_DENSE = 64
+"""More boxes than this with their centres in one cell of :func:`_clusters` make it a dense cell."""
 
 
 def _clusters(boxes: np.ndarray) -> list[np.ndarray]:
-    """The broad phase's clusters: indices of boxes that lie close together, about :data:`CLUSTER_SIZE` to a cluster.
+    """The broad phase's clusters: indices of boxes that lie close together, :data:`CLUSTER_SIZE` to a cluster.
 
-    Cells of an octree over the boxes' centres are split while they hold more than :data:`CLUSTER_SIZE`
-    boxes, down to cells four times the median box size; a box larger than its cell is a cluster of its
-    own, and an unsplit cell with more than :data:`_MAX_CLUSTER` boxes becomes several clusters. So a
-    sparse world gets clusters of a few boxes, and a dense block of small boxes a few large clusters that
-    the queries sift with numpy.
+    The cells of a grid of four times the median box size that hold the centres of more than
+    :data:`_DENSE` boxes (overlapping boxes, or boxes much smaller than the others) are dense: their
+    boxes make clusters of up to :data:`_MAX_CLUSTER`, which the queries sift with numpy. The other
+    boxes, in the order of the Morton code of their centres (which keeps neighbours together), are
+    cut into runs of :data:`CLUSTER_SIZE`; a run whose bounds span more than eight median box sizes
+    (a jump of the curve, a large box) is cut in halves, and so on down to single boxes. So a sparse
+    world keeps about one box a leaf, a map of voxels gets full leaves, and a dense block a few large ones.
     """
     low, high = boxes[:, :3], boxes[:, 3:]
     centres = (low + high) / 2
-    extent = (high - low).max(axis=1)
     origin = low.min(axis=0)
-    cell = max(float((high.max(axis=0) - origin).max()), 1e-9)
-    floor = 4.0 * float(np.median(extent))
+    cell = max(4.0 * float(np.median((high - low).max(axis=1))), 1e-9)
+    keys = np.floor((centres - origin) / cell).astype(np.int64)
+    _, group, counts = np.unique(keys @ np.array([1 << 42, 1 << 21, 1]), return_inverse=True, return_counts=True)
+    dense = counts[group] > _DENSE
     out: list[np.ndarray] = []
-    left = np.arange(len(boxes))
-    for depth in range(_MAX_DEPTH + 1):
-        large = extent[left] > cell
-        out.extend(left[large, None])
-        left = left[~large]
-        if not len(left):
-            break
-        keys = np.floor((centres[left] - origin) / cell).astype(np.int64)
-        codes = (keys[:, 0] << 42) | (keys[:, 1] << 21) | keys[:, 2]
-        _, group, counts = np.unique(codes, return_inverse=True, return_counts=True)
-        order = np.argsort(group, kind="stable")
-        final = cell <= floor or depth == _MAX_DEPTH
-        split = []
-        for members, count in zip(np.split(left[order], np.cumsum(counts)[:-1]), counts.tolist(), strict=True):
-            if count <= CLUSTER_SIZE:
-                out.append(members)
-            elif final:
-                out.extend(np.array_split(members, -(-count // _MAX_CLUSTER)))
-            else:
-                split.append(members)
-        if not split:
-            break
-        left = np.concatenate(split)
-        cell /= 2.0
+    if dense.any():
+        members = np.flatnonzero(dense)
+        order = members[np.argsort(group[members], kind="stable")]
+        sizes = np.bincount(group[members])
+        for run in _cut(order, np.cumsum([0, *sizes[sizes > 0][:-1]])):
+            out.extend(np.array_split(run, -(-len(run) // _MAX_CLUSTER)))
+    rest = np.flatnonzero(~dense)
+    if len(rest):
+        span = max(float((high.max(axis=0) - origin).max()), 1e-9)
+        grid = np.minimum((centres[rest] - origin) / span * (1 << 21), (1 << 21) - 1).astype(np.uint64)
+        order = rest[np.argsort(_spread(grid[:, 0]) << 2 | _spread(grid[:, 1]) << 1 | _spread(grid[:, 2]))]
+        length = CLUSTER_SIZE
+        while len(order):
+            starts = np.arange(0, len(order), length)
+            run_low = np.minimum.reduceat(low[order], starts, axis=0)
+            run_high = np.maximum.reduceat(high[order], starts, axis=0)
+            compact = (run_high - run_low).max(axis=1) <= 2.0 * cell
+            if length == 1:
+                compact[:] = True
+            runs = _cut(order, starts)
+            keep = compact.tolist()
+            out.extend(run for run, k in zip(runs, keep, strict=True) if k)
+            order = np.concatenate([run for run, k in zip(runs, keep, strict=True) if not k] or [rest[:0]])
+            length //= 2
     return out
+
+
+def _cut(order: np.ndarray, starts: np.ndarray) -> list[np.ndarray]:
+    """``order`` cut before each of ``starts`` (increasing, the first 0), as views."""
+    bounds = [*np.asarray(starts).tolist(), len(order)]
+    return [order[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _spread(v: np.ndarray) -> np.ndarray:
+    """The 21 low bits of each value, two zero bits after each (for a Morton code of three of them)."""
+    v = (v | v << np.uint64(32)) & np.uint64(0x1F00000000FFFF)
+    v = (v | v << np.uint64(16)) & np.uint64(0x1F0000FF0000FF)
+    v = (v | v << np.uint64(8)) & np.uint64(0x100F00F00F00F00F)
+    v = (v | v << np.uint64(4)) & np.uint64(0x10C30C30C30C30C3)
+    return (v | v << np.uint64(2)) & np.uint64(0x1249249249249249)
 
 
 class _Cluster:
@@ -255,8 +273,8 @@ class _Cluster:
         ``members`` as an array, for a cluster sifted with numpy (else None).
     low, high, centre, half : (m, 3) float
         Bounds, centres and half sizes of its boxes [m] (empty for a small cluster).
-    whole : _Cluster
-        For a numpy cluster, the bounds of all its boxes together as a cluster of one box (else itself).
+    whole : tuple of float
+        The bounds of all its boxes together, ``(lx, ly, lz, hx, hy, hz)`` [m].
     """
 
     __slots__ = ("centre", "half", "high", "index", "low", "members", "whole")
@@ -265,23 +283,13 @@ class _Cluster:
         self.members: tuple[int, ...] = tuple(members.tolist())
         self.index: np.ndarray | None = None
         self.low = self.high = self.centre = self.half = np.zeros((0, 3))
-        self.whole: _Cluster = self
+        rows = boxes[members]
+        self.whole: _Box = (*rows[:, :3].min(axis=0).tolist(), *rows[:, 3:].max(axis=0).tolist())
         if len(members) > _NUMPY_CLUSTER:
             self.index = members
-            self.low, self.high = boxes[members, :3], boxes[members, 3:]
+            self.low, self.high = rows[:, :3], rows[:, 3:]
             self.centre = (self.low + self.high) / 2
             self.half = (self.high - self.low) / 2
-            self.whole = _Cluster.around(self.low.min(axis=0), self.high.max(axis=0))
-
-    @classmethod
-    def around(cls, low: np.ndarray, high: np.ndarray) -> _Cluster:
-        """A cluster of one box with these bounds and no members: the bounds of a whole numpy cluster."""
-        box = cls.__new__(cls)
-        box.members, box.index = (), None
-        box.low, box.high = low[None, :], high[None, :]
-        box.centre, box.half = (box.low + box.high) / 2, (box.high - box.low) / 2
-        box.whole = box
-        return box
 
 
 class _BroadPhase:
@@ -340,8 +348,11 @@ class _BroadPhase:
         self._manager.setup()
         self._t = np.zeros(3)
         self._contains: Callable[[int], bool] = _never
+        self._reaches: Callable[[_Box], bool] = _never
         self._sift: Callable[[_Cluster], np.ndarray] = _none
         self._closer: Callable[[int, float], float] = _keep
+        self._key: Callable[[int], float] = _far
+        self._lower: Callable[[_Box], float] = _far
         self._bound: Callable[[_Cluster], np.ndarray] = _unbounded
         self._cut: Callable[[float], float] = _same
         self._found = False
@@ -366,17 +377,18 @@ class _BroadPhase:
         y: float,
         z: float,
         contains: Callable[[int], bool],
+        reaches: Callable[[_Box], bool],
         sift: Callable[[_Cluster], np.ndarray],
     ) -> bool:
         """Whether ``contains(i)`` is true for some box ``i`` within the probe's reach of ``(x, y, z)`` [m].
 
         ``probe`` is moved to the point; ``contains`` is called only for boxes of the clusters its
-        axis-aligned box overlaps (to within :data:`_GROW`), and in a numpy cluster only for the boxes
-        ``sift(cluster)`` marks (a superset of those ``contains`` accepts; asked first of the cluster's
-        ``whole``), until it first returns True.
+        axis-aligned box overlaps (to within :data:`_GROW`), and in a numpy cluster only if
+        ``reaches(cluster.whole)``, for the boxes ``sift(cluster)`` marks (a superset of those
+        ``contains`` accepts), until it first returns True.
         """
         self._move(probe, x, y, z)
-        self._contains, self._sift = contains, sift
+        self._contains, self._reaches, self._sift = contains, reaches, sift
         self._found = False
         self._manager.collide(probe, None, self._on_overlap)
         self._raise_stored()
@@ -389,6 +401,8 @@ class _BroadPhase:
         y: float,
         z: float,
         closer: Callable[[int, float], float],
+        key: Callable[[int], float],
+        lower: Callable[[_Box], float],
         bound: Callable[[_Cluster], np.ndarray],
         cut: Callable[[float], float],
     ) -> float:
@@ -396,13 +410,15 @@ class _BroadPhase:
 
         ``probe`` is moved to the point. ``closer(i, best)`` returns ``min(best, d_i)`` for a value
         ``d_i`` no smaller than the distance from the probe's axis-aligned box to box ``i``;
-        ``bound(cluster)`` gives lower bounds of those values for the boxes of a numpy cluster (asked
-        first of its ``whole``), which are visited in their order. Clusters and boxes whose bound is
-        at least ``cut(best)`` are not visited (``cut(best) = best`` prunes exactly), and the search
-        stops at 0. Returns ``inf`` when no box is visited.
+        ``key(i)`` is a quick lower bound of ``d_i``, by which the boxes of a small cluster are
+        visited, nearest first; ``lower(box)`` is a lower bound of that value for any box inside
+        ``box`` (asked of a numpy cluster's ``whole``), and ``bound(cluster)`` gives such bounds for
+        each box of a numpy cluster, which are visited in their order. Clusters and boxes whose bound is at least
+        ``cut(best)`` are not visited (``cut(best) = best`` prunes exactly), and the search stops at
+        0. Returns ``inf`` when no box is visited.
         """
         self._move(probe, x, y, z)
-        self._closer, self._bound, self._cut = closer, bound, cut
+        self._closer, self._key, self._lower, self._bound, self._cut = closer, key, lower, bound, cut
         self._best = math.inf
         self._manager.distance(probe, None, self._on_near)
         self._raise_stored()
@@ -414,7 +430,7 @@ class _BroadPhase:
             if cluster.index is None:
                 self._work.spend(len(cluster.members))
                 candidates: Iterable[int] = cluster.members
-            elif self._sift(cluster.whole)[0]:  # (else no box of it can touch)
+            elif self._reaches(cluster.whole):  # (else no box of it can touch)
                 self._work.spend(_sift_units(len(cluster.members)))
                 candidates = cluster.index[self._sift(cluster)].tolist()
             else:
@@ -435,9 +451,12 @@ class _BroadPhase:
             best, closer, cut = self._best, self._closer, self._cut
             if cluster.index is None:
                 self._work.spend(len(cluster.members))
-                for i in cluster.members:
+                key = self._key
+                for low, i in sorted([(key(i), i) for i in cluster.members]):
+                    if low >= cut(best):
+                        break  # this box and the ones after it are farther than the nearest one so far
                     best = closer(i, best)
-            elif self._bound(cluster.whole)[0] < cut(best):  # (else every box of it is beyond the cut)
+            elif self._lower(cluster.whole) < cut(best):  # (else every box of it is beyond the cut)
                 self._work.spend(_sift_units(len(cluster.members)))
                 lower = self._bound(cluster)
                 members = cluster.members
@@ -452,8 +471,12 @@ class _BroadPhase:
             return True, 0.0
 
 
-def _never(i: int) -> bool:
+def _never(i: object) -> bool:
     return False
+
+
+def _far(box: object) -> float:
+    return math.inf
 
 
 def _none(cluster: _Cluster) -> np.ndarray:
@@ -625,12 +648,12 @@ class CollisionChecker:
         body = robot.mesh().vertices
         low, high = body.min(axis=0), body.max(axis=0)
         self._body_box: tuple[float, ...] = (*((low + high) / 2).tolist(), *((high - low) / 2).tolist())
-        self._body_centre, self._body_half = (low + high) / 2, (high - low) / 2
+        self._body_centre, self._body_half = np.array((low + high) / 2), np.array((high - low) / 2)  # not trimesh's
         # the last pose's probe: (pose, (probe, centre)); the empty pose matches none
         self._probed: tuple[tuple[float, ...], tuple[fcl.CollisionObject, float, float, float]]
         self._probed = ((), (self._object, 0.0, 0.0, 0.0))
-        # the last pose's frame for the numpy clusters: (pose, (position, rotation, |rotation|, reach low, high))
-        self._framed: tuple[tuple[float, ...], tuple[np.ndarray, ...]] = ((), ())
+        # the last pose's frame for the bounds: (pose, (numpy arrays of _frame, floats of _scalars))
+        self._framed: tuple[tuple[float, ...], tuple[tuple[np.ndarray, ...], tuple[float, ...]]] = ((), ((), ()))
         self._pose: tuple[float, float, float, Vector] = (0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0))
         self._placed = False
         # the last pose (x, y, z, qw, qx, qy, qz) the exact tests found free: a clearance query of it,
@@ -685,7 +708,7 @@ class CollisionChecker:
         if self._broad is not None:
             self._pose = (x, y, z, quaternion)
             self._placed = False
-            if self._broad.any_containing(*self._probe(x, y, z, quaternion), self._hits, self._sift):
+            if self._broad.any_containing(*self._probe(x, y, z, quaternion), self._hits, self._reaches, self._sift):
                 return True
             self._free = (x, y, z, *quaternion)
             return False
@@ -744,13 +767,58 @@ class CollisionChecker:
 
     def _frame(self) -> tuple[np.ndarray, ...]:
         """The current pose for numpy: position, rotation (body to world), its absolute values, reach low and high."""
+        return self._framing()[0]
+
+    def _scalars(self) -> tuple[float, ...]:
+        """The current pose as floats: position, rotation by rows, reach low and high (18)."""
+        return self._framing()[1]
+
+    def _framing(self) -> tuple[tuple[np.ndarray, ...], tuple[float, ...]]:
         x, y, z, quaternion = self._pose
         key = (x, y, z, *quaternion)
         if key != self._framed[0]:
-            reach = np.array(self._reach(x, y, z, quaternion))
+            reach = self._reach(x, y, z, quaternion)
             rotation = quat_to_matrix(quaternion)
-            self._framed = (key, (np.array([x, y, z]), rotation, np.abs(rotation), reach[:3], reach[3:]))
+            low, high = np.array(reach[:3]), np.array(reach[3:])
+            arrays = (np.array([x, y, z]), rotation, np.abs(rotation), low, high)
+            self._framed = (key, (arrays, (x, y, z, *rotation.ravel().tolist(), *reach)))
         return self._framed[1]
+
+    def _body_overlap(self, box: _Box) -> tuple[float, float, float, float, float, float]:
+        """Per body axis, the gap between the box's bounds turned into the body frame and the robot's box [m],
+        then per world axis the gap between the bounds and the reach box (each <= 0 where they overlap)."""
+        lx, ly, lz, hx, hy, hz = box
+        x, y, z, r00, r01, r02, r10, r11, r12, r20, r21, r22, ax, ay, az, bx, by, bz = self._scalars()
+        cx, cy, cz, ex, ey, ez = self._body_box
+        dx, dy, dz = (lx + hx) / 2 - x, (ly + hy) / 2 - y, (lz + hz) / 2 - z
+        sx, sy, sz = (hx - lx) / 2, (hy - ly) / 2, (hz - lz) / 2
+        return (
+            abs(r00 * dx + r10 * dy + r20 * dz - cx) - abs(r00) * sx - abs(r10) * sy - abs(r20) * sz - ex,
+            abs(r01 * dx + r11 * dy + r21 * dz - cy) - abs(r01) * sx - abs(r11) * sy - abs(r21) * sz - ey,
+            abs(r02 * dx + r12 * dy + r22 * dz - cz) - abs(r02) * sx - abs(r12) * sy - abs(r22) * sz - ez,
+            max(ax - hx, lx - bx),
+            max(ay - hy, ly - by),
+            max(az - hz, lz - bz),
+        )
+
+    def _reaches(self, box: _Box) -> bool:
+        """Whether something inside the box may touch the robot at the current pose (:meth:`_sift` for one box)."""
+        x, y, z, _ = self._pose
+        lx, ly, lz, hx, hy, hz = box
+        r = self._radius + _GROW
+        if x < lx - r or x > hx + r or y < ly - r or y > hy + r or z < lz - r or z > hz + r:
+            return False
+        return max(self._body_overlap(box)) <= _GROW
+
+    def _key(self, i: int) -> float:
+        """A quick lower bound [m] of the robot's distance to part ``i``: centre to its bounds, less the radius."""
+        x, y, z, _ = self._pose
+        return _gap(self._boxes[i], x, y, z) - self._radius
+
+    def _lower(self, box: _Box) -> float:
+        """A lower bound [m] of the robot's distance to anything inside the box (:meth:`_bound` for one box)."""
+        u, v, w, a, b, c = (max(g, 0.0) for g in self._body_overlap(box))
+        return math.sqrt(max(u * u + v * v + w * w, a * a + b * b + c * c)) - _GROW
 
     def _body_gaps(self, cluster: _Cluster) -> np.ndarray:
         """(m, 3): per body axis, how far each box's bounds, turned into the body frame, are from the robot's box [m].
@@ -791,7 +859,7 @@ class CollisionChecker:
         r = self._radius  # the loop's grown boxes, bit for bit: lx - r is lx + (-r)
         if x < lx - r or x > hx + r or y < ly - r or y > hy + r or z < lz - r or z > hz + r:
             return False
-        return self._touches(i)
+        return self._reaches(self._boxes[i]) and self._touches(i)
 
     def _touches(self, i: int) -> bool:
         """Exact test of part ``i`` at the current pose: FCL surfaces, then the two point tests."""
@@ -855,7 +923,8 @@ class CollisionChecker:
         pruning = self._pruning
         pruning.reset()
         if self._broad is not None:
-            best = self._broad.nearest(*self._probe(x, y, z, quaternion), self._closer, self._bound, pruning.cut)
+            probe = self._probe(x, y, z, quaternion)
+            best = self._broad.nearest(*probe, self._closer, self._key, self._lower, self._bound, pruning.cut)
         else:
             # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
             best = math.inf
@@ -867,10 +936,11 @@ class CollisionChecker:
         return max(pruning.cut(best), 0.0)
 
     def _closer(self, i: int, best: float) -> float:
-        """``min(best, distance to part i)``; no FCL call when even the bounding sphere is farther than the cut."""
+        """``min(best, distance to part i)``; no FCL call when its bounds are farther than the cut (:meth:`_lower`)."""
         x, y, z, _ = self._pose
         pruning = self._pruning
-        if _gap(self._boxes[i], x, y, z) - self._radius >= pruning.cut(best):
+        box = self._boxes[i]
+        if _gap(box, x, y, z) - self._radius >= pruning.cut(best) or self._lower(box) >= pruning.cut(best):
             return best
         self._work.spend(_FCL_WORK)
         pruning.computing()
@@ -920,7 +990,8 @@ class PointClearance:
         pruning.reset()
         if self._broad is not None:  # it moves the point
             self._p = np.array([x, y, z])
-            best = self._broad.nearest(self._point, x, y, z, self._closer, self._bound, pruning.cut)
+            broad = self._broad
+            best = broad.nearest(self._point, x, y, z, self._closer, self._key, self._lower, self._bound, pruning.cut)
             return max(pruning.cut(best), 0.0)
         t = self._t
         t[0], t[1], t[2] = x, y, z
@@ -934,6 +1005,16 @@ class PointClearance:
             if best <= 0.0:
                 break
         return max(pruning.cut(best), 0.0)
+
+    def _key(self, i: int) -> float:
+        """The distance [m] from the point to part ``i``'s bounds, the order in which a small cluster is visited."""
+        x, y, z = self._xyz
+        return _gap(self._boxes[i], x, y, z)
+
+    def _lower(self, box: _Box) -> float:
+        """A lower bound [m] of the point's distance to anything inside the box."""
+        x, y, z = self._xyz
+        return _gap(box, x, y, z) - _GROW
 
     def _bound(self, cluster: _Cluster) -> np.ndarray:
         """Lower bounds [m] of the point's distance to the boxes of a numpy cluster: the gaps to their bounds."""
