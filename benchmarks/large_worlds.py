@@ -9,11 +9,22 @@ its own process; its wall time and peak resident memory come from ``os.wait4``.
         [--time 5] [--deadline 1]
     python benchmarks/large_worlds.py --tables queries --counts 0,1,2,3,4 --out queries.md
     python benchmarks/large_worlds.py --tables versions --counts 5 --seeds 5 --baseline 9ebdf82 --out v.md
+    python benchmarks/large_worlds.py --tables maps --seeds 3 [--baseline ce0efe9] --out maps.md
 
 Columns: `kat scene` (load, validate, summary); `kat plan --time T` (default 5 s: whether it solved,
 the median planning time, that is the time of ``ss.solve(T)`` as `kat plan` prints it, the median
 wall time of the whole process with the scene loading, the largest peak memory); `kat plan --time D`
 (default 1 s, which no seed meets): the largest overshoot of the planning time over ``D``.
+
+``--tables maps`` (issue 21) runs the same columns on voxel worlds, each beside the box-list version of
+the same obstacles: the dense block (10^5 boxes of 1 cm, centres uniform in a 20 x 20 x 4 cm block in a
+corner of ``two_walls_50``, far from the path) as ``[[obstacles]]`` boxes and, its centres as a point
+cloud, as a ``type = "points"`` obstacle with 1 cm voxels; and an OctoMap of 10^5 occupied 5 cm leaves
+(seeded cells of the 5 cm grid in the side strips, written by pyoctomap) as a ``type = "octomap"``
+obstacle and as 10^5 boxes; ``two_walls_50`` alone comes first, for the machine's speed at the time. A
+second table gives ``load_scene``'s CPU time and the CPU time of each query on the OctoMap and on its
+boxes, in this process, and with ``--baseline COMMIT`` on the boxes at that commit too (random poses
+and points; the answers are compared).
 
 Every command is the ``kat`` program as a user runs it (``python -m kat_ompl``, which is what the
 console script runs). ``--tables versions --baseline COMMIT`` checks the old version out with ``git
@@ -26,6 +37,8 @@ the largest peak memory.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
 import os
 import platform
@@ -34,7 +47,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -49,13 +64,18 @@ def box_scene(count: int, folder: Path) -> Path:
     rng = np.random.default_rng(count)
     y = rng.choice([-1.0, 1.0], count) * rng.uniform(2.0, 2.95, count)
     points = np.column_stack([rng.uniform(-1, 17, count), y, rng.uniform(0.1, 4.9, count)])
-    boxes = [
-        f'[[obstacles]]\ntype = "box"\nsize = [0.05, 0.05, 0.05]\nposition = [{x:.4f}, {y:.4f}, {z:.4f}]\n'
-        for x, y, z in points.tolist()
-    ]
     path = folder / f"boxes_{count}.toml"
-    path.write_text(BASE.read_text() + "\n" + "\n".join(boxes))
+    path.write_text(BASE.read_text() + "\n" + boxes_toml(0.05, points, places=4))
     return path
+
+
+def boxes_toml(size: float, centres: np.ndarray, places: int | None = None) -> str:
+    """``[[obstacles]]`` boxes of one size at these centres (with ``places`` decimals, else in full)."""
+    text = (lambda v: f"{v:.{places}f}") if places is not None else repr
+    return "\n".join(
+        f'[[obstacles]]\ntype = "box"\nsize = [{size}, {size}, {size}]\nposition = [{text(x)}, {text(y)}, {text(z)}]\n'
+        for x, y, z in centres.tolist()
+    )
 
 
 def mesh_scene(folder: Path) -> Path:
@@ -68,6 +88,124 @@ def mesh_scene(folder: Path) -> Path:
     path = folder / "floor_mesh.toml"
     path.write_text(BASE.read_text() + '\n[[obstacles]]\ntype = "mesh"\nfile = "floor.stl"\n')
     return path
+
+
+DENSE_COUNT = 100_000
+DENSE_LOW, DENSE_HIGH = (16.8, 2.8, 0.0), (17.0, 3.0, 0.04)
+"""The dense block: 10^5 boxes of 1 cm whose centres are uniform in this 20 x 20 x 4 cm block [m]."""
+LEAF = 0.05
+"""Edge of the OctoMap's leaves [m]."""
+
+
+def dense_centres() -> np.ndarray:
+    rng = np.random.default_rng(21)
+    return rng.uniform(np.add(DENSE_LOW, 0.005), np.subtract(DENSE_HIGH, 0.005), (DENSE_COUNT, 3))
+
+
+def dense_scenes(folder: Path) -> list[tuple[Path, str]]:
+    """The dense block as boxes, and its centres as a point cloud of 1 cm voxels."""
+    centres = dense_centres()
+    boxes = folder / "dense_boxes.toml"
+    boxes.write_text(BASE.read_text() + "\n" + boxes_toml(0.01, centres))
+    np.save(folder / "dense.npy", centres)
+    points = folder / "dense_points.toml"
+    points.write_text(BASE.read_text() + '\n[[obstacles]]\ntype = "points"\nfile = "dense.npy"\nvoxel = 0.01\n')
+    return [(boxes, "dense block, 10^5 boxes of 1 cm"), (points, "dense block centres as points, 1 cm voxels")]
+
+
+def strip_cells(count: int) -> np.ndarray:
+    """Centres of ``count`` distinct cells of the 5 cm grid beside the corridor (``2 <= |y| <= 2.95``), seeded."""
+    rng = np.random.default_rng(5)
+    cells = np.zeros((0, 3), dtype=np.int64)
+    while len(cells) < count:
+        y = rng.choice([-1.0, 1.0], count) * rng.uniform(2.0, 2.95 - LEAF, count)
+        p = np.column_stack([rng.uniform(-1, 17 - LEAF, count), y, rng.uniform(0.1, 4.9 - LEAF, count)])
+        cells = np.unique(np.vstack([cells, np.floor(p / LEAF).astype(np.int64)]), axis=0)
+    return (cells[rng.permutation(len(cells))[:count]] + 0.5) * LEAF
+
+
+def octomap_scenes(folder: Path, count: int = 100_000) -> list[tuple[Path, str]]:
+    """An OctoMap of ``count`` occupied 5 cm leaves (``strips.bt``, by pyoctomap), and the same cells as boxes."""
+    import pyoctomap
+
+    centres = strip_cells(count)
+    tree = pyoctomap.OcTree(LEAF)
+    tree.updateNodes(centres.tolist(), True)
+    tree.updateInnerOccupancy()
+    tree.writeBinary(str(folder / "strips.bt"))
+    octomap = folder / "strips_octomap.toml"
+    octomap.write_text(BASE.read_text() + '\n[[obstacles]]\ntype = "octomap"\nfile = "strips.bt"\n')
+    boxes = folder / "strips_boxes.toml"
+    boxes.write_text(BASE.read_text() + "\n" + boxes_toml(LEAF, centres))
+    size = (folder / "strips.bt").stat().st_size / 1e6
+    return [
+        (octomap, f"OctoMap, {count:,} leaves of 5 cm ({size:.2f} MB .bt)"),
+        (boxes, f"the same {count:,} cells as boxes"),
+    ]
+
+
+def scene_costs(path: Path, repeats: int = 2000) -> dict[str, Any]:
+    """``load_scene``'s CPU time [s], and the CPU time [us] and answers of each query, on seeded random poses."""
+    from kat_ompl.world.geometry import quaternion_from_rpy_deg
+    from kat_ompl.world.scene import load_scene
+
+    t0 = time.process_time()
+    scene = load_scene(path)
+    load = time.process_time() - t0
+    checker = scene.collision_checker()
+    point = checker.point_clearance()
+    rng = np.random.default_rng(0)
+    poses = [
+        (tuple(rng.uniform(scene.bounds_low, scene.bounds_high)), tuple(quaternion_from_rpy_deg(*q)))
+        for q in rng.uniform(-60, 60, (repeats, 3))
+    ]
+    costs, answers = [], []
+    for query in (checker.in_collision, checker.clearance, lambda p, q: point(*p)):
+        t0 = time.process_time()
+        answers.append([query(p, q) for p, q in poses])
+        costs.append(1e6 * (time.process_time() - t0) / repeats)
+    return {"load": load, "costs": costs, "answers": answers}
+
+
+def map_query_costs(octomap: Path, boxes: Path, baseline: str, work: Path) -> list[str]:
+    """``--tables maps``' second table: the OctoMap and its boxes in this version, and the boxes at ``baseline``.
+
+    The baseline runs ``--costs-of`` of this script in a process of its own, with its checkout on
+    ``PYTHONPATH``. Collisions must agree exactly, distances within the pruning tolerance (1 %).
+    """
+    results = [("OctoMap, this version", scene_costs(octomap))]
+    results.append(("the same cells as boxes, this version", scene_costs(boxes)))
+    if baseline:
+        with checked_out(baseline, work) as old:
+            out = work / "costs.json"
+            env = {**os.environ, "PYTHONPATH": str(old)}
+            command = [sys.executable, str(Path(__file__).resolve()), "--costs-of", str(boxes), "--out", str(out)]
+            subprocess.run(command, check=True, env=env)
+            results.append((f"the same cells as boxes, {baseline}", json.loads(out.read_text())))
+    hits, clear, point = results[0][1]["answers"]
+    for _, other in results[1:]:
+        assert other["answers"][0] == hits, "a collision answer differs"
+        for mine, theirs in ((clear, other["answers"][1]), (point, other["answers"][2])):
+            assert all(abs(u - v) <= 0.011 * max(u, v) + 2e-9 for u, v in zip(mine, theirs, strict=True))
+    rows = [
+        "| obstacles | load_scene CPU [s] | in_collision [us] | clearance [us] | point clearance [us] |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for label, r in results:
+        rows.append(f"| {label} | {r['load']:.2f} | " + " | ".join(f"{c:.1f}" for c in r["costs"]) + " |")
+    return rows
+
+
+@contextlib.contextmanager
+def checked_out(commit: str, work: Path) -> Iterator[Path]:
+    """The repository at ``commit`` in a temporary ``git worktree`` under ``work``, removed at the end."""
+    old = work / "baseline"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), commit],
+                   check=True, capture_output=True)  # fmt: skip
+    try:
+        yield old
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
 
 
 def run(args: list[str], cwd: Path, pythonpath: Path | None = None) -> tuple[int, str, float, float]:
@@ -123,11 +261,8 @@ def measure(scene: Path, label: str, seeds: int, limit: float, deadline: float, 
 
 def versions(scenes: list[tuple[Path, str]], baseline: str, seeds: int, limit: float, work: Path) -> list[str]:
     """Rows of ``--tables versions``: the version at ``baseline`` and this one, in turn on each seed."""
-    old = work / "baseline"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), baseline],
-                   check=True, capture_output=True)  # fmt: skip
     rows = []
-    try:
+    with checked_out(baseline, work) as old:
         for scene, label in scenes:
             result: dict[str, dict[str, list[float]]] = {
                 v: {"scene": [], "solved": [], "plan": [], "wall": [], "rss": []} for v in (baseline, "this version")
@@ -153,8 +288,6 @@ def versions(scenes: list[tuple[Path, str]], baseline: str, seeds: int, limit: f
                     f"{max(solved_walls, default=math.nan):.2f} | {max(r['wall']):.2f} | {max(r['rss']):.0f} |"
                 )
                 print(rows[-1], flush=True)
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     return rows
 
 
@@ -211,14 +344,18 @@ def main() -> int:
     ap.add_argument(
         "--tables",
         default="commands",
-        choices=("commands", "queries", "versions"),
-        help="commands (the table above), queries (per-query costs) or versions (against --baseline)",
+        choices=("commands", "queries", "versions", "maps"),
+        help="commands (the table above), queries (per-query costs), versions (against --baseline) or maps",
     )
-    ap.add_argument("--baseline", default="", help="the old commit of --tables versions")
+    ap.add_argument("--baseline", default="", help="the old commit of --tables versions (and of maps' boxes)")
+    ap.add_argument("--costs-of", type=Path, help=argparse.SUPPRESS)  # one scene's scene_costs, as JSON, to --out
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     if a.tables == "versions" and not a.baseline:
         ap.error("--tables versions needs --baseline COMMIT")
+    if a.costs_of is not None:
+        a.out.write_text(json.dumps(scene_costs(a.costs_of)))
+        return 0
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     if a.tables == "queries":
         counts = [0] + [10 ** int(p) for p in a.counts.split(",")]
@@ -247,11 +384,17 @@ def main() -> int:
         a.out.write_text("\n".join(lines) + "\n")
         print(f"wrote {a.out}")
         return 0
+    command = (
+        f"--tables maps --seeds {a.seeds} --time {a.time:g} --deadline {a.deadline:g}"
+        f"{' --baseline ' + a.baseline if a.baseline else ''}"
+        if a.tables == "maps"
+        else f"--counts {a.counts} --seeds {a.seeds} --time {a.time:g} --deadline {a.deadline:g}"
+        f"{' --no-mesh' if a.no_mesh else ''}"
+    )
     lines = [
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         f"load average at the start {load}.",
-        f"Command: `python benchmarks/large_worlds.py --counts {a.counts} --seeds {a.seeds} --time {a.time:g} "
-        f"--deadline {a.deadline:g}{' --no-mesh' if a.no_mesh else ''} --out {a.out}`",
+        f"Command: `python benchmarks/large_worlds.py {command} --out {a.out}`",
         "",
         f"| extra obstacles | scene file [MB] | kat scene [s] | kat scene peak memory [MB] "
         f"| solved in {a.time:g} s | median planning time [s] | largest planning time [s] "
@@ -261,12 +404,17 @@ def main() -> int:
     ]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        scenes = [(box_scene(10 ** int(p), work), f"{10 ** int(p):,} boxes") for p in a.counts.split(",")]
-        if not a.no_mesh:
-            scenes.append((mesh_scene(work), "floor mesh, 196,608 triangles"))
+        if a.tables == "maps":
+            scenes = [(BASE, "two_walls_50 alone"), *dense_scenes(work), *octomap_scenes(work)]
+        else:
+            scenes = [(box_scene(10 ** int(p), work), f"{10 ** int(p):,} boxes") for p in a.counts.split(",")]
+            if not a.no_mesh:
+                scenes.append((mesh_scene(work), "floor mesh, 196,608 triangles"))
         for scene, label in scenes:
             lines.append(measure(scene, label, a.seeds, a.time, a.deadline, work))
             print(lines[-1], flush=True)
+        if a.tables == "maps":
+            lines += ["", *map_query_costs(scenes[3][0], scenes[4][0], a.baseline, work)]
     a.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {a.out}")
     return 0
