@@ -24,7 +24,9 @@ cloud, as a ``type = "points"`` obstacle with 1 cm voxels; and an OctoMap of 10^
 obstacle and as 10^5 boxes; ``two_walls_50`` alone comes first, for the machine's speed at the time. A
 second table gives ``load_scene``'s CPU time and the CPU time of each query on the OctoMap and on its
 boxes, in this process, and with ``--baseline COMMIT`` on the boxes at that commit too (random poses
-and points; the answers are compared).
+and points; the answers are compared). A third runs ``solve`` in this process with deadlines on the
+process's CPU time instead of the clock (``--time`` and ``--deadline`` of CPU), which a shared machine's
+load does not stretch: solved or not, and the CPU time spent past the deadline before ``solve`` returns.
 
 Every command is the ``kat`` program as a user runs it (``python -m kat_ompl``, which is what the
 console script runs). ``--tables versions --baseline COMMIT`` checks the old version out with ``git
@@ -193,6 +195,48 @@ def map_query_costs(octomap: Path, boxes: Path, baseline: str, work: Path) -> li
     ]
     for label, r in results:
         rows.append(f"| {label} | {r['load']:.2f} | " + " | ".join(f"{c:.1f}" for c in r["costs"]) + " |")
+    return rows
+
+
+def cpu_deadlines(scenes: list[tuple[Path, str]], seeds: int, limit: float, deadline: float) -> list[str]:
+    """``--tables maps``' third table: ``solve`` in this process under a deadline on the process's CPU time.
+
+    The machine is shared, so a wall-clock deadline is overrun by whatever else runs; a termination
+    condition on ``time.process_time()`` measures the planner's own response: solved within ``limit`` s
+    of CPU (and the CPU time it took), and the CPU time from a ``deadline`` to the return of ``solve``.
+    """
+    from ompl import base as ob
+
+    from kat_ompl.planners.kat import KAT
+    from kat_ompl.problem.setups import control_setup
+    from kat_ompl.world.scene import load_scene
+
+    rows = [
+        f"| obstacles | solved in {limit:g} s of CPU | largest CPU time to solve [s] "
+        f"| largest CPU time past a deadline of {deadline:g} s [s] |",
+        "| --- | --- | --- | --- |",
+    ]
+    for path, label in scenes:
+        scene = load_scene(path)
+        solved, spent, over = 0, [], []
+        for seed in range(1, seeds + 1):
+            for budget in (limit, deadline):
+                ss = control_setup(scene)
+                planner = KAT(ss.getSpaceInformation(), seed=seed)
+                ss.setPlanner(planner)
+                ss.setup()
+                t0 = time.process_time()
+                status = planner.solve(
+                    ob.PlannerTerminationCondition(lambda t0=t0, b=budget: time.process_time() - t0 > b)
+                )
+                used = time.process_time() - t0
+                if budget == limit:
+                    solved += status.asString() == "Exact solution"
+                    spent.append(used)
+                else:
+                    over.append(used - deadline)
+        rows.append(f"| {label} | {solved}/{seeds} | {max(spent):.2f} | {max(over):+.3f} |")
+        print(rows[-1], flush=True)
     return rows
 
 
@@ -415,6 +459,7 @@ def main() -> int:
             print(lines[-1], flush=True)
         if a.tables == "maps":
             lines += ["", *map_query_costs(scenes[3][0], scenes[4][0], a.baseline, work)]
+            lines += ["", *cpu_deadlines(scenes, a.seeds, a.time, a.deadline)]
     a.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {a.out}")
     return 0

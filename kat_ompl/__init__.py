@@ -50,6 +50,7 @@ _EXPORTS = {
     "BoxObstacle": "kat_ompl.world.scene",
     "MeshObstacle": "kat_ompl.world.scene",
     "WallObstacle": "kat_ompl.world.scene",
+    "VoxelObstacle": "kat_ompl.world.scene",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]

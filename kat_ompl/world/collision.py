@@ -50,6 +50,14 @@ the two point tests)
     BVH distance itself, about 10 to 20 us against a wall mesh (32 triangles):
     the flat faces parallel to the robot's leave FCL's traversal little to
     prune. ``numpy`` arrays as arguments cost about 1 us more than lists.
+
+Many obstacles
+    From :data:`BROAD_PHASE_MIN` parts on (a voxel map's boxes each count), FCL's dynamic AABB tree
+    over clusters of parts (:func:`_clusters`) proposes the candidates (:class:`_BroadPhase`), and
+    bounds in the robot's body frame skip those that cannot touch or be nearer; the answers stay the
+    loop's, except that a clearance query past :data:`EXACT_DISTANCES` FCL distance computations
+    returns a lower bound within :data:`CLEARANCE_TOLERANCE`. :meth:`CollisionChecker.polling` lets
+    a long query hear of a deadline (``docs/scenes.md``).
 """
 
 from __future__ import annotations
