@@ -324,8 +324,9 @@ class _BroadPhase:
     work : _Work
     """
 
-    def __init__(self, boxes: np.ndarray, work: _Work) -> None:
+    def __init__(self, boxes: np.ndarray, rows: list[_Box], work: _Work) -> None:
         self._work = work
+        self._rows = rows
         clusters = _clusters(boxes)
         order = np.concatenate(clusters)
         starts = np.cumsum([0] + [len(c) for c in clusters[:-1]])
@@ -359,7 +360,7 @@ class _BroadPhase:
         self._reaches: Callable[[_Box], bool] = _never
         self._sift: Callable[[_Cluster], np.ndarray] = _none
         self._closer: Callable[[int, float], float] = _keep
-        self._key: Callable[[int], float] = _far
+        self._near = (0.0, 0.0, 0.0, 0.0)
         self._lower: Callable[[_Box], float] = _far
         self._bound: Callable[[_Cluster], np.ndarray] = _unbounded
         self._cut: Callable[[float], float] = _same
@@ -409,7 +410,7 @@ class _BroadPhase:
         y: float,
         z: float,
         closer: Callable[[int, float], float],
-        key: Callable[[int], float],
+        near: tuple[float, float, float, float],
         lower: Callable[[_Box], float],
         bound: Callable[[_Cluster], np.ndarray],
         cut: Callable[[float], float],
@@ -418,15 +419,17 @@ class _BroadPhase:
 
         ``probe`` is moved to the point. ``closer(i, best)`` returns ``min(best, d_i)`` for a value
         ``d_i`` no smaller than the distance from the probe's axis-aligned box to box ``i``;
-        ``key(i)`` is a quick lower bound of ``d_i``, by which the boxes of a small cluster are
-        visited, nearest first; ``lower(box)`` is a lower bound of that value for any box inside
-        ``box`` (asked of a numpy cluster's ``whole``), and ``bound(cluster)`` gives such bounds for
-        each box of a numpy cluster, which are visited in their order. Clusters and boxes whose bound is at least
-        ``cut(best)`` are not visited (``cut(best) = best`` prunes exactly), and the search stops at
-        0. Returns ``inf`` when no box is visited.
+        ``near = (px, py, pz, offset)`` gives a quick lower bound of ``d_i``, the distance from
+        ``(px, py, pz)`` to box ``i`` less ``offset``, by which the boxes of a small cluster are
+        visited, nearest first (and not at all past the cut); ``lower(box)`` is a lower bound of
+        that value for any box inside ``box`` (asked of a numpy cluster's ``whole``), and
+        ``bound(cluster)`` gives such bounds for each box of a numpy cluster, which are visited in
+        their order. Clusters and boxes whose bound is at least ``cut(best)`` are not visited
+        (``cut(best) = best`` prunes exactly), and the search stops at 0. Returns ``inf`` when no
+        box is visited.
         """
         self._move(probe, x, y, z)
-        self._closer, self._key, self._lower, self._bound, self._cut = closer, key, lower, bound, cut
+        self._closer, self._near, self._lower, self._bound, self._cut = closer, near, lower, bound, cut
         self._best = math.inf
         self._manager.distance(probe, None, self._on_near)
         self._raise_stored()
@@ -459,8 +462,17 @@ class _BroadPhase:
             best, closer, cut = self._best, self._closer, self._cut
             if cluster.index is None:
                 self._work.spend(len(cluster.members))
-                key = self._key
-                for low, i in sorted([(key(i), i) for i in cluster.members]):
+                px, py, pz, offset = self._near
+                limit, rows, ahead = cut(best), self._rows, []
+                for i in cluster.members:
+                    lx, ly, lz, hx, hy, hz = rows[i]
+                    dx = lx - px if px < lx else (px - hx if px > hx else 0.0)
+                    dy = ly - py if py < ly else (py - hy if py > hy else 0.0)
+                    dz = lz - pz if pz < lz else (pz - hz if pz > hz else 0.0)
+                    low = math.sqrt(dx * dx + dy * dy + dz * dz) - offset
+                    if low < limit:
+                        ahead.append((low, i))
+                for low, i in sorted(ahead):
                     if low >= cut(best):
                         break  # this box and the ones after it are farther than the nearest one so far
                     best = closer(i, best)
@@ -568,7 +580,7 @@ class _Index:
         self.boxes: list[_Box] = list(map(tuple, rows))
         self.work = _Work()
         use_broad = len(owners) >= BROAD_PHASE_MIN if broad_phase is None else broad_phase
-        self.broad = _BroadPhase(self.array, self.work) if use_broad and owners else None
+        self.broad = _BroadPhase(self.array, self.boxes, self.work) if use_broad and owners else None
         self._objects: list[fcl.CollisionObject | None] = [None] * len(owners)
         if self.broad is None:  # the loop: every object at once
             for i in range(len(owners)):
@@ -818,11 +830,6 @@ class CollisionChecker:
             return False
         return max(self._body_overlap(box)) <= _GROW
 
-    def _key(self, i: int) -> float:
-        """A quick lower bound [m] of the robot's distance to part ``i``: centre to its bounds, less the radius."""
-        x, y, z, _ = self._pose
-        return _gap(self._boxes[i], x, y, z) - self._radius
-
     def _lower(self, box: _Box) -> float:
         """A lower bound [m] of the robot's distance to anything inside the box (:meth:`_bound` for one box)."""
         u, v, w, a, b, c = (max(g, 0.0) for g in self._body_overlap(box))
@@ -932,7 +939,8 @@ class CollisionChecker:
         pruning.reset()
         if self._broad is not None:
             probe = self._probe(x, y, z, quaternion)
-            best = self._broad.nearest(*probe, self._closer, self._key, self._lower, self._bound, pruning.cut)
+            near = (x, y, z, self._radius)
+            best = self._broad.nearest(*probe, self._closer, near, self._lower, self._bound, pruning.cut)
         else:
             # nearest bounding box first, so that the obstacles beyond the nearest distance cost no FCL call
             best = math.inf
@@ -999,7 +1007,8 @@ class PointClearance:
         if self._broad is not None:  # it moves the point
             self._p = np.array([x, y, z])
             broad = self._broad
-            best = broad.nearest(self._point, x, y, z, self._closer, self._key, self._lower, self._bound, pruning.cut)
+            near = (x, y, z, 0.0)
+            best = broad.nearest(self._point, x, y, z, self._closer, near, self._lower, self._bound, pruning.cut)
             return max(pruning.cut(best), 0.0)
         t = self._t
         t[0], t[1], t[2] = x, y, z
@@ -1013,11 +1022,6 @@ class PointClearance:
             if best <= 0.0:
                 break
         return max(pruning.cut(best), 0.0)
-
-    def _key(self, i: int) -> float:
-        """The distance [m] from the point to part ``i``'s bounds, the order in which a small cluster is visited."""
-        x, y, z = self._xyz
-        return _gap(self._boxes[i], x, y, z)
 
     def _lower(self, box: _Box) -> float:
         """A lower bound [m] of the point's distance to anything inside the box."""
