@@ -138,7 +138,7 @@ def test_wind_observer_estimates_and_rejects_a_constant_force() -> None:
     assert plain_error == pytest.approx(float(np.linalg.norm(force[0:2])) / plain.k_x, rel=0.05)
     assert np.all(plain.force_estimate == 0.0)
     # the observer's first-order estimate settles as exp(-5 t): after 3 s within 1e-6 of the force
-    # (the model is exact here; the residual is the rectangle rule over a 1 ms step, well under 1%)
+    # (the model is exact here; the residual is the integration rule over a 1 ms step, well under 1%)
     assert np.allclose(observed.force_estimate, force, atol=0.01 * float(np.linalg.norm(force)))
     assert error < 0.001 and error < 0.05 * plain_error
 

@@ -230,8 +230,9 @@ class TrackingController:
         self.force_estimate = np.zeros(3)
         """The observer's estimate of the external force [N], world frame (zero without the observer)."""
         self._integral: np.ndarray | None = None  # the observer's model momentum [kg m/s]
-        self._applied = np.zeros(3)  # the force the model says acted over the last step [N], world frame
-        self._thrust = 0.0  # the collective thrust the motors deliver, by their lag [N]
+        self._thrust = 0.0  # the collective thrust the motors deliver over the next step, by their lag [N]
+        self._axis_before = E3  # the estimated thrust axis when it was commanded
+        self._extra = np.zeros(3)  # the predicted aerodynamic force then [N], world frame
 
     def thrusts(
         self,
@@ -268,7 +269,7 @@ class TrackingController:
         e_v = s[VELOCITY] - ref[VELOCITY]
         if self._integral is None:
             self._thrust = f_r  # the motors start at the planned thrusts
-        d_f = -self.k_x * e_x - self.k_v * e_v - self._observe(s[VELOCITY])
+        d_f = -self.k_x * e_x - self.k_v * e_v - self._observe(s[VELOCITY], r[:, 2])
         if external is not None:
             d_f = d_f - external[0]
         axis = self._axis(max(f_r, self.floor), b3_r, axis_weight * d_f)
@@ -284,18 +285,18 @@ class TrackingController:
         u = allocate(self.model, f, moment)
         if self.gains.observer_gain > 0:
             self._thrust = self._motor_keep * self._thrust + (1.0 - self._motor_keep) * sum(u)
-            self._applied = self._thrust * r[:, 2] - self.model.mass * self.model.gravity * E3
-            if external is not None:
-                self._applied = self._applied + external[0]
+            self._axis_before = r[:, 2]
+            self._extra = external[0] if external is not None else np.zeros(3)
         return u
 
-    def _observe(self, v: np.ndarray) -> np.ndarray:
-        """Update the external-force observer with the estimated velocity ``v`` [m/s]; its estimate [N].
+    def _observe(self, v: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """Update the external-force observer with the estimated velocity ``v`` [m/s] and thrust axis; its estimate [N].
 
         A momentum observer: ``f_hat = k (m v - I)``, ``I`` the integral of the model's force plus
         ``f_hat`` from ``m v`` at the first call, so that ``f_hat' = k (f_ext - f_hat)`` without
         differentiating ``v``; the norm is saturated at ``observer_limit``, and ``I`` is moved with
-        it, so that a long saturation does not wind up.
+        it, so that a long saturation does not wind up. Over a step the thrust acts along the mean of
+        the axes at its two ends (the trapezoid rule: the body turns at several rad/s in the plans).
         """
         k = self.gains.observer_gain
         if k <= 0:
@@ -304,7 +305,8 @@ class TrackingController:
         if self._integral is None:
             self._integral = p.copy()
             return self.force_estimate
-        self._integral = self._integral + self.period * (self._applied + self.force_estimate)
+        thrust = self._thrust * 0.5 * (self._axis_before + axis) - self.model.mass * self.model.gravity * E3
+        self._integral = self._integral + self.period * (thrust + self._extra + self.force_estimate)
         f_hat = k * (p - self._integral)
         size = float(np.linalg.norm(f_hat))
         limit = self.gains.observer_limit
