@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,14 @@ from kat_ompl.planners.kat import KAT
 from kat_ompl.planning.verify import check_path
 from kat_ompl.planning.view import ProblemView
 from kat_ompl.problem import control_setup
-from kat_ompl.stages.connection import FlightLimits, through, timed_reference
+from kat_ompl.stages.connection import (
+    FlightLimits,
+    cheapest_sequence,
+    level_pose,
+    route_along,
+    through,
+    timed_reference,
+)
 from kat_ompl.world.buildings import generate_building, write_building
 from kat_ompl.world.scene import load_scene
 
@@ -68,6 +76,36 @@ def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
     assert sum(q.duration for q in legs) < sum(q.duration for q in slower)
 
 
+def test_the_holonomic_path_guides_a_route_where_the_body_fits_level() -> None:
+    """Through the door the guide gives a route of a few corners; straight through the wall it gives none."""
+    building = generate_building("two_rooms_door", 0)
+    scene = building.scene()
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
+    view.probe_clearance([*scene.start.position, 1.0, 0.0, 0.0, 0.0])
+    ((low, high),) = building.doors
+    door = (np.array(low) + np.array(high)) / 2.0
+    a, b = np.array([*scene.start.position, 0.0]), np.array([*scene.goal.position, 0.0])
+    corners = [a, [door[0] - 0.6, door[1], a[2], 0.0], [door[0] + 0.6, door[1], a[2], 0.0], b]
+    guide = np.vstack([np.linspace(p, q, 100) for p, q in zip(corners[:-1], corners[1:], strict=True)])
+    pts = route_along(view, guide, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05)
+    assert pts is not None and 2 <= len(pts) <= len(corners) + 2
+    assert np.allclose(pts[0], a) and np.allclose(pts[-1], b)
+    for p, q in zip(pts[:-1], pts[1:], strict=True):
+        assert all(view.pose_valid(level_pose(x[:3], x[3])) for x in np.linspace(p, q, 200))
+    straight = np.linspace(a, b, 300)
+    assert route_along(view, straight, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05) is None
+
+
+def test_a_failed_lift_plans_the_holonomic_path_in_se3_instead(tmp_path: Path) -> None:
+    ss = control_setup(load_scene(write_building("two_rooms_door", 0, tmp_path)))
+    planner = KAT(ss.getSpaceInformation(), seed=1, lift_time=1e-6)  # no lift finishes in a microsecond
+    ss.setPlanner(planner)
+    assert ss.solve(60.0).asString() == "Exact solution"
+    assert planner.report.stage_times["holonomic"] > 0.0  # RRTConnect in SE(3), after the lift's failure
+    assert planner.holonomic_path is not None and len(planner.holonomic_path) > 2
+
+
 def test_a_start_closed_to_the_lead_path_fails_once_with_its_reason() -> None:
     scene = load_scene(SCENES / "one_wall_0.toml")
     ss = control_setup(scene)
@@ -87,7 +125,7 @@ def test_a_start_closed_to_the_lead_path_fails_once_with_its_reason() -> None:
 
 
 def test_stage_times_account_for_the_whole_solve() -> None:
-    ss = control_setup(load_scene(SCENES / "one_wall_0.toml"))
+    ss = control_setup(load_scene(SCENES / "one_wall_30.toml"))
     planner = KAT(ss.getSpaceInformation(), seed=1)
     ss.setPlanner(planner)
     assert ss.solve(30.0)
@@ -107,6 +145,42 @@ def test_a_connection_between_moving_ends_goes_straight_on() -> None:
     q = timed_reference(a, b, model, LIMITS, 0.02)
     assert q is not None and 4.0 / 8.0 <= q.duration <= 4.0 / 3.0  # no slower than cruising, within max_speed
     assert all(q(t)[1][0] > 0 for t in np.linspace(0, q.duration, 50))
+
+
+def test_a_leg_that_loops_out_of_the_free_space_is_not_offered() -> None:
+    """From hover to a state 1.4 m on at 5.6 m/s: the only timed reference loops back past the bounds."""
+    scene = load_scene(SCENES / "two_walls_85.toml")
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
+    zero = np.zeros(4)
+    origin = (np.array([*scene.start.position, 0.0]), zero, zero, zero)
+    entry = (np.array([1.43, -1.41, 1.39, 0.0]), np.array([4.83, 2.41, 1.74, 0.0]), zero, zero)
+    direct = timed_reference(origin, entry, scene.model, LIMITS, 0.02)
+    assert direct is not None and min(direct(t)[0][0] for t in np.linspace(0, direct.duration, 50)) < -1.0
+    pts = np.array([origin[0], entry[0]])
+    assert through(view, pts, origin, entry, scene.model, LIMITS, 0.02, 1.0) is None
+    near = (np.array([3.0, 0.0, 2.5, 0.0]), np.array([2.0, 0.0, 0.0, 0.0]), zero, zero)  # a reachable one is
+    assert through(view, np.array([origin[0], near[0]]), origin, near, scene.model, LIMITS, 0.02, 1.0) is not None
+
+
+def test_the_local_paths_are_chosen_for_the_whole_flight_not_one_leg_at_a_time() -> None:
+    """A greedy choice takes A (the quickest first leg) and then pays for A -> C; the sequence B, C is quicker."""
+    times = {"SA": 1.0, "SB": 2.0, "AC": 5.0, "BC": 1.0, "AD": 1.0, "BD": 9.0, "CG": 1.0, "DG": 10.0}
+
+    def leg(a: Any, b: Any) -> np.ndarray:
+        return np.array([0.0, times[a + b], 0.0])
+
+    def choose(layers: list[list[str]], blocked: str = "") -> list[str]:
+        def cost(a: Any, b: Any) -> np.ndarray:
+            return np.array([1.0, 0.0, 0.0]) if a + b == blocked else leg(a, b)
+
+        return cheapest_sequence(
+            layers, "S", "G", entry=str, exit=str, own=lambda x: np.array([0.0, 0.0, -ord(x)]), leg=cost
+        )
+
+    assert choose([["A", "B"], ["C", "D"]]) == ["B", "C"]
+    assert choose([["A", "B"], ["C", "D"]], blocked="BC") == ["A", "C"]  # no way through B, C: the next quickest
+    assert choose([["A"], ["C", "D"]]) == ["A", "C"]
 
 
 def test_level_out_keeps_the_speed_that_braking_loses() -> None:

@@ -16,8 +16,9 @@ from kat_ompl.cli import main
 from kat_ompl.dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate
 from kat_ompl.errors import SimulationError
-from kat_ompl.io.trajectory import Trajectory, write_files
+from kat_ompl.io.trajectory import Plan, Trajectory, read_plan, write_plan
 from kat_ompl.planners.kat import KATOptions
+from kat_ompl.world.scene import load_scene
 
 from .conftest import ROOT, SCENES, random_aggressive_state
 
@@ -29,7 +30,6 @@ from kat_ompl.sim.execute import (  # noqa: E402
     ClearanceMonitor,
     build_reference,
     fly_trial,
-    load_plan,
     run_trials,
 )
 from kat_ompl.sim.summary import wilson_interval  # noqa: E402
@@ -69,19 +69,29 @@ def _flight(model: QuadrotorModel, goal: tuple[float, float, float], seconds: fl
 def _write_plan(folder: Path, traj: Trajectory, name: str = "traj") -> Path:
     scene = folder / "box_near.toml"
     scene.write_text(SCENE)
-    meta = {
-        "scene": str(scene),
-        "model": QuadrotorModel().as_dict(),
-        "robot": {"type": "box", "size": [0.5, 0.5, 0.12], "frame": "body, centred"},
-        "window_passage_times": [],
-    }
-    return write_files(folder / f"{name}.csv", traj, meta)
+    return write_plan(folder / f"{name}.csv", Plan(traj, load_scene(scene), scene, QuadrotorModel()))
 
 
 @pytest.fixture(scope="module")
 def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 5 s flight from x = -1 to hover at x = 0.745, 5 mm from the box."""
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
+
+
+@pytest.fixture(scope="module")
+def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 3 s flight from x = -1 to hover at x = 0.6, 15 cm from the box."""
+    return _write_plan(tmp_path_factory.mktemp("fly_clear"), _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 3.0))
+
+
+@pytest.fixture(scope="module")
+def opening(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first 0.7 s of ``short_plan``: its fastest part (up to 1.9 m/s), a seventh of its simulation steps.
+
+    For the tests of the trial machinery (seeds, workers, Dask, the command's files) and of the drag, whose
+    largest tracking errors over the whole of ``short_plan`` all come within these 0.7 s.
+    """
+    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.7))
 
 
 def test_rotorpy_allocation_is_our_mixer() -> None:
@@ -107,7 +117,7 @@ def test_rotorpy_derivative_is_our_model() -> None:
 
 
 def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
-    plan = load_plan(short_plan)
+    plan = read_plan(short_plan)
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and result.failed_at == ""
     assert result.max_position_error < 0.01
@@ -124,7 +134,7 @@ def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
     traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5))
     shifted = traj.states.copy()
     shifted[:, 0] += 0.01  # a few millimetres into the box at the end
-    plan = load_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
+    plan = read_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not result.passed
     assert result.failed_at == "obstacle 0" and result.min_clearance == 0.0
@@ -133,7 +143,7 @@ def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
 
 def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     """Both ends of a step clear the box, the straight move between them grazes its top face by 3 mm."""
-    monitor = ClearanceMonitor(load_plan(short_plan).scene)
+    monitor = ClearanceMonitor(read_plan(short_plan).scene)
     level = np.array([1.0, 0.0, 0.0, 0.0])
     # the box spans y in [-0.5, 0.5] and z up to 2.0; the level robot's bottom face is at z - 0.06
     p0 = np.array([1.1, -0.8, 2.057])
@@ -143,21 +153,22 @@ def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     assert monitor.step(p0, level, p1, level) == 0
 
 
-def test_same_seed_same_trials(short_plan: Path) -> None:
-    a = run_trials(short_plan, NAMED["indoor"], 7, 2)
-    b = run_trials(short_plan, NAMED["indoor"], 7, 2, workers=2)
-    c = run_trials(short_plan, NAMED["indoor"], 8, 2)
+def test_same_seed_same_trials(opening: Path) -> None:
+    a = run_trials(opening, NAMED["indoor"], 7, 2)
+    b = run_trials(opening, NAMED["indoor"], 7, 2, workers=2)
+    c = run_trials(opening, NAMED["indoor"], 8, 1)
     assert [r.record() for r in a] == [r.record() for r in b]
     assert a[0].disturbance != a[1].disturbance
     assert a[0].record() != c[0].record()
 
 
-def test_trials_on_a_dask_cluster_are_the_local_trials(short_plan: Path) -> None:
+@pytest.mark.slow  # starts a Dask scheduler and a worker process
+def test_trials_on_a_dask_cluster_are_the_local_trials(opening: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="the Dask path needs dask[distributed]")
-    local = run_trials(short_plan, NAMED["indoor"], 3, 2)
+    local = run_trials(opening, NAMED["indoor"], 3, 2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            remote = run_trials(short_plan, NAMED["indoor"], 3, 2, client=client)
+            remote = run_trials(opening, NAMED["indoor"], 3, 2, client=client)
     assert [r.record() for r in remote] == [r.record() for r in local]
 
 
@@ -233,15 +244,16 @@ def test_wilson_interval_by_hand() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_cli_writes_trials_summary_and_figure(short_plan: Path, tmp_path: Path, capsys) -> None:
+def test_cli_writes_trials_summary_and_figure(opening: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["fly", str(short_plan), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
+    assert main(["fly", str(opening), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "all windows: 2/2 = 100%" in text
     for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
         assert (out / name).stat().st_size > 0
     doc = json.loads((out / "fly.json").read_text())
     assert doc["controller"]["position_frequency"] == 8.0 and doc["controller"]["thrust_lead"] == 0.0
+    assert doc["controller"]["name"] == "kat"
     assert doc["summary"]["all"]["passed"] == 2 and len(doc["trials"]) == 2
     assert doc["summary"]["position_error"]["worst"] < 0.01
 
@@ -267,7 +279,7 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
         cwd=ROOT,
         capture_output=True,
     )
-    plan = load_plan(csv_path.with_suffix(".json"), SCENES / "two_walls_50.toml")
+    plan = read_plan(csv_path.with_suffix(".json"), SCENES / "two_walls_50.toml")
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert result.passed and all(result.windows_passed)
     assert result.max_position_error < 0.01 and result.max_attitude_error_deg < 1.0
@@ -285,7 +297,7 @@ def test_nominal_execution_of_a_real_plan(tmp_path: Path) -> None:
     grazing = fly_trial(shifted, build_reference(shifted.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not grazing.passed and grazing.failed_at == "window 1"
     assert grazing.windows_passed == (False, False)
-    assert abs(grazing.contact_time - plan.passages[0]) < 0.5
+    assert abs(grazing.contact_time - plan.passage_times[0]) < 0.5
 
 
 def test_position_filter_smooths_estimate_noise_and_keeps_a_steady_error() -> None:
@@ -316,12 +328,12 @@ def test_position_filter_smooths_estimate_noise_and_keeps_a_steady_error() -> No
     assert np.allclose(first, later) and sum(first) < sum(hover)  # 1 cm too high: less thrust, at once
 
 
-def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> None:
+def test_aero_compensation_cancels_most_of_rotorpys_drag(opening: Path) -> None:
     """RotorPy's aerodynamics alone (deterministic): the compensated controller tracks several times closer."""
     from kat_ompl.sim.controller import TrackingGains
     from kat_ompl.sim.disturbances import Disturbance
 
-    plan = load_plan(short_plan)
+    plan = read_plan(opening)
     reference = build_reference(plan.trajectory, plan.model)
     aero = Disturbance(aerodynamics=True)
     # without path following (which absorbs the along-track part of the drag's effect)
@@ -334,3 +346,38 @@ def test_aero_compensation_cancels_most_of_rotorpys_drag(short_plan: Path) -> No
         plan, reference, NAMED["nominal"], 1, 0, TrackingGains(path_following=False, aero_compensation=True)
     )
     assert nominal.max_position_error < 0.01 and nominal.max_attitude_error_deg < 1.0
+
+
+def test_wind_observer_leaves_the_nominal_trial_unchanged(opening: Path) -> None:
+    """No disturbance: the observer estimates next to nothing, and the executed path moves by under 1 mm."""
+    from kat_ompl.sim.controller import TrackingGains
+
+    plan = read_plan(opening)
+    reference = build_reference(plan.trajectory, plan.model)
+    off = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(observer_gain=0.0))
+    on = fly_trial(plan, reference, NAMED["nominal"], 1, 0, TrackingGains(observer_gain=5.0))
+    assert on.passed and off.passed and on.path.shape == off.path.shape
+    assert float(np.max(np.linalg.norm(on.path - off.path, axis=1))) < 0.001
+    assert abs(on.max_position_error - off.max_position_error) < 0.001
+
+
+@pytest.mark.parametrize("controller", ["kat", "se3"])
+def test_each_controller_flies_a_short_plan_undisturbed(clear_plan: Path, controller: str) -> None:
+    plan = read_plan(clear_plan)
+    result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0, None, controller)
+    # passed: no contact, and it ended within the goal tolerance (SE3Control, with no feed-forward of the
+    # planned body rates, lags this plan's first pitch-up by decimetres: tracking error is not asserted)
+    assert result.passed and result.end_error < plan.scene.goal_tolerance
+
+
+def test_cli_records_the_controller_and_refuses_an_unknown_one(clear_plan: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "se3"
+    args = ["fly", str(clear_plan), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
+    assert main([*args, "--controller", "se3"]) == 0
+    assert "controller se3" in capsys.readouterr().out
+    doc = json.loads((out / "fly.json").read_text())
+    assert doc["controller"]["name"] == "se3" and "SE3Control" in doc["controller"]["type"]
+    assert doc["summary"]["all"]["passed"] == 1
+    assert main([*args, "--controller", "pid"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--controller: got 'pid', known: kat, se3" in err

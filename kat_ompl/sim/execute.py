@@ -8,8 +8,8 @@ A trial (:func:`fly_trial`):
 2. starts exactly at the plan's first state and steps the flight in steps of
    at most ``step`` seconds (1 ms by default; each planned control interval
    is split into equal steps). At each step the controller
-   (:class:`~kat_ompl.sim.controller.TrackingController`, knowing only the
-   nominal model) gets the true state plus estimate noise and the planned
+   (:class:`~kat_ompl.sim.controller.TrackingController`, or another of
+   :mod:`kat_ompl.sim.trackers`, knowing only the nominal model) gets the true state plus estimate noise and the planned
    state and thrusts at that instant (the plan re-flown through this
    package's model from its row, :func:`build_reference`), and commands rotor
    speeds ``sqrt(f_i / k_eta)``. With path following (the default,
@@ -46,20 +46,19 @@ from ..dynamics.model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 from ..dynamics.model import rk4_step as model_rk4_step
 from ..dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, slerp
 from ..errors import KATError
-from ..io.trajectory import Trajectory
-from ..viz.viewer import load_flight
+from ..io.trajectory import Plan, Trajectory, read_plan
 from ..world.collision import CollisionChecker
 from ..world.obstacles import WallObstacle
 from ..world.scene import Scene
 from . import vehicle as rp
-from .controller import TrackingController, TrackingGains, attitude_error_deg
+from .controller import TrackingGains, attitude_error_deg
 from .disturbances import Disturbance, Gust, draw, trial_generators
+from .trackers import make_tracker
 
 __all__ = [
     "ClearanceMonitor",
     "NEAR",
     "PATH_PERIOD",
-    "Plan",
     "Reference",
     "STEP",
     "SUBSTEP_TRAVEL",
@@ -68,7 +67,6 @@ __all__ = [
     "default_gains",
     "fly_plan",
     "fly_trial",
-    "load_plan",
     "run_trials",
 ]
 
@@ -93,50 +91,6 @@ FOLLOW_RATE = 0.5
 
 STRETCH = 3
 """A trial stops after this many times the plan's steps (path following can slow it down)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Plan:
-    """A planned flight as ``kat plan --out`` wrote it.
-
-    Attributes
-    ----------
-    json_path : Path
-        The file the plan was read from (``traj.json``; the scene file for a plan made in memory).
-    scene : Scene
-    model : QuadrotorModel
-        The model the plan was made with (from the JSON).
-    trajectory : Trajectory
-    passages : (m,) float
-        Planned window passage times [s], in window order.
-    """
-
-    json_path: Path
-    scene: Scene
-    model: QuadrotorModel
-    trajectory: Trajectory
-    passages: np.ndarray
-
-
-def load_plan(json_path: str | Path, scene_path: str | Path | None = None) -> Plan:
-    """Read ``traj.json``, its CSV and its scene (as ``kat view`` does) and the plan's model.
-
-    Raises
-    ------
-    KATError
-        A malformed file, a missing scene, or a model the JSON does not describe.
-    """
-    flight = load_flight(json_path, scene_path)
-    raw = flight.meta.get("model")
-    names = [f.name for f in dataclasses.fields(QuadrotorModel)]
-    if not isinstance(raw, dict) or any(n not in raw for n in names):
-        raise KATError(f"{json_path}: model: expected the fields {', '.join(names)}")
-    try:
-        fields: dict[str, Any] = {n: tuple(raw[n]) if n == "inertia" else raw[n] for n in names}
-        model = QuadrotorModel(**fields)
-    except (TypeError, KATError) as exc:
-        raise KATError(f"{json_path}: {exc}") from None
-    return Plan(Path(json_path), flight.scene, model, flight.trajectory, flight.passages)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -340,6 +294,7 @@ def fly_trial(
     seed: int,
     trial: int,
     gains: TrackingGains | None = None,
+    controller: str = "kat",
 ) -> TrialResult:
     """Execute the plan once under a disturbance drawn from ``(seed, trial)``.
 
@@ -352,6 +307,9 @@ def fly_trial(
     seed, trial : int
         Together they fix every random draw of the trial.
     gains : TrackingGains, optional
+        The ``kat`` controller's gains; ``thrust_lead`` applies to every controller.
+    controller : str
+        A name of :data:`kat_ompl.sim.trackers.CONTROLLERS`.
 
     Returns
     -------
@@ -366,9 +324,10 @@ def fly_trial(
     vehicle = rp.make_vehicle(params, disturbance.aerodynamics)
     k_eta = params["k_eta"]
     ideal_motors = disturbance.motor_time_constant == 0.0
-    controller = TrackingController(model, gains, float(np.median(reference.steps)))
+    gains = gains or TrackingGains()
+    tracker = make_tracker(controller, model, gains, float(np.median(reference.steps)))
     aero = None
-    if controller.gains.aero_compensation:
+    if gains.aero_compensation and controller == "kat":
         aero = tuple(rp.make_vehicle(rp.rotorpy_params(model, aerodynamics=on), on) for on in (True, False))
     monitor = ClearanceMonitor(plan.scene)
     gust = Gust(disturbance.gust_std, disturbance.gust_time_constant, gust_rng)
@@ -384,7 +343,6 @@ def fly_trial(
 
     s = np.array(reference.states[0], dtype=float)
     r = rp.to_rotorpy(s, np.sqrt(np.maximum(reference.controls[0], 0.0) / k_eta), wind_mean + gust.value)
-    gains = controller.gains
     every = max(1, round(PATH_PERIOD / float(np.median(reference.steps))))
     lead = round(gains.thrust_lead / float(np.median(reference.steps)))
     n = len(reference.steps)
@@ -405,8 +363,8 @@ def fly_trial(
         est[7:13] += noise[6:12]
         u_ff = reference.controls[min(i + lead, n - 1)]
         external = _aero_wrench(aero, est, np.sqrt(np.maximum(reference.controls[i], 0.0) / k_eta)) if aero else None
-        weight = gains.axis_weight(t_plan, plan.passages)
-        u = np.asarray(controller.thrusts(est, ref, u_ff, external, weight))
+        weight = gains.axis_weight(t_plan, plan.passage_times)
+        u = np.asarray(tracker.thrusts(est, ref, u_ff, external, weight))
         speeds = np.sqrt(np.maximum(u, 0.0) / k_eta)
         if ideal_motors:
             r[16:20] = np.clip(speeds, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
@@ -416,7 +374,7 @@ def fly_trial(
         t += h
         if not np.isfinite(s_next).all():
             raise KATError(f"trial {trial}: the simulated state is not finite at t = {t:.3f} s")
-        phase = _advance(reference, phase + 1.0, s_next[0:3], gains.path_following)
+        phase = _advance(reference, phase + 1.0, s_next[0:3], tracker.follows_path)
         ref, t_plan = reference.at(phase)
         max_shift = max(max_shift, abs(t - t_plan))
         max_pos = max(max_pos, float(np.linalg.norm(s_next[0:3] - ref[0:3])))
@@ -429,7 +387,7 @@ def fly_trial(
             break
     end_error = float(np.linalg.norm(s[0:3] - reference.states[-1][0:3]))
     arrived = phase >= n and end_error <= plan.scene.goal_tolerance
-    flight = _Flight(t, t_plan, max_pos, max_att, max_shift, end_error, arrived)
+    flight = _Ending(t, t_plan, max_pos, max_att, max_shift, end_error, arrived)
     return _result(plan, monitor, trial, contact, flight, drawn.as_dict(), np.array(path))
 
 
@@ -450,7 +408,7 @@ def _advance(reference: Reference, phase: float, position: np.ndarray, follow: b
 
 
 @dataclasses.dataclass(frozen=True)
-class _Flight:
+class _Ending:
     """How an executed flight ended: clock and plan times [s], largest errors, the end's distance [m]."""
 
     time: float
@@ -480,7 +438,7 @@ def _result(
     monitor: ClearanceMonitor,
     trial: int,
     contact: int | None,
-    flight: _Flight,
+    flight: _Ending,
     drawn: dict[str, Any],
     path: np.ndarray,
 ) -> TrialResult:
@@ -488,7 +446,7 @@ def _result(
     failed_window = monitor.window_of[contact] if contact is not None else None
     passed_windows = []
     for w in range(n_windows):
-        reached = contact is None or (w < len(plan.passages) and plan.passages[w] < flight.plan_time)
+        reached = contact is None or (w < len(plan.passage_times) and plan.passage_times[w] < flight.plan_time)
         passed_windows.append(bool(reached and failed_window != w))
     window_clearance = [math.inf] * n_windows
     for j, index in enumerate(monitor.window_of):
@@ -548,12 +506,13 @@ def _trial_task(
     seed: int,
     trial: int,
     gains: TrackingGains | None,
+    controller: str = "kat",
 ) -> TrialResult:
     key = (json_path, scene_path, step)
     if _WORKER.get("key") != key:
-        plan = load_plan(json_path, scene_path)
+        plan = read_plan(json_path, scene_path)
         _WORKER.update(key=key, plan=plan, reference=build_reference(plan.trajectory, plan.model, step))
-    return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains)
+    return fly_trial(_WORKER["plan"], _WORKER["reference"], disturbance, seed, trial, gains, controller)
 
 
 def run_trials(
@@ -564,6 +523,7 @@ def run_trials(
     *,
     scene_path: str | Path | None = None,
     gains: TrackingGains | None = None,
+    controller: str = "kat",
     workers: int = 1,
     client: Any = None,
     step: float = STEP,
@@ -574,10 +534,12 @@ def run_trials(
     Parameters
     ----------
     json_path, scene_path : str or Path
-        As for :func:`load_plan`; with ``client`` they must be readable by the cluster's workers.
+        As for :func:`kat_ompl.io.trajectory.read_plan`; with ``client`` they must be readable by the cluster's workers.
     disturbance : Disturbance
     seed, trials : int
     gains : TrackingGains, optional
+    controller : str
+        A name of :data:`kat_ompl.sim.trackers.CONTROLLERS` (``gains`` are the ``kat`` one's).
     workers : int
         Local worker processes (1: this process); ignored with ``client``.
     client : dask.distributed.Client, optional
@@ -603,15 +565,17 @@ def run_trials(
     if client is not None:
         from dask.distributed import as_completed
 
-        for future in as_completed([client.submit(_trial_task, *args, i, gains, pure=False) for i in range(trials)]):
+        for future in as_completed(
+            [client.submit(_trial_task, *args, i, gains, controller, pure=False) for i in range(trials)]
+        ):
             done(future.result())
     elif workers <= 1:
         for i in range(trials):
-            done(_trial_task(*args, i, gains))
+            done(_trial_task(*args, i, gains, controller))
     else:
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
             for future in concurrent.futures.as_completed(
-                [pool.submit(_trial_task, *args, i, gains) for i in range(trials)]
+                [pool.submit(_trial_task, *args, i, gains, controller) for i in range(trials)]
             ):
                 done(future.result())
     return sorted(results, key=lambda r: r.trial)

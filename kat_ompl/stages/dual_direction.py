@@ -25,9 +25,10 @@ it away from the obstacles; the connection stage flies into the backward end
 without having to meet it exactly (see ``connection``).
 
 Every motion of both rollouts is certified with the safety margin
-(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried
-and the local path with the largest smallest clearance is kept (the first
-that fits is by construction the one that barely fits).
+(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried,
+and all the local paths that work are returned: the paper keeps the one with the largest smallest clearance
+(:func:`widest`; the first that fits is by construction the one that barely fits), KAT the ones that make
+the flight quickest among those with room (``kat_ompl.planners.kat``).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from ..planning.certify import MotionCertifier
 from ..planning.view import ProblemView
 from ..typed import Vector
 
-__all__ = ["LocalPath", "free_to_level", "plan_forward_backward"]
+__all__ = ["LocalPath", "free_to_level", "local_paths", "widest"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +172,7 @@ class _Certified:
         return ok
 
 
-def plan_forward_backward(
+def local_paths(
     view: ProblemView,
     ctrl: GeometricController,
     near_hover: NearHoverSet,
@@ -189,25 +190,29 @@ def plan_forward_backward(
     candidates: int,
     should_stop: Callable[[], bool],
     exit_level: float | None = 0.15,
-) -> LocalPath | None:
-    """The local path through ``pose`` with the largest clearance among the first ``candidates`` that work.
+    braked_entry: bool = False,
+) -> list[LocalPath]:
+    """The first ``candidates`` local paths through ``pose`` that work, in the order found.
 
     At each speed of ``speeds`` (in the order given) the unit ``directions`` are tried
     in order (the escape direction first). Returns None when none works or
-    ``should_stop()`` becomes true. ``max_time`` bounds each rollout until it
+    ``should_stop()`` becomes true (the paper keeps the one with the largest clearance,
+    :func:`widest`). ``max_time`` bounds each rollout until it
     ends at a state at least ``exit_clearance`` [m] from the obstacles: with ``exit_level`` a number,
     after the hold's release the body turns level at its speed and the rollout ends once the attitude
     part of the ``S_holo*`` measure (``w_omega |W| + w_r |r - r0|``) is below ``exit_level`` (the
     flight's connection takes over at that velocity); with None, as in the paper, the stabilizers
-    brake and it ends in ``S_holo*``.
+    brake and it ends in ``S_holo*``. ``braked_entry`` brakes the backward rollout into ``S_holo*``
+    whatever ``exit_level`` says (the local path is then flown into near hover and left at speed).
     """
     model = ctrl.model
-    at_speed = exit_level is not None
+    forward_at_speed = exit_level is not None
+    at_speed = {False: forward_at_speed, True: forward_at_speed and not braked_entry}  # by direction: backward?
     level = math.inf if exit_level is None else exit_level
 
     def ends(policy: _HoldThenStabilize) -> Callable[[Vector, float], bool]:
         def done(s: Vector, t: float) -> bool:
-            if not at_speed:
+            if not at_speed[policy.backward]:
                 return near_hover.contains(s) and certifier.state_clearance(s) >= exit_clearance
             if not policy.released or certifier.state_clearance(s) < exit_clearance:
                 return False
@@ -216,26 +221,26 @@ def plan_forward_backward(
 
         return done
 
-    best: LocalPath | None = None
-    tries = found = 0
+    found: list[LocalPath] = []
+    tries = 0
     for speed, direction in ((v, d) for v in speeds for d in directions):
-        if should_stop() or found >= candidates:
+        if should_stop() or len(found) >= candidates:
             break
         tries += 1
         s0 = np.concatenate([pose[:7], speed * direction, np.zeros(3)])
         if not view.state_valid(s0):
             break
         check = _Certified(certifier)
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, False, at_speed) if hold else None
-        policy = _HoldThenStabilize(ctrl, pose, release, False, at_speed)
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, False, at_speed[False]) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, False, at_speed[False])
         fwd = fly(
             model, policy, s0,
             control_period=control_period, step=step, max_time=max_time, stop=ends(policy), motion_ok=check,
         )  # fmt: skip
         if not fwd.reached:
             continue
-        release = free_to_level(view, ctrl, release_margin, certifier.margin, True, at_speed) if hold else None
-        policy = _HoldThenStabilize(ctrl, pose, release, True, at_speed)
+        release = free_to_level(view, ctrl, release_margin, certifier.margin, True, at_speed[True]) if hold else None
+        policy = _HoldThenStabilize(ctrl, pose, release, True, at_speed[True])
         bwd = fly(
             model, policy, s0,
             control_period=control_period, step=step, max_time=max_time, stop=ends(policy), backward=True,
@@ -243,23 +248,25 @@ def plan_forward_backward(
         )  # fmt: skip
         if not bwd.reached:
             continue
-        found += 1
-        if best is not None and check.smallest <= best.clearance:
-            continue
         joined = Rollout(
             states=np.vstack([bwd.states, fwd.states[1:]]),
             controls=np.vstack([bwd.controls, fwd.controls]),
             durations=np.concatenate([bwd.durations, fwd.durations]),
             reached=True,
         )
-        best = LocalPath(
-            rollout=joined,
-            narrow_index=len(bwd.states) - 1,
-            speed=float(speed),
-            direction=direction,
-            tries=tries,
-            clearance=check.smallest,
+        found.append(
+            LocalPath(
+                rollout=joined,
+                narrow_index=len(bwd.states) - 1,
+                speed=float(speed),
+                direction=direction,
+                tries=tries,
+                clearance=check.smallest,
+            )
         )
-    if best is not None:
-        best = dataclasses.replace(best, tries=tries)
-    return best
+    return [dataclasses.replace(lp, tries=tries) for lp in found]
+
+
+def widest(found: Sequence[LocalPath]) -> LocalPath | None:
+    """The local path with the largest clearance (None when there is none)."""
+    return max(found, key=lambda lp: lp.clearance, default=None)
