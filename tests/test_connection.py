@@ -47,8 +47,8 @@ def test_a_generated_two_room_scene_with_a_door_is_solved_and_certified(tmp_path
     assert r.passages == 0  # the door is wide: the whole flight is one routed connection
 
 
-def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
-    """The route start -> in front of the door -> behind it -> goal: no stop at its waypoints, clear references."""
+def _door_route() -> tuple[Any, ProblemView, np.ndarray]:
+    """A two-room building, its problem view, and the route start -> in front of the door -> behind it -> goal."""
     building = generate_building("two_rooms_door", 0)
     scene = building.scene()
     ss = control_setup(scene)
@@ -63,6 +63,12 @@ def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
         [door[0] + 0.6, door[1], z, 0.0],
         [*scene.goal.position, 0.0],
     ])  # fmt: skip
+    return scene, view, pts
+
+
+def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
+    """The route through the door: no stop at its waypoints, clear references."""
+    scene, view, pts = _door_route()
     zero = np.zeros(4)
     origin = (pts[0], zero, zero, zero)
     entry = (pts[-1], zero, zero, zero)
@@ -78,15 +84,8 @@ def test_a_route_through_a_door_is_flown_through_at_speed() -> None:
 
 def test_the_holonomic_path_guides_a_route_where_the_body_fits_level() -> None:
     """Through the door the guide gives a route of a few corners; straight through the wall it gives none."""
-    building = generate_building("two_rooms_door", 0)
-    scene = building.scene()
-    ss = control_setup(scene)
-    view = ProblemView(ss.getSpaceInformation(), 0.02, scene.robot.bounding_radius)
-    view.probe_clearance([*scene.start.position, 1.0, 0.0, 0.0, 0.0])
-    ((low, high),) = building.doors
-    door = (np.array(low) + np.array(high)) / 2.0
-    a, b = np.array([*scene.start.position, 0.0]), np.array([*scene.goal.position, 0.0])
-    corners = [a, [door[0] - 0.6, door[1], a[2], 0.0], [door[0] + 0.6, door[1], a[2], 0.0], b]
+    scene, view, corners = _door_route()
+    a, b = corners[0], corners[-1]
     guide = np.vstack([np.linspace(p, q, 100) for p, q in zip(corners[:-1], corners[1:], strict=True)])
     pts = route_along(view, guide, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05)
     assert pts is not None and 2 <= len(pts) <= len(corners) + 2
