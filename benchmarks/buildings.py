@@ -68,7 +68,7 @@ def _polyline(points: Any) -> float:
 def _geometric(scene: Any, seconds: float) -> dict[str, Any]:
     from ompl import geometric as og
 
-    from kat_ompl.problem import geometric_setup
+    from kat_ompl.setup import geometric_setup
 
     ss = geometric_setup(scene)
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
@@ -95,7 +95,7 @@ def _control_peer(scene: Any, seconds: float, name: str) -> dict[str, Any]:
     from ompl import control as oc
 
     from kat_ompl.io.trajectory import Trajectory
-    from kat_ompl.problem import control_setup
+    from kat_ompl.setup import control_setup
 
     ss = control_setup(scene)
     si = ss.getSpaceInformation()
@@ -125,7 +125,7 @@ def _flight_figures(out: dict[str, Any], traj: Any) -> None:
 def _kat(scene: Any, job: dict[str, Any]) -> dict[str, Any]:
     from kat_ompl.io.trajectory import Plan, Trajectory, write_plan
     from kat_ompl.planners.kat import KAT, KATOptions
-    from kat_ompl.problem import control_setup
+    from kat_ompl.setup import control_setup
 
     ss = control_setup(scene)
     planner = KAT(ss.getSpaceInformation(), KATOptions().replace(seed=job["seed"]))

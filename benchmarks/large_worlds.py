@@ -208,7 +208,7 @@ def cpu_deadlines(scenes: list[tuple[Path, str]], seeds: int, limit: float, dead
     from ompl import base as ob
 
     from kat_ompl.planners.kat import KAT
-    from kat_ompl.problem.setups import control_setup
+    from kat_ompl.setup.setups import control_setup
     from kat_ompl.world.scene import load_scene
 
     rows = [

@@ -1,4 +1,4 @@
-"""Insert and query time of ``kat_ompl.planning.nearest`` against a brute-force numpy scan.
+"""Insert and query time of ``kat_ompl.toolkit.nearest`` against a brute-force numpy scan.
 
 Points are random ``SE3StateSpace`` states in the planner's embedding (7-D,
 two rows per node for the two quaternion signs). For each tree size the script
@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 import ompl.base as ob
 
-from kat_ompl.planning.nearest import NearestNeighbors, embedding_for
+from kat_ompl.toolkit.nearest import NearestNeighbors, embedding_for
 
 SIZES = (10_000, 50_000)
 QUERIES = 1000
@@ -102,8 +102,8 @@ def measure(make: Callable[[], NearestNeighbors | BruteForce], rows: np.ndarray,
 def main() -> None:
     dim = 7
     methods: list[tuple[str, Callable[[], NearestNeighbors | BruteForce]]] = [
-        ("kat_ompl.planning.nearest", lambda: NearestNeighbors(dim)),
-        ("kat_ompl.planning.nearest, buffer_factor 16 (white list)", lambda: NearestNeighbors(dim, buffer_factor=16.0)),
+        ("kat_ompl.toolkit.nearest", lambda: NearestNeighbors(dim)),
+        ("kat_ompl.toolkit.nearest, buffer_factor 16 (white list)", lambda: NearestNeighbors(dim, buffer_factor=16.0)),
         ("brute-force numpy scan", lambda: BruteForce(dim)),
     ]
     rng = np.random.default_rng(0)

@@ -39,9 +39,9 @@ from ompl import util as ou
 ou.setLogLevel(ou.LOG_WARN)
 ou.RNG.setSeed(int(sys.argv[2]))
 from kat_ompl.world.scene import load_scene
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.planners.kat import KAT
-from kat_ompl.planning.verify import check_path
+from kat_ompl.toolkit.verify import check_path
 ss = control_setup(load_scene(sys.argv[1]))
 k = KAT(ss.getSpaceInformation(), seed=int(sys.argv[2]))
 ss.setPlanner(k)
@@ -60,11 +60,11 @@ ou.setLogLevel(ou.LOG_WARN)
 ou.RNG.setSeed(int(sys.argv[2]))
 import numpy as np
 from kat_ompl.world.scene import load_scene
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.planners.kat import KATOptions
 from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.stages.holonomic import core_probe, lead_setup, se3_setup
-from kat_ompl.planning.view import ProblemView
+from kat_ompl.toolkit.view import ProblemView
 scene = load_scene(sys.argv[1]); o = KATOptions()
 css = control_setup(scene); si = css.getSpaceInformation()
 view = ProblemView(si, o.resolution, si.getStateValidityChecker().body_radius)
@@ -167,7 +167,7 @@ def main() -> int:
         f"Machine: {machine}, 2 cores, 24 GiB (shared, noisy). Command: `{cmd}`",
         f"(one fresh process per run, seeds 1..{a.seeds}, {a.time:g} s limit; total wall time "
         f"{(time.time() - t_start) / 60:.1f} min). A run counts as solved only when its path passes "
-        "`kat_ompl.planning.verify.check_path`.",
+        "`kat_ompl.toolkit.verify.check_path`.",
         "",
         "| opening | KAT success | KAT mean time [s] | median [s] (q1, q3) | KAT mean max speed [m/s] "
         "| mean path duration [s] | paper time [s] | paper max speed [m/s] | paper success |",

@@ -19,11 +19,11 @@ from ompl import util as ou  # noqa: E402
 
 from kat_ompl.io.trajectory import Trajectory  # noqa: E402
 from kat_ompl.planners.kat import KAT  # noqa: E402
-from kat_ompl.planning.view import ProblemView  # noqa: E402
-from kat_ompl.problem import control_setup  # noqa: E402
+from kat_ompl.setup import control_setup  # noqa: E402
 from kat_ompl.stages.escape_velocity import escape_direction  # noqa: E402
 from kat_ompl.stages.max_margin import max_margin_pose  # noqa: E402
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points  # noqa: E402
+from kat_ompl.toolkit.view import ProblemView  # noqa: E402
 from kat_ompl.viz.plot import draw_robot, draw_scene, save  # noqa: E402
 from kat_ompl.world.scene import load_scene  # noqa: E402
 

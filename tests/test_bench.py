@@ -44,7 +44,7 @@ PLAIN_BENCHMARK = """
 import contextlib, io, sys
 from ompl import control as oc, tools as ot, util as ou
 from kat_ompl.planners.kat import KAT
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.world.scene import load_scene
 ou.setLogLevel(ou.LOG_WARN)
 ss = control_setup(load_scene(sys.argv[1]))

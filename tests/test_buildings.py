@@ -162,7 +162,7 @@ def test_stairwell_goes_upstairs() -> None:
 def test_rrtconnect_finds_a_way_through_the_door(seed: int) -> None:
     from ompl import geometric as og
 
-    from kat_ompl.problem import geometric_setup
+    from kat_ompl.setup import geometric_setup
 
     ss = geometric_setup(generate_building("two_rooms_door", seed).scene())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
@@ -176,7 +176,7 @@ def test_rrtconnect_solves_every_kind_with_doors(kind: str) -> None:
     """Every kind but the inclined window (a narrow passage sampling rarely finds in 10 s) is solved within 10 s."""
     from ompl import geometric as og
 
-    from kat_ompl.problem import geometric_setup
+    from kat_ompl.setup import geometric_setup
 
     ss = geometric_setup(generate_building(kind, 1).scene())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from ompl import base as ob
 
-from kat_ompl.planning.capabilities import DEFAULT_BODY_RADIUS, capabilities
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
+from kat_ompl.toolkit.capabilities import DEFAULT_BODY_RADIUS, capabilities
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES

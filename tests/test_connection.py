@@ -15,9 +15,7 @@ from kat_ompl.dynamics.controllers import GeometricController
 from kat_ompl.dynamics.model import QuadrotorModel, integrate
 from kat_ompl.dynamics.rotations import tilt_angle
 from kat_ompl.planners.kat import KAT
-from kat_ompl.planning.verify import check_path
-from kat_ompl.planning.view import ProblemView
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.stages.connection import (
     FlightLimits,
     cheapest_sequence,
@@ -26,6 +24,8 @@ from kat_ompl.stages.connection import (
     through,
     timed_reference,
 )
+from kat_ompl.toolkit.verify import check_path
+from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.buildings import generate_building, write_building
 from kat_ompl.world.scene import load_scene
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from kat_ompl.planners.kat import KAT
-from kat_ompl.problem.setups import SceneValidityChecker, control_setup
+from kat_ompl.setup.setups import SceneValidityChecker, control_setup
 from kat_ompl.world.collision import CLEARANCE_TOLERANCE, POLL_WORK, CollisionChecker, PointClearance
 from kat_ompl.world.scene import BoxObstacle, Scene, load_scene
 

@@ -13,7 +13,7 @@ from ompl import control as oc
 
 from kat_ompl import KAT, QuadrotorModel, QuadrotorPropagator, control_setup, load_scene
 from kat_ompl.dynamics.spaces import make_control_space, make_state_space
-from kat_ompl.planning.status import status_text
+from kat_ompl.toolkit.status import status_text
 from kat_ompl.world.passability import impassable_windows, rectangle_fits
 from kat_ompl.world.scene import Scene
 
@@ -143,8 +143,8 @@ def test_the_plain_checker_example_solves_without_a_clearance_query() -> None:
 
 def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:
     """The lifted stage's isValid-only probe opens the window and closes the wall."""
-    from kat_ompl.planning.view import ProblemView
     from kat_ompl.stages.holonomic import attitude_probe
+    from kat_ompl.toolkit.view import ProblemView
 
     scene = load_scene(SCENES / "two_walls_50.toml")
     checker = scene.collision_checker()
@@ -172,8 +172,8 @@ def oblique_scene() -> Scene:
 
 def test_the_lift_crosses_an_oblique_wall_along_its_normal() -> None:
     """A lead path 40 degrees off the wall's normal: no attitude fits along it, one fits along the normal."""
-    from kat_ompl.planning.view import ProblemView
     from kat_ompl.stages.holonomic import LiftFailed, lift
+    from kat_ompl.toolkit.view import ProblemView
 
     ss = control_setup(oblique_scene())
     si = ss.getSpaceInformation()

@@ -16,8 +16,8 @@ from kat_ompl.dynamics.rotations import quat_to_matrix
 from kat_ompl.dynamics.spaces import array_to_state, make_control_space, make_state_space
 from kat_ompl.errors import KATError, OptionsError
 from kat_ompl.planners.kat import KAT, KATOptions
-from kat_ompl.planning.verify import check_path
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
+from kat_ompl.toolkit.verify import check_path
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES, CountingCondition, benchmark_log

@@ -1,4 +1,4 @@
-"""kat_ompl.planning.nearest: exact answers against brute force, lazy removal, the SE(3) embedding."""
+"""kat_ompl.toolkit.nearest: exact answers against brute force, lazy removal, the SE(3) embedding."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import ompl.base as ob
 import pytest
 
 from kat_ompl.errors import KATError
-from kat_ompl.planning.nearest import NearestNeighbors, SE3Embedding, embedding_for
+from kat_ompl.toolkit.nearest import NearestNeighbors, SE3Embedding, embedding_for
 
 
 def brute_nearest(points: dict[int, np.ndarray], q: np.ndarray) -> int:

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from kat_ompl.planning.view import ProblemView
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
+from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES

@@ -19,7 +19,7 @@ from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach, propagator
 from kat_ompl.dynamics.spaces import make_control_space, make_state_space
 from kat_ompl.errors import SceneError
 from kat_ompl.files import remove_stale_temporaries, temporary_path, write_atomic
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.world.scene import load_scene
 
 from .conftest import ROOT, SCENES, wait_until
@@ -117,12 +117,12 @@ def test_help_has_no_markup(command: str, capsys: pytest.CaptureFixture) -> None
 def test_outputs_are_checked_before_any_planning(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
-    import kat_ompl.problem
+    import kat_ompl.setup
 
     def no_planning(*args: object, **kwargs: object) -> None:
         raise AssertionError("planning started before the outputs were checked")
 
-    monkeypatch.setattr(kat_ompl.problem, "control_setup", no_planning)
+    monkeypatch.setattr(kat_ompl.setup, "control_setup", no_planning)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "folder.csv").mkdir()
     scene = str(SCENES / "one_wall_0.toml")
@@ -357,7 +357,7 @@ def test_the_flight_picture_has_nothing_clipped_or_overlapping(tmp_path: Path) -
 
 
 def test_propagator_of_a_geometric_space_information_is_none() -> None:
-    from kat_ompl.problem import geometric_setup
+    from kat_ompl.setup import geometric_setup
 
     assert propagator_of(geometric_setup(load_scene(SCENES / "one_wall_0.toml")).getSpaceInformation()) is None
 

@@ -17,7 +17,7 @@ from kat_ompl.dynamics.spaces import (
     pose_to_array,
     state_to_array,
 )
-from kat_ompl.problem import control_setup, geometric_setup
+from kat_ompl.setup import control_setup, geometric_setup
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES, random_aggressive_state

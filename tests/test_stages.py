@@ -12,14 +12,14 @@ from kat_ompl.dynamics.limits import motion_bounds
 from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
-from kat_ompl.planning.certify import MotionCertifier
-from kat_ompl.planning.view import ProblemView
-from kat_ompl.problem import control_setup
+from kat_ompl.setup import control_setup
 from kat_ompl.stages.dual_direction import local_paths, widest
 from kat_ompl.stages.escape_velocity import escape_direction
 from kat_ompl.stages.holonomic import core_probe, lift
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
+from kat_ompl.toolkit.certify import MotionCertifier
+from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES

@@ -3,7 +3,7 @@
 Every (scene, planner, run) runs in a fresh process, locally (--workers) or on a Dask
 cluster (--scheduler); OUT gets OMPL's logs and console files, a Planner Arena database,
 CSV and Markdown summaries and plots (docs/benchmarking.md). A run counts as solved only
-when its path passes kat_ompl.planning.verify.check_path.
+when its path passes kat_ompl.toolkit.verify.check_path.
 """
 
 from __future__ import annotations

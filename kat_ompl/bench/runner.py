@@ -5,7 +5,7 @@ A run is one planner solving one scene once inside ``ompl.tools.Benchmark``
 cannot add run properties from Python (``setPostRunEvent`` sees a copy of the
 run's map), so the post-run event reads the planner's state instead: OMPL's
 own run properties, the solution path, which it re-checks
-(:func:`kat_ompl.planning.verify.check_path` for control paths, validity and goal for
+(:func:`kat_ompl.toolkit.verify.check_path` for control paths, validity and goal for
 geometric ones) and measures, ``planner.report`` when the planner has one
 (KAT) and ``planner.settings()`` when it has them (KAT, WhitelistRRT).
 
@@ -58,9 +58,9 @@ from ..files import Terminated, terminate_as_exception, write_atomic
 from ..io.trajectory import Plan, Trajectory
 from ..planners.kat import KAT
 from ..planners.registry import GEOMETRIC_PLANNERS
-from ..planning.status import status_text
-from ..planning.verify import check_path
-from ..problem import control_setup, geometric_setup, hover_vector
+from ..setup import control_setup, geometric_setup, hover_vector
+from ..toolkit.status import status_text
+from ..toolkit.verify import check_path
 from ..world.scene import Scene, load_scene
 
 __all__ = [

@@ -36,7 +36,7 @@ from typing import Any
 
 from ..errors import KATError
 from ..files import remove_stale_temporaries, write_atomic
-from ..problem import control_setup, geometric_setup
+from ..setup import control_setup, geometric_setup
 from ..world.scene import load_scene
 from .database import build_database
 from .defaults import DEFAULT_PLANNERS

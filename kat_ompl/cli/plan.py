@@ -87,8 +87,8 @@ def run_plan(args: argparse.Namespace) -> int:
 
     from ..io.trajectory import Plan, Trajectory, write_plan
     from ..planners.kat import KAT
-    from ..planning.status import status_text
-    from ..problem import control_setup
+    from ..setup import control_setup
+    from ..toolkit.status import status_text
     from ..world.bundled import resolve_scene
     from ..world.scene import load_scene
 

@@ -15,7 +15,7 @@ the six stages, each in its own module of :mod:`kat_ompl.stages`:
 If a stage fails (no passage can be flown, a connection cannot be found) the
 attempt is abandoned and a new holonomic path is planned, until the
 termination condition fires. A solution is reported exact only after
-:func:`kat_ompl.planning.verify.check_path` confirms it is dynamically
+:func:`kat_ompl.toolkit.verify.check_path` confirms it is dynamically
 consistent and keeps ``safety_margin`` from the obstacles in continuous time;
 a path that fails it is never returned.
 """
@@ -44,11 +44,6 @@ from ..dynamics.rotations import tilt_angle, yaw_of
 from ..dynamics.spaces import array_to_state, pose_to_array, state_to_array
 from ..errors import KATError
 from ..options import ConfigurablePlanner, Options, option
-from ..planning.capabilities import capabilities
-from ..planning.certify import MotionCertifier
-from ..planning.paths import densify
-from ..planning.verify import check_path
-from ..planning.view import PlanningInterrupted, ProblemView
 from ..stages.connection import (
     Boundary,
     Flight,
@@ -74,6 +69,11 @@ from ..stages.holonomic import (
 )
 from ..stages.max_margin import max_margin_pose
 from ..stages.narrow_points import NarrowPassage, cluster, find_narrow_points
+from ..toolkit.capabilities import capabilities
+from ..toolkit.certify import MotionCertifier
+from ..toolkit.paths import densify
+from ..toolkit.verify import check_path
+from ..toolkit.view import PlanningInterrupted, ProblemView
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS, PlannerFactory
 
@@ -298,7 +298,7 @@ REFERENCE_BODY_RADIUS = math.sqrt(0.25**2 + 0.25**2 + 0.06**2)
 class KATReport:
     """What the last ``solve`` did: stage times [s], passages, escape speeds, path figures.
 
-    ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.planning.verify.check_path`
+    ``consistency_error`` is the largest propagation mismatch :func:`~kat_ompl.toolkit.verify.check_path`
     found on the returned path. ``min_clearance`` [m] is the smallest clearance measured along it
     (states and certification sub-states), ``certified_clearance`` [m] the proven lower bound of its
     continuous clearance (``>= safety_margin``; 0 when ``certified`` is false, i.e. the validity
@@ -353,7 +353,7 @@ def _capped(ptc: ob.PlannerTerminationCondition, seconds: float) -> ob.PlannerTe
 
 PLANNING_FALLBACK_RESOLUTION = 0.005
 """Body travel [m] between validity checks along the planner's own motions when the checker gives no
-clearance; the final :func:`~kat_ompl.planning.verify.check_path` checks at 1 mm."""
+clearance; the final :func:`~kat_ompl.toolkit.verify.check_path` checks at 1 mm."""
 
 REFERENCE_ALLOWANCE = 0.03
 """Clearance [m] beyond the safety margin that the connections' references keep where a clearance

@@ -22,7 +22,7 @@ import ompl.geometric as og
 import ompl.util as ou
 
 from ..options import ConfigurablePlanner, Options, option
-from ..planning.nearest import NearestNeighbors, embedding_for
+from ..toolkit.nearest import NearestNeighbors, embedding_for
 
 __all__ = ["WhitelistRRT", "WhitelistRRTOptions"]
 
@@ -65,7 +65,7 @@ class WhitelistRRT(ob.Planner):
     uniformly instead.
 
     Nearest neighbours are found in the Euclidean embedding of
-    :mod:`kat_ompl.planning.nearest`, which is close to, but not exactly,
+    :mod:`kat_ompl.toolkit.nearest`, which is close to, but not exactly,
     ``si.distance`` on SE(3); step lengths, interpolation and motion checks use
     the space's own ``distance`` and ``interpolate``.
 

@@ -19,7 +19,7 @@ exactly (nothing has to settle at hover on the way):
 * at the end the controller holds the goal until the goal test holds.
 
 Every motion of the flight is certified with the safety margin
-(:mod:`kat_ompl.planning.certify`). A connection whose straight reference is
+(:mod:`kat_ompl.toolkit.certify`). A connection whose straight reference is
 blocked is routed through waypoints from OMPL's RRTConnect on level poses and
 flown through them at a cornering speed (:func:`through`); a connection whose
 flight fails its certificate is flown again gentler, up to ``retries`` times.
@@ -40,8 +40,8 @@ from ..dynamics.controllers import GeometricController
 from ..dynamics.model import QUATERNION, VELOCITY, QuadrotorModel, integrate
 from ..dynamics.rollout import Rollout
 from ..dynamics.rotations import cross, matrix_quaternion, quat_to_matrix, yaw_of
-from ..planning.certify import MotionCertifier
-from ..planning.view import ProblemView
+from ..toolkit.certify import MotionCertifier
+from ..toolkit.view import ProblemView
 from ..typed import Vector
 from .holonomic import simplify
 

@@ -25,7 +25,7 @@ it away from the obstacles; the connection stage flies into the backward end
 without having to meet it exactly (see ``connection``).
 
 Every motion of both rollouts is certified with the safety margin
-(:mod:`kat_ompl.planning.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried,
+(:mod:`kat_ompl.toolkit.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried,
 and all the local paths that work are returned: the paper keeps the one with the largest smallest clearance
 (:func:`widest`; the first that fits is by construction the one that barely fits), KAT the ones that make
 the flight quickest among those with room (``kat_ompl.planners.kat``).
@@ -44,8 +44,8 @@ from ..dynamics.model import QUATERNION, VELOCITY
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.rollout import Rollout, fly
 from ..dynamics.rotations import level_quaternion, quat_to_matrix, slerp
-from ..planning.certify import MotionCertifier
-from ..planning.view import ProblemView
+from ..toolkit.certify import MotionCertifier
+from ..toolkit.view import ProblemView
 from ..typed import Vector
 
 __all__ = ["LocalPath", "free_to_level", "local_paths", "widest"]

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from ..planning.view import ProblemView
+from ..toolkit.view import ProblemView
 
 __all__ = ["EscapeDirection", "escape_direction"]
 

@@ -41,8 +41,8 @@ from ompl import geometric as og
 
 from ..dynamics.rotations import FLIP_B1, quat_mul, slerp, tilt_angle
 from ..dynamics.spaces import array_to_pose, make_se3_space, pose_to_array
-from ..planning.paths import densify, perpendicular_basis, tangents
-from ..planning.view import ProblemView
+from ..toolkit.paths import densify, perpendicular_basis, tangents
+from ..toolkit.view import ProblemView
 
 __all__ = [
     "BALLS",

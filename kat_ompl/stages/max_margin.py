@@ -26,8 +26,8 @@ from collections.abc import Callable
 import numpy as np
 
 from ..dynamics.rotations import FLIP_B1, quat_mul, quat_to_matrix, rotvec_quat, tilt_angle, yaw_of
-from ..planning.paths import perpendicular_basis
-from ..planning.view import ProblemView
+from ..toolkit.paths import perpendicular_basis
+from ..toolkit.view import ProblemView
 from .narrow_points import NarrowPassage
 
 __all__ = ["MarginResult", "max_margin_pose", "probe_margin"]

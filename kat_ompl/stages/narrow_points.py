@@ -17,8 +17,8 @@ import dataclasses
 
 import numpy as np
 
-from ..planning.paths import perpendicular_basis, tangents
-from ..planning.view import ProblemView
+from ..toolkit.paths import perpendicular_basis, tangents
+from ..toolkit.view import ProblemView
 
 __all__ = ["NarrowPassage", "cluster", "find_narrow_points"]
 

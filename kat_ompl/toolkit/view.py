@@ -20,7 +20,7 @@ from ompl import control as oc
 from ..dynamics.model import QUATERNION
 from ..dynamics.rotations import slerp
 from ..dynamics.spaces import array_to_state
-from ..problem.setups import SceneValidityChecker
+from ..setup.setups import SceneValidityChecker
 from ..typed import Vector
 from ..world.collision import CollisionChecker
 from .capabilities import capabilities

@@ -10,7 +10,7 @@ propagator and validity checker and accepts it only when
 * every control is inside the control space's bounds (the rotor bounds);
 * every state is valid and inside the bounds, and every motion keeps
   ``margin`` from the obstacles in continuous time, certified as in
-  :mod:`kat_ompl.planning.certify` (the validity checker's ``clearance`` and
+  :mod:`kat_ompl.toolkit.certify` (the validity checker's ``clearance`` and
   the model's thrust bounds); a checker without ``clearance`` can certify no
   margin, so then states along each motion are checked for validity at most
   1 mm of body travel apart and the result says ``certified = False``;

@@ -1,8 +1,8 @@
 """What a validity checker offers beyond OMPL's ``isValid``, probed in one place.
 
-KAT and :func:`~kat_ompl.planning.verify.check_path` work with any ``ob.StateValidityChecker``
+KAT and :func:`~kat_ompl.toolkit.verify.check_path` work with any ``ob.StateValidityChecker``
 (a plain Python function included). A Python checker class may offer more, and the package's
-own :class:`~kat_ompl.problem.setups.SceneValidityChecker` offers all of it:
+own :class:`~kat_ompl.setup.setups.SceneValidityChecker` offers all of it:
 
 * ``clearance(state) -> float``: distance [m] from the robot to the obstacles (OMPL's own
   method name), which lets the motions be certified with a margin in continuous time;
