@@ -13,7 +13,7 @@ from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
 from kat_ompl.setup import control_setup
-from kat_ompl.stages.dual_direction import local_paths, widest
+from kat_ompl.stages.dual_direction import local_paths
 from kat_ompl.stages.escape_velocity import escape_direction
 from kat_ompl.stages.holonomic import core_probe, lift
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
@@ -147,7 +147,8 @@ def _local_path(view, model, speeds, hold: bool, margin: float = 0.02, exit_leve
         exit_level=exit_level,
     )
     assert len(found) <= 3 and all(lp.tries == found[0].tries for lp in found)
-    return widest(found), pose, certifier
+    widest = max(found, key=lambda lp: lp.clearance, default=None)  # the paper's choice
+    return widest, pose, certifier
 
 
 def test_dual_direction_rollouts_reach_near_hover_clear_of_the_wall_at_both_ends(problem) -> None:

@@ -27,7 +27,7 @@ without having to meet it exactly (see ``connection``).
 Every motion of both rollouts is certified with the safety margin
 (:mod:`kat_ompl.toolkit.certify`). Once a speed works, ``candidates - 1`` more (speed, direction) pairs are tried,
 and all the local paths that work are returned: the paper keeps the one with the largest smallest clearance
-(:func:`widest`; the first that fits is by construction the one that barely fits), KAT the ones that make
+(the first that fits is by construction the one that barely fits), KAT the ones that make
 the flight quickest among those with room (``kat_ompl.planners.kat``).
 """
 
@@ -48,7 +48,7 @@ from ..toolkit.certify import MotionCertifier
 from ..toolkit.view import ProblemView
 from ..typed import Vector
 
-__all__ = ["LocalPath", "free_to_level", "local_paths", "widest"]
+__all__ = ["LocalPath", "free_to_level", "local_paths"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,9 +195,9 @@ def local_paths(
     """The first ``candidates`` local paths through ``pose`` that work, in the order found.
 
     At each speed of ``speeds`` (in the order given) the unit ``directions`` are tried
-    in order (the escape direction first). Returns None when none works or
-    ``should_stop()`` becomes true (the paper keeps the one with the largest clearance,
-    :func:`widest`). ``max_time`` bounds each rollout until it
+    in order (the escape direction first), until ``should_stop()`` becomes true; the list is empty when
+    none works (the paper keeps the one with the largest clearance, ``kat_ompl.planners.kat`` the
+    quickest sequence). ``max_time`` bounds each rollout until it
     ends at a state at least ``exit_clearance`` [m] from the obstacles: with ``exit_level`` a number,
     after the hold's release the body turns level at its speed and the rollout ends once the attitude
     part of the ``S_holo*`` measure (``w_omega |W| + w_r |r - r0|``) is below ``exit_level`` (the
@@ -265,8 +265,3 @@ def local_paths(
             )
         )
     return [dataclasses.replace(lp, tries=tries) for lp in found]
-
-
-def widest(found: Sequence[LocalPath]) -> LocalPath | None:
-    """The local path with the largest clearance (None when there is none)."""
-    return max(found, key=lambda lp: lp.clearance, default=None)
