@@ -18,6 +18,9 @@ from kat_ompl.planners.kat import KAT
 from kat_ompl.setup import control_setup
 from kat_ompl.stages.connection import (
     FlightLimits,
+    Hermite,
+    aimed,
+    boundary,
     cheapest_sequence,
     level_pose,
     route_along,
@@ -180,6 +183,49 @@ def test_the_local_paths_are_chosen_for_the_whole_flight_not_one_leg_at_a_time()
     assert choose([["A", "B"], ["C", "D"]]) == ["B", "C"]
     assert choose([["A", "B"], ["C", "D"]], blocked="BC") == ["A", "C"]  # no way through B, C: the next quickest
     assert choose([["A"], ["C", "D"]]) == ["A", "C"]
+
+
+def _flown_miss(legs: list[Any], model: QuadrotorModel, ctrl: GeometricController) -> np.ndarray:
+    """Position, velocity and acceleration error [m, m/s, m/s^2] at the end of the tracked legs, from hover."""
+    s = [0.0, 0.0, 2.5, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    u: Any = [model.hover_thrust] * 4
+    for q in legs:
+        for k in range(round(q.duration / 0.02)):
+            p, v, a = q(k * 0.02)
+            u = ctrl.track(s, p[:3], v[:3], a[:3], float(p[3]), j_d=q.jerk(k * 0.02)[:3], yaw_rate_d=float(v[3]))
+            s = integrate(model, s, u, 0.02, 0.005)
+    got = boundary(model, s, u, 0.0)
+    return np.array([np.linalg.norm((got[i] - ENTRY[i])[:3]) for i in range(3)])
+
+
+ENTRY = (np.array([4.0, -0.5, 2.2, 0.0]), np.array([2.2, 1.9, 1.1, 0.0]), np.zeros(4), np.zeros(4))
+"""A local path's first state as the two-wall scenes have them: 4 m on, moving 3.1 m/s at 40 degrees to the line."""
+
+
+def test_an_aimed_connection_meets_the_local_path_in_its_own_state() -> None:
+    """The tracked flight misses the end of its reference by its lag; aimed, it meets it within a millimetre."""
+    model = QuadrotorModel()
+    ctrl = GeometricController(model)
+    zero = np.zeros(4)
+    hover = (np.array([0.0, 0.0, 2.5, 0.0]), zero, zero)
+    q = Hermite(hover, ENTRY, 1.5)
+    plain = _flown_miss([q], model, ctrl)
+    hit = _flown_miss(
+        aimed([0.0, 0.0, 2.5, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0], [q], model, ctrl, 0.02, 0.005, 3), model, ctrl
+    )
+    assert plain[0] > 0.003 and hit[0] < 0.1 * plain[0] and hit[0] < 0.001
+    assert hit[1] < 0.1 * plain[1] and hit[2] < 0.1 * plain[2]
+    assert aimed([0.0, 0.0, 2.5, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0], [q], model, ctrl, 0.02, 0.005, 0) == [q]
+
+
+def test_a_connection_the_controller_cannot_follow_is_not_aimed() -> None:
+    """Half a second for 4 m from hover: the flight misses by far more than AIM_LIMIT, the legs stay as they are."""
+    model = QuadrotorModel()
+    ctrl = GeometricController(model)
+    zero = np.zeros(4)
+    q = Hermite((np.array([0.0, 0.0, 2.5, 0.0]), zero, zero), ENTRY, 0.5)
+    assert _flown_miss([q], model, ctrl)[0] > 0.05
+    assert aimed([0.0, 0.0, 2.5, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0], [q], model, ctrl, 0.02, 0.005, 3) == [q]
 
 
 def test_level_out_keeps_the_speed_that_braking_loses() -> None:

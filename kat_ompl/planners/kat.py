@@ -103,11 +103,12 @@ class KATOptions(Options):
         ),
         "stage 5, local paths": (
             "speed_min", "speed_start", "speed_step", "speed_max", "hold", "release_margin", "rollout_time",
-            "exit_clearance", "exit_level", "speed_candidates", "tracking_allowance", "control_headroom", "w_v",
-            "w_omega", "w_r", "epsilon",
+            "exit_clearance", "exit_level", "speed_candidates", "speed_fast", "tracking_allowance",
+            "control_headroom", "w_v", "w_omega", "w_r", "epsilon",
         ),
         "stage 6, flight": (
-            "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "hold_time", "goal_hover",
+            "connection_time", "max_speed", "thrust_fraction", "max_tilt_deg", "yaw_rate", "aim_rounds", "hold_time",
+            "goal_hover",
         ),
         "checking and integration": (
             "safety_margin", "resolution", "body_radius", "length_scale", "integration_step", "max_control_period",
@@ -203,6 +204,13 @@ class KATOptions(Options):
         1,
         1000,
     )
+    speed_fast: float = option(
+        5.0,
+        "also compare speed_candidates escape speeds from here up in the flight at speed; when it fails, the "
+        "sequence of the slower ones is flown [m/s] (0: none)",
+        0.0,
+        None,
+    )
     safety_margin: float = option(
         0.02, "clearance every exact path keeps from the obstacles in continuous time [m]", 0.0, 1.0
     )
@@ -230,6 +238,13 @@ class KATOptions(Options):
     )
     max_tilt_deg: float = option(45.0, "largest reference tilt of the connections [deg]", 0.0, 89.0, low_open=True)
     yaw_rate: float = option(4.0, "largest reference yaw rate of the connections [rad/s]", 0.0, None, low_open=True)
+    aim_rounds: int = option(
+        3,
+        "flights in the model that move a connection's end by what the tracked flight misses a local path's "
+        "first state by (0: none)",
+        0,
+        10,
+    )
     hold_time: float = option(5.0, "longest hold at the goal until the goal test holds [s]", 0.0, None, low_open=True)
     goal_hover: float = option(
         0.25, "S_holo* measure below which the flight counts as hovering at the goal", 0.0, None, low_open=True
@@ -812,7 +827,17 @@ class _Attempt:
         if o.exit_level > 0 and passages:
             levels = [(o.exit_level, False), (o.exit_level, True), *levels]
         for level, braked_entry in levels:
-            locals_ = self._quickest([self._local_paths(i, c, level, braked_entry) for i, c in enumerate(crossings)])
+            found = [self._local_paths(i, c, level, braked_entry) for i, c in enumerate(crossings)]
+            if o.speed_fast > 0 and level is not None and not braked_entry:
+                # the quickest flight may cross at speeds the first candidates do not reach (a level window)
+                fast = [self._local_paths(i, c, level, braked_entry, o.speed_fast) for i, c in enumerate(crossings)]
+                locals_ = self._quickest([a + b for a, b in zip(found, fast, strict=True)])
+                with self.stage("connection"):
+                    flight = self._fly(locals_)
+                if not flight.failure:
+                    break
+                ou.OMPL_INFORM(f"KAT: {flight.failure} with the fast escape speeds; the slower ones")
+            locals_ = self._quickest(found)
             with self.stage("connection"):
                 flight = self._fly(locals_)
             if not flight.failure:
@@ -973,10 +998,16 @@ class _Attempt:
         return margin.pose, directions
 
     def _local_paths(
-        self, i: int, crossing: tuple[np.ndarray, list[np.ndarray]], exit_level: float | None, braked_entry: bool
+        self,
+        i: int,
+        crossing: tuple[np.ndarray, list[np.ndarray]],
+        exit_level: float | None,
+        braked_entry: bool,
+        fast: float = 0.0,
     ) -> list[LocalPath]:
         """Stage 5 for passage ``i``: local paths through its maximum-margin pose, ending as ``exit_level`` and
-        ``braked_entry`` say (the first ``speed_candidates`` that work)."""
+        ``braked_entry`` say (the first ``speed_candidates`` that work; with ``fast`` [m/s] > 0, from that
+        escape speed up)."""
         o, view = self.o, self.view
         pose, directions = crossing
         with self.stage("dual"):
@@ -987,7 +1018,7 @@ class _Attempt:
                 self.local_certifier,
                 pose,
                 directions,
-                escape_speeds(o.speed_min, o.speed_start, o.speed_max, o.speed_step),
+                escape_speeds(o.speed_min, fast or o.speed_start, o.speed_max, o.speed_step),
                 hold=o.hold,
                 release_margin=o.release_margin,
                 control_period=self.period,
@@ -1078,5 +1109,6 @@ class _Attempt:
             ptc=self.ptc,
             simplify_time=o.simplify_time,
             route_time=self._route_time(),
+            aim_rounds=o.aim_rounds,
             guide=self.guide,
         )

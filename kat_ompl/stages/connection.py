@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -49,6 +49,7 @@ __all__ = [
     "FlightLimits",
     "Hermite",
     "cheapest_sequence",
+    "aimed",
     "direct_time",
     "fly_path",
     "level_pose",
@@ -524,6 +525,7 @@ def fly_path(
     route_time: float,
     retries: int = 3,
     guide: np.ndarray | None = None,
+    aim_rounds: int = 0,
 ) -> Flight:
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
@@ -531,7 +533,8 @@ def fly_path(
     state for the first) and ends at ``piece.entry``; a connection that needs a route has
     ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``); when a
     ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` is given (the holonomic path), its part between the
-    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`).
+    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`). With
+    ``aim_rounds`` > 0 a connection into a local path is aimed at it (:func:`aimed`).
     """
     rec = _Recorder(start, certifier)
     origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[QUATERNION]))
@@ -567,7 +570,10 @@ def fly_path(
                 if again is None or _same(again, legs):
                     continue  # no other reference to fly (between moving ends the limits may not change it)
                 legs = again
-            if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
+            flown = legs
+            if piece.local is not None and aim_rounds:
+                flown = aimed(rec.states[-1], legs, model, ctrl, period, step, aim_rounds)
+            if _fly_legs(rec, flown, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
                 break
             rec.rewind(mark)
         else:
@@ -727,6 +733,59 @@ def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: flo
     return timed_reference(start, end, model, gentler, period)
 
 
+def aimed(
+    state: Vector,
+    legs: list[Hermite],
+    model: QuadrotorModel,
+    ctrl: GeometricController,
+    period: float,
+    step: float,
+    rounds: int,
+) -> list[Hermite]:
+    """The legs with the last one's end moved so that the tracked flight arrives where the reference ends.
+
+    The legs are flown from ``state`` in the model under the tracking controller (without the
+    certificate) and the last leg's end conditions (position, velocity, acceleration, jerk; not the
+    yaw) are moved by what the flight missed them by, ``rounds`` times: the tracking lag of
+    the model aimed off, so that the flight meets a local path in its own state. The legs are
+    returned unchanged when the first miss is larger than :data:`AIM_LIMIT` (a reference the
+    controller cannot follow is not made better by moving its end).
+    """
+    goal = legs[-1].end
+    aimed = list(legs)
+    mask = np.array([1.0, 1.0, 1.0, 0.0])
+    for k in range(rounds):
+        s = list(state)
+        u: Vector = [model.hover_thrust] * 4
+        for ref in _samples(aimed, period):
+            u = _track(ctrl, s, ref)
+            s = integrate(model, s, u, period, step)
+        got = boundary(model, s, u, float(goal[0][3]))
+        if k == 0 and _norm(got[0] - goal[0]) > AIM_LIMIT:
+            return legs
+        end = aimed[-1].end
+        moved = tuple(e - (x - g) * mask for e, x, g in zip(end, got, goal, strict=True))
+        aimed[-1] = Hermite(aimed[-1].start, moved, aimed[-1].duration)
+    return aimed
+
+
+AIM_LIMIT = 0.05
+"""Largest position miss [m] of a connection's flight that :func:`aimed` corrects."""
+
+
+def _samples(legs: Sequence[Hermite], period: float) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """``(p, v, a, j)`` of the legs at each control period, in order."""
+    for q in legs:
+        for k in range(round(q.duration / period)):
+            yield (*q(k * period), q.jerk(k * period))
+
+
+def _track(ctrl: GeometricController, s: Vector, ref: tuple[np.ndarray, ...]) -> Vector:
+    """The tracking controller's rotor thrusts at ``s`` for one reference sample ``(p, v, a, j)``."""
+    p, v, a, j = ref
+    return ctrl.track(s, p[:3], v[:3], a[:3], float(p[3]), j_d=j[:3], yaw_rate_d=float(v[3]))
+
+
 def _fly_legs(
     rec: _Recorder,
     legs: Sequence[Hermite],
@@ -735,14 +794,7 @@ def _fly_legs(
     period: float,
     step: float,
 ) -> bool:
-    for q in legs:
-        for k in range(round(q.duration / period)):
-            p, v, a = q(k * period)
-            j = q.jerk(k * period)
-            u = ctrl.track(rec.states[-1], p[:3], v[:3], a[:3], float(p[3]), j_d=j[:3], yaw_rate_d=float(v[3]))
-            if not rec.step(model, u, period, step):
-                return False
-    return True
+    return all(rec.step(model, _track(ctrl, rec.states[-1], ref), period, step) for ref in _samples(legs, period))
 
 
 def _follow(
