@@ -836,12 +836,18 @@ class _Attempt:
                     flight = self._fly(locals_)
                 if not flight.failure:
                     break
-                ou.OMPL_INFORM(f"KAT: {flight.failure} with the fast escape speeds; the slower ones")
-            locals_ = self._quickest(found)
-            with self.stage("connection"):
-                flight = self._fly(locals_)
-            if not flight.failure:
-                break
+                # the slower sequence is another one when the flown one took a fast local path
+                slower = any(lp is x for lp, f in zip(locals_, fast, strict=True) for x in f)
+                if slower:
+                    ou.OMPL_INFORM(f"KAT: {flight.failure} with the fast escape speeds; the slower ones")
+            else:
+                slower = True
+            if slower:
+                locals_ = self._quickest(found)
+                with self.stage("connection"):
+                    flight = self._fly(locals_)
+                if not flight.failure:
+                    break
             if level is not None:
                 again = "braked into S_holo* at both ends" if braked_entry else "flown into braked"
                 ou.OMPL_INFORM(f"KAT: {flight.failure} at speed; the local paths again, {again}")

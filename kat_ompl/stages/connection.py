@@ -28,6 +28,7 @@ flight fails its certificate is flown again gentler, up to ``retries`` times.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, TypeVar
@@ -142,10 +143,7 @@ class Hermite:
         self.duration = duration
         self.start, self.end = tuple(start), tuple(end)
         # coefficients of the d-th derivative, lowest power first
-        self._rates = [
-            np.array([math.perm(p, d) for p in range(d, n)], dtype=float)[:, None] * self.coefficients[d:]
-            for d in range(4)
-        ]
+        self._rates = [_falling(n, d)[:, None] * self.coefficients[d:] for d in range(4)]
 
     def _rate(self, t: float, d: int) -> np.ndarray:
         c = self._rates[d]
@@ -163,6 +161,17 @@ class Hermite:
         """Third rate (4,) at ``t`` (clamped to ``[0, T]``)."""
         return self._rate(min(max(t, 0.0), self.duration), 3)
 
+    def rates(self, times: np.ndarray, d: int) -> np.ndarray:
+        """The ``d``-th rate at each of ``times`` (in ``[0, T]``), as an array ``(len(times), 4)``."""
+        c = self._rates[d]
+        return (times[:, None] ** np.arange(len(c))) @ c
+
+
+@functools.cache
+def _falling(n: int, d: int) -> np.ndarray:
+    """``p (p - 1) ... (p - d + 1)`` for the powers ``p = d .. n - 1``."""
+    return np.array([math.perm(p, d) for p in range(d, n)], dtype=float)
+
 
 def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
     """Whether the reference stays inside ``limits``, or inside what its own ends already ask for.
@@ -171,24 +180,22 @@ def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: in
     the limits; the reference may then reach its ends' values but not go beyond them, nor beyond the
     model's own total thrust ``4 f_max``.
     """
-    ends = [q(0.0), q(q.duration)]
-    speed = max([limits.max_speed] + [math.hypot(*v[:3]) for _, v, _ in ends])
-    yaw_rate = max([limits.yaw_rate] + [abs(v[3]) for _, v, _ in ends])
-    thrusts = [a[:3] + model.gravity * E3 for _, _, a in ends]
+    ends = [q.start, q.end]  # the values the polynomial meets at 0 and T
+    speed = max([limits.max_speed] + [_norm(e[1]) for e in ends])
+    yaw_rate = max([limits.yaw_rate] + [abs(e[1][3]) for e in ends])
+    thrusts = [e[2][:3] + model.gravity * E3 for e in ends]
     f_max = min(
         4.0 * model.max_thrust / model.mass,
         max([limits.thrust_fraction * 4.0 * model.max_thrust / model.mass] + [_norm(f) for f in thrusts]),
     )
     cos_tilt = min([math.cos(limits.max_tilt)] + [f[2] / _norm(f) for f in thrusts])
-    for k in range(samples + 1):
-        _, v, a = q(q.duration * k / samples)
-        if math.hypot(v[0], v[1], v[2]) > speed * (1 + 1e-9) or abs(v[3]) > yaw_rate * (1 + 1e-9):
-            return False
-        thrust = a[:3] + model.gravity * E3
-        n = _norm(thrust)
-        if n > f_max * (1 + 1e-9) or thrust[2] < cos_tilt * n - 1e-9:
-            return False
-    return True
+    times = q.duration * np.arange(samples + 1) / samples
+    v, a = q.rates(times, 1), q.rates(times, 2)
+    if np.any(np.linalg.norm(v[:, :3], axis=1) > speed * (1 + 1e-9)) or np.any(np.abs(v[:, 3]) > yaw_rate * (1 + 1e-9)):
+        return False
+    thrust = a[:, :3] + model.gravity * E3
+    n = np.linalg.norm(thrust, axis=1)
+    return not (np.any(n > f_max * (1 + 1e-9)) or np.any(thrust[:, 2] < cos_tilt * n - 1e-9))
 
 
 def _norm(v: np.ndarray) -> float:
@@ -226,12 +233,26 @@ def timed_reference(
         abs(end[0][3] - start[0][3]) / limits.yaw_rate,
     )
     start = tuple(start[:3])  # the tracking controller takes over from any state: no jerk asked of the start
+    below = 0.0  # a duration that does not fit (0: none tried)
     while not _within(Hermite(start, end, t), model, limits):
-        t *= 1.05
+        below, t = t, t * CLIMB
         if t > MAX_CONNECTION_TIME:
             return None
+    while below and t > below * REFINE:  # the first fit lies between below and t: halve the bracket
+        middle = math.sqrt(below * t)
+        if _within(Hermite(start, end, middle), model, limits):
+            t = middle
+        else:
+            below = middle
     steps = max(1, math.ceil(t * slow_down / period - 1e-9))
     return Hermite(start, end, steps * period)
+
+
+CLIMB = 1.2
+"""Factor by which :func:`timed_reference` lengthens a duration that does not fit."""
+
+REFINE = 1.02
+"""Ratio to which :func:`timed_reference` narrows the bracket of the shortest duration that fits."""
 
 
 def _level_setup(
