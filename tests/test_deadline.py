@@ -207,13 +207,14 @@ def test_the_dense_block_costs_queries_little_work(dense: Scene) -> None:
     poses = [((16.0, 0.0, 2.5), level), ((16.0, 0.0, 2.5), rolled)]
     near = [tuple(DENSE_HIGH + rng.uniform(0.3, 0.6, 3) * (-1, -1, 1)) for _ in range(5)]
     poses += [(p, q) for p in near for q in (level, rolled)]
+    exact = CollisionChecker(dense.obstacles[2:], dense.robot)  # the block alone: its nearest box, exactly
     for p, q in poses:
         before = checker.work
         d = checker.clearance(p, q)
         assert 0.0 < d < math.inf
         assert checker.work - before <= POLL_WORK  # a poll or none, whatever the layout
-        exact = CollisionChecker(dense.obstacles[2:], dense.robot)  # the block alone: its nearest box, exactly
-        assert exact.clearance(p, q) >= d >= exact.clearance(p, q) / (1 + CLEARANCE_TOLERANCE) - 1e-12
+        nearest = exact.clearance(p, q)
+        assert nearest >= d >= nearest / (1 + CLEARANCE_TOLERANCE) - 1e-12
 
 
 @pytest.mark.parametrize("after", ["dual", pytest.param("", marks=pytest.mark.slow)])

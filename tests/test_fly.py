@@ -53,10 +53,17 @@ position = [1.1, 0.0, 1.5]
 """
 
 
-def _flight(model: QuadrotorModel, goal: tuple[float, float, float], seconds: float = 5.0) -> Trajectory:
-    """A planned flight of ``model``: from hover at the scene's start towards ``goal`` with its tracking controller."""
-    ctrl = GeometricController(model, ControllerGains(position_frequency=2.5))  # a soft step: no overshoot
-    s = [-1.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+def _flight(
+    model: QuadrotorModel,
+    goal: tuple[float, float, float],
+    seconds: float = 5.0,
+    start: float = -1.0,
+    frequency: float = 2.5,
+) -> Trajectory:
+    """A planned flight of ``model``: from hover at ``(start, 0, 1.5)`` [m] (the scene's start by default) towards
+    ``goal`` [m] with its tracking controller, position loop at ``frequency`` [rad/s] (critically damped)."""
+    ctrl = GeometricController(model, ControllerGains(position_frequency=frequency))  # a soft step: no overshoot
+    s = [start, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     states, controls = [s], []
     for _ in range(round(seconds / 0.02)):
         u = ctrl.track(s, goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
@@ -74,22 +81,24 @@ def _write_plan(folder: Path, traj: Trajectory, name: str = "traj") -> Path:
 
 @pytest.fixture(scope="module")
 def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 5 s flight from x = -1 to hover at x = 0.745, 5 mm from the box."""
-    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
+    """A 2.5 s flight from x = 0 to hover at x = 0.744 (its goal 0.745), 6 mm from the box."""
+    traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5), 2.5, start=0.0, frequency=4.0)
+    return _write_plan(tmp_path_factory.mktemp("fly"), traj)
 
 
 @pytest.fixture(scope="module")
 def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 3 s flight from x = -1 to hover at x = 0.6, 15 cm from the box."""
-    return _write_plan(tmp_path_factory.mktemp("fly_clear"), _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 3.0))
+    """A 1.5 s flight from x = 0 towards a hover at x = 0.6, ending at x = 0.54, 21 cm from the box."""
+    traj = _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 1.5, start=0.0)
+    return _write_plan(tmp_path_factory.mktemp("fly_clear"), traj)
 
 
 @pytest.fixture(scope="module")
 def opening(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The first 0.7 s of ``short_plan``: its fastest part (up to 1.9 m/s), a seventh of its simulation steps.
+    """The first 0.7 s of a 5 s flight from x = -1 to x = 0.745: its fastest part (up to 1.9 m/s).
 
     For the tests of the trial machinery (seeds, workers, Dask, the command's files) and of the drag, whose
-    largest tracking errors over the whole of ``short_plan`` all come within these 0.7 s.
+    largest tracking errors over the whole 5 s flight all come within these 0.7 s.
     """
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.7))
 
@@ -130,15 +139,15 @@ def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
     assert result.min_clearance == pytest.approx(expected, abs=0.001)
 
 
-def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
-    traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5))
+def test_a_plan_shifted_onto_the_box_fails(short_plan: Path, tmp_path: Path) -> None:
+    traj = read_plan(short_plan).trajectory
     shifted = traj.states.copy()
     shifted[:, 0] += 0.01  # a few millimetres into the box at the end
     plan = read_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not result.passed
     assert result.failed_at == "obstacle 0" and result.min_clearance == 0.0
-    assert 0.0 < result.contact_time < 5.0
+    assert 0.0 < result.contact_time < traj.times[-1]
 
 
 def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
@@ -366,13 +375,13 @@ def test_each_controller_flies_a_short_plan_undisturbed(clear_plan: Path, contro
     plan = read_plan(clear_plan)
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0, None, controller)
     # passed: no contact, and it ended within the goal tolerance (SE3Control, with no feed-forward of the
-    # planned body rates, lags this plan's first pitch-up by decimetres: tracking error is not asserted)
+    # planned body rates, lags this plan's first pitch-up by centimetres: tracking error is not asserted)
     assert result.passed and result.end_error < plan.scene.goal_tolerance
 
 
-def test_cli_records_the_controller_and_refuses_an_unknown_one(clear_plan: Path, tmp_path: Path, capsys) -> None:
+def test_cli_records_the_controller_and_refuses_an_unknown_one(opening: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "se3"
-    args = ["fly", str(clear_plan), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
+    args = ["fly", str(opening), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
     assert main([*args, "--controller", "se3"]) == 0
     assert "controller se3" in capsys.readouterr().out
     doc = json.loads((out / "fly.json").read_text())
