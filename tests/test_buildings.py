@@ -23,6 +23,8 @@ from kat_ompl.world.geometry import RobotGeometry, quaternion_from_rpy_deg
 from kat_ompl.world.obstacles import MeshObstacle, WallObstacle
 from kat_ompl.world.scene import Scene, load_scene
 
+from .conftest import CountingCondition
+
 LEVEL = (1.0, 0.0, 0.0, 0.0)
 REQUIRED = (
     "two_rooms_door",
@@ -41,6 +43,9 @@ REQUIRED = (
     "closed_mesh_furniture",
 )
 SEEDS = (0, 1, 2)
+ITERATIONS = 20_000
+"""RRTConnect's iterations (polls of its termination condition) for the solving tests: a bound on work, so
+the answer is the same on a loaded machine."""
 
 
 def segment_collides(scene: Scene, a: np.ndarray, b: np.ndarray, step: float = 0.01) -> bool:
@@ -166,18 +171,19 @@ def test_rrtconnect_finds_a_way_through_the_door(seed: int) -> None:
 
     ss = geometric_setup(generate_building("two_rooms_door", seed).scene())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
-    assert ss.solve(10.0) and ss.haveExactSolutionPath()
+    assert ss.solve(CountingCondition(fire_at=ITERATIONS).condition()) and ss.haveExactSolutionPath()
     assert ss.getSolutionPath().check()
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", [k for k in BUILDING_KINDS if k != "inclined_window"])
 def test_rrtconnect_solves_every_kind_with_doors(kind: str) -> None:
-    """Every kind but the inclined window (a narrow passage sampling rarely finds in 10 s) is solved within 10 s."""
+    """Every kind but the inclined window (a narrow passage sampling rarely finds) is solved within
+    :data:`ITERATIONS` iterations (stairwell_shaft needs the most: 721 here)."""
     from ompl import geometric as og
 
     from kat_ompl.setup import geometric_setup
 
     ss = geometric_setup(generate_building(kind, 1).scene())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
-    assert ss.solve(10.0) and ss.haveExactSolutionPath()
+    assert ss.solve(CountingCondition(fire_at=ITERATIONS).condition()) and ss.haveExactSolutionPath()

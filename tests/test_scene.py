@@ -120,10 +120,14 @@ INCLINED = _walls_of_inclined_scenes()
 
 @pytest.mark.parametrize(("name", "index", "center", "angle"), INCLINED)
 def test_no_level_pose_passes_an_inclined_window(name, index, center, angle):
-    checker = load_scene(scene_file(name)).collision_checker()
+    scene = load_scene(scene_file(name))
+    checker = scene.collision_checker()
+    # a robot box as long as it is wide is the same box yawed by 90 degrees: yaws in [0, 90) are all of them
+    length, width, _ = scene.robot.box_size
+    assert length == width
     x, y0, z0 = center
     free = []
-    for yaw in range(0, 180, 5):
+    for yaw in range(0, 90, 5):
         q = axis_angle([0, 0, 1], yaw)
         for y in np.arange(y0 - 0.45, y0 + 0.451, 0.025):
             for z in np.arange(z0 - 0.45, z0 + 0.451, 0.025):

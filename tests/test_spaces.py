@@ -20,7 +20,7 @@ from kat_ompl.dynamics.spaces import (
 from kat_ompl.setup import control_setup, geometric_setup
 from kat_ompl.world.scene import load_scene
 
-from .conftest import SCENES, random_aggressive_state
+from .conftest import SCENES, CountingCondition, random_aggressive_state
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +93,10 @@ def test_validity_checker_and_clearance(setup) -> None:
 def test_ompl_control_planners_run_on_a_bundled_scene(planner) -> None:
     ss = control_setup(load_scene(SCENES / "two_walls_50.toml"))
     ss.setPlanner(planner(ss.getSpaceInformation()))
-    status = ss.solve(2.0)
-    assert status.asString() in {"Approximate solution", "Exact solution", "Timeout"}
+    deadline = CountingCondition(fire_at=500)  # iterations, not seconds: the same work on any machine
+    status = ss.solve(deadline.condition())
+    assert status.asString() in {"Approximate solution", "Exact solution"}
+    assert deadline.polls >= deadline.fire_at or status.asString() == "Exact solution"
 
 
 @pytest.mark.parametrize("planner", ["SST", "PDST"])
@@ -107,7 +109,8 @@ def test_sst_and_pdst_cannot_be_constructed_in_ompl_2_0_1(setup, planner) -> Non
 def test_geometric_setup_for_the_holonomic_stage() -> None:
     ss = geometric_setup(load_scene(SCENES / "one_wall_0.toml"))
     ss.setPlanner(og.KPIECE1(ss.getSpaceInformation()))  # needs the default projection
-    ss.solve(1.0)
+    deadline = CountingCondition(fire_at=100)
+    assert ss.solve(deadline.condition())  # an approximate solution at least: it explored
     si = ss.getSpaceInformation()
     st = si.allocState()
     array_to_pose([5, 0, 2.5, 1, 0, 0, 0], st)
