@@ -27,6 +27,7 @@ from kat_ompl.cli import main
 
 from .conftest import SCENES, read_until
 
+pytestmark = pytest.mark.xdist_group("test_bench")  # all on one worker: the module fixtures are made once
 KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
 SWEEP = [
     str(SCENES / "one_wall_0.toml"),

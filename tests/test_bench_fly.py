@@ -18,6 +18,7 @@ from .conftest import SCENES
 
 pytest.importorskip("rotorpy", reason="kat bench --fly needs rotorpy (pip install 'kat_ompl[sim]')")
 
+pytestmark = pytest.mark.xdist_group("test_bench_fly")  # all on one worker: the module fixtures are made once
 KAT = [sys.executable, "-c", "import sys; from kat_ompl.cli import main; sys.exit(main())"]
 SWEEP = [str(SCENES / "one_wall_50.toml"), "--planners", "kat,rrt", "--runs", "2", "--time", "6", "--fly", "2"]
 """KAT solves one_wall_50 in 1 to 2 s; 6 s leaves room for a loaded machine (the two sweeps must solve alike)."""

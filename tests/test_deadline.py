@@ -22,6 +22,8 @@ from kat_ompl.world.scene import BoxObstacle, Scene, load_scene
 
 from .conftest import SCENES
 
+pytestmark = pytest.mark.xdist_group("test_deadline")  # all on one worker: the module fixtures are made once
+
 BOXES = 10_000
 MAX_QUERIES_BETWEEN_POLLS = 128  # measured: at most 57 (POLL_EVERY = 16, and the stages' own loops between polls)
 

@@ -20,6 +20,7 @@ from kat_ompl.viz.viewer import MAX_FRAMES, build_figure, frame_rows, load_trial
 
 from .conftest import SCENES
 
+pytestmark = pytest.mark.xdist_group("test_view")  # all on one worker: the module fixtures are made once
 CHROMIUM = shutil.which("chromium")
 needs_chromium = pytest.mark.skipif(
     CHROMIUM is None, reason="chromium not found on PATH (Debian: apt-get install chromium; .ci/run does this)"
