@@ -97,10 +97,17 @@ def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def opening(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The first 0.7 s of a 5 s flight from x = -1 to x = 0.745: its fastest part (up to 1.9 m/s).
 
-    For the tests of the trial machinery (seeds, workers, Dask, the command's files) and of the drag, whose
-    largest tracking errors over the whole 5 s flight all come within these 0.7 s.
+    For the tests of the drag and of the wind observer, whose largest tracking errors over the whole 5 s
+    flight all come within these 0.7 s.
     """
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.7))
+
+
+@pytest.fixture(scope="module")
+def brief(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first 0.26 s of the same flight: for the tests of the trial machinery (seeds, workers, Dask, the
+    command's files and options), which need a flight to run, not a long one."""
+    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.26))
 
 
 def test_rotorpy_allocation_is_our_mixer() -> None:
@@ -162,22 +169,22 @@ def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     assert monitor.step(p0, level, p1, level) == 0
 
 
-def test_same_seed_same_trials(opening: Path) -> None:
-    a = run_trials(opening, NAMED["indoor"], 7, 2)
-    b = run_trials(opening, NAMED["indoor"], 7, 2, workers=2)
-    c = run_trials(opening, NAMED["indoor"], 8, 1)
+def test_same_seed_same_trials(brief: Path) -> None:
+    a = run_trials(brief, NAMED["indoor"], 7, 2)
+    b = run_trials(brief, NAMED["indoor"], 7, 2, workers=2)
+    c = run_trials(brief, NAMED["indoor"], 8, 1)
     assert [r.record() for r in a] == [r.record() for r in b]
     assert a[0].disturbance != a[1].disturbance
     assert a[0].record() != c[0].record()
 
 
 @pytest.mark.slow  # starts a Dask scheduler and a worker process
-def test_trials_on_a_dask_cluster_are_the_local_trials(opening: Path) -> None:
+def test_trials_on_a_dask_cluster_are_the_local_trials(brief: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="the Dask path needs dask[distributed]")
-    local = run_trials(opening, NAMED["indoor"], 3, 2)
+    local = run_trials(brief, NAMED["indoor"], 3, 2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            remote = run_trials(opening, NAMED["indoor"], 3, 2, client=client)
+            remote = run_trials(brief, NAMED["indoor"], 3, 2, client=client)
     assert [r.record() for r in remote] == [r.record() for r in local]
 
 
@@ -253,9 +260,9 @@ def test_wilson_interval_by_hand() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_cli_writes_trials_summary_and_figure(opening: Path, tmp_path: Path, capsys) -> None:
+def test_cli_writes_trials_summary_and_figure(brief: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["fly", str(opening), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
+    assert main(["fly", str(brief), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "all windows: 2/2 = 100%" in text
     for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
@@ -379,9 +386,9 @@ def test_each_controller_flies_a_short_plan_undisturbed(clear_plan: Path, contro
     assert result.passed and result.end_error < plan.scene.goal_tolerance
 
 
-def test_cli_records_the_controller_and_refuses_an_unknown_one(opening: Path, tmp_path: Path, capsys) -> None:
+def test_cli_records_the_controller_and_refuses_an_unknown_one(brief: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "se3"
-    args = ["fly", str(opening), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
+    args = ["fly", str(brief), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
     assert main([*args, "--controller", "se3"]) == 0
     assert "controller se3" in capsys.readouterr().out
     doc = json.loads((out / "fly.json").read_text())
