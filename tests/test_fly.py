@@ -397,3 +397,19 @@ def test_cli_records_the_controller_and_refuses_an_unknown_one(brief: Path, tmp_
     assert main([*args, "--controller", "pid"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "--controller: got 'pid', known: kat, se3" in err
+
+
+def test_cli_takes_a_bundled_scene_name(tmp_path: Path, capsys) -> None:
+    """``--scene one_wall_0`` finds the bundled scene, as ``kat plan one_wall_0`` does."""
+    scene = load_scene(SCENES / "one_wall_0.toml")
+    model = scene.model
+    hover = np.concatenate([scene.start.position, [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    traj = Trajectory(np.tile(hover, (6, 1)), np.full((5, 4), model.mass * model.gravity / 4), np.full(5, 0.02))
+    plan = write_plan(tmp_path / "t.csv", Plan(traj, scene, Path("moved/one_wall_0.toml"), model))
+    args = ["fly", str(plan), "--trials", "1", "--disturbance", "nominal", "--out", str(tmp_path / "fly")]
+    assert main(args) == 2  # the JSON's scene file is not there
+    assert "give it with --scene" in capsys.readouterr().err
+    assert main([*args, "--scene", "one_wall_9"]) == 2
+    assert "one_wall_9: no such scene file, and no bundled scene of that name" in capsys.readouterr().err
+    assert main([*args, "--scene", "one_wall_0"]) == 0
+    assert "plan: " + str(plan) + " (one_wall_0, 0.10 s, 1 windows)" in capsys.readouterr().out

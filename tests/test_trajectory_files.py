@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from kat_ompl.cli import main
 from kat_ompl.dynamics.model import QuadrotorModel
@@ -17,6 +18,7 @@ from kat_ompl.io.trajectory import HEADER, Plan, Trajectory, read_csv, read_plan
 from kat_ompl.world.scene import load_scene
 
 from .conftest import SCENES
+from .test_meshes import in_file_frame
 
 SCENE = SCENES / "one_wall_0.toml"
 
@@ -148,6 +150,10 @@ JSON_CASES = {
         lambda text, meta: json.dumps(dict(meta, robot=dict(meta["robot"], size=[0.3, 0.3, 0.1]))),
         "robot: the flight's robot",
     ),
+    "robot size not numbers": (
+        lambda text, meta: json.dumps(dict(meta, robot=dict(meta["robot"], size="big"))),
+        "robot: the flight's robot (box big)",
+    ),
     "not an object": (lambda text, meta: "[1, 2]", "expected a JSON object"),
 }
 
@@ -172,3 +178,60 @@ def test_kat_view_of_a_truncated_plan_is_one_line_and_exit_2(written: Path) -> N
     assert code == 2 and out.getvalue() == ""
     assert err.getvalue().startswith(f"kat: error: {csv_path}: line 7: ") and err.getvalue().count("\n") == 1
     assert not list(written.parent.glob("*.html"))
+
+
+def _mesh_robot_scene(folder: Path, up_axis: str) -> Path:
+    """``one_wall_0`` with its robot box (0.5 x 0.5 x 0.12 m) as a Y-up OBJ file in centimetres, read with
+    ``unit = "cm"`` and this ``up_axis``."""
+    box = trimesh.creation.box(extents=(0.5, 0.5, 0.12))
+    in_file_frame(box, 0.01, "y").export(folder / "robot.obj")
+    text = SCENE.read_text()
+    assert "box = [0.50, 0.50, 0.12]" in text
+    path = folder / "one_wall_0.toml"
+    path.write_text(text.replace("box = [0.50, 0.50, 0.12]", f'mesh = "robot.obj"\nunit = "cm"\nup_axis = "{up_axis}"'))
+    return path
+
+
+def test_a_mesh_robot_s_unit_and_up_axis_are_recorded_and_checked(tmp_path: Path, capsys) -> None:
+    scene_path = _mesh_robot_scene(tmp_path, "y")
+    scene = load_scene(scene_path)
+    written = write_plan(tmp_path / "traj.csv", _plan(scene=scene, scene_path=scene_path))
+    meta = json.loads(written.read_text())
+    assert meta["robot"] == {
+        "type": "mesh",
+        "file": str(tmp_path / "robot.obj"),
+        "unit": 0.01,
+        "up_axis": "y",
+        "scale": 1.0,
+        "frame": "body",
+    }
+    robot = read_plan(written).scene.robot
+    assert (robot.unit, robot.up_axis) == (0.01, "y")
+    assert np.allclose(robot.mesh().extents, [0.5, 0.5, 0.12])
+    # the scene file now reads the same file Z up: another robot (0.5 x 0.12 x 0.5 m), refused by kat view too
+    _mesh_robot_scene(tmp_path, "z")
+    with pytest.raises(TrajectoryError, match=r"robot: the flight's robot \(mesh .*up_axis y.*up_axis z"):
+        read_plan(written)
+    assert main(["view", str(written)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the scene file changed since planning" in err
+    # a file of version 0.2.0 and older says neither: the robot's file and scale are still compared
+    old = {k: v for k, v in meta["robot"].items() if k not in ("unit", "up_axis")}
+    written.write_text(json.dumps(dict(meta, robot=old)))
+    assert read_plan(written).scene.robot.up_axis == "z"
+    written.write_text(json.dumps(dict(meta, robot=dict(old, scale=2.0))))
+    with pytest.raises(TrajectoryError, match="robot: the flight's robot"):
+        read_plan(written)
+
+
+def test_kat_view_takes_a_bundled_scene_name(written: Path, tmp_path: Path, capsys) -> None:
+    meta = json.loads(written.read_text())
+    written.write_text(json.dumps(dict(meta, scene="moved/one_wall_0.toml")))  # the JSON's scene is not there
+    page = tmp_path / "page.html"
+    assert main(["view", str(written), "--html", str(page)]) == 2
+    assert "give it with --scene" in capsys.readouterr().err
+    assert main(["view", str(written), "--html", str(page), "--scene", "one_wall_9"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "one_wall_9: no such scene file, and no bundled scene of that name" in err
+    assert main(["view", str(written), "--html", str(page), "--scene", "one_wall_0"]) == 0
+    assert f"wrote {page}" in capsys.readouterr().out and page.stat().st_size > 0

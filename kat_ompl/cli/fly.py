@@ -42,7 +42,9 @@ def add_fly_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="send the trials to this Dask distributed scheduler (e.g. tcp://host:8786) instead",
     )
-    p.add_argument("--scene", type=Path, help="the scene file (default: the one named in the JSON)")
+    p.add_argument(
+        "--scene", help="the scene file or a bundled scene name (kat scene --list; default: the one in the JSON)"
+    )
     p.set_defaults(func=run_fly)
 
 
@@ -56,6 +58,7 @@ def run_fly(args: argparse.Namespace) -> int:
     from ..sim.summary import rate_text, summarize, write_outputs
     from ..sim.trackers import controller_record
     from ..sim.vehicle import import_rotorpy
+    from ..world.bundled import resolve_scene
 
     if args.trials < 1:
         raise KATError(f"--trials: must be >= 1, got {args.trials}")
@@ -68,7 +71,8 @@ def run_fly(args: argparse.Namespace) -> int:
         raise KATError(f"--seed: must be in [0, 2^31), got {args.seed}")
     name, disturbance = load_disturbance(args.disturbance)
     import_rotorpy()
-    plan = read_plan(args.json, args.scene)
+    scene = None if args.scene is None else resolve_scene(args.scene)
+    plan = read_plan(args.json, scene)
     gains = default_gains(disturbance)
     controller = controller_record(args.controller, plan.model, gains)
     client = connect(args.scheduler) if args.scheduler is not None else None
@@ -105,7 +109,7 @@ def run_fly(args: argparse.Namespace) -> int:
             disturbance,
             args.seed,
             args.trials,
-            scene_path=args.scene,
+            scene_path=scene,
             gains=gains,
             controller=args.controller,
             workers=workers,

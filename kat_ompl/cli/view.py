@@ -25,7 +25,9 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("json", type=Path, metavar="TRAJ.json", help="the JSON written by kat plan --out (CSV beside it)")
     p.add_argument("--html", type=Path, help="where to write the page (.html; default: the JSON's name with .html)")
-    p.add_argument("--scene", type=Path, help="the scene file (default: the one named in the JSON)")
+    p.add_argument(
+        "--scene", help="the scene file or a bundled scene name (kat scene --list; default: the one in the JSON)"
+    )
     p.add_argument(
         "--trials",
         type=Path,
@@ -41,8 +43,9 @@ def run_view(args: argparse.Namespace) -> int:
     check_target(out, "--html", ("html", "htm"), "page")
 
     from ..viz.viewer import write_view  # plotly is only imported by the command that needs it
+    from ..world.bundled import resolve_scene
 
-    out = write_view(args.json, out, args.scene, args.trials)
+    out = write_view(args.json, out, None if args.scene is None else resolve_scene(args.scene), args.trials)
     size = out.stat().st_size / 1e6
     print(f"wrote {out} ({size:.1f} MB); open it in a browser")
     return 0

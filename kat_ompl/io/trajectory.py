@@ -194,11 +194,19 @@ class Plan:
 
 
 def robot_geometry(scene: Scene) -> dict[str, Any]:
-    """The ``robot`` field of ``traj.json``: the scene robot's box size [m], or its mesh file and scale."""
+    """The ``robot`` field of ``traj.json``: the scene robot's box size [m], or its mesh file, the file's
+    ``unit`` (metres per file unit) and ``up_axis`` as the scene gave them, and its ``scale``."""
     robot = scene.robot
     if robot.box_size is not None:
         return {"type": "box", "size": [float(v) for v in robot.box_size], "frame": "body, centred"}
-    return {"type": "mesh", "file": str(robot.mesh_file), "scale": robot.scale, "frame": "body"}
+    return {
+        "type": "mesh",
+        "file": str(robot.mesh_file),
+        "unit": robot.unit,
+        "up_axis": robot.up_axis,
+        "scale": robot.scale,
+        "frame": "body",
+    }
 
 
 def csv_text(traj: Trajectory) -> str:
@@ -328,16 +336,41 @@ def _scene_file(json_path: Path, given: str) -> Path:
 
 
 def _check_robot(json_path: Path, meta: dict[str, Any], scene: Scene) -> None:
-    """The JSON's robot must be the scene's robot (the scene file may have changed since planning)."""
+    """The JSON's robot must be the scene's robot (the scene file may have changed since planning).
+
+    A box robot: the same size. A mesh robot: a file of the same name, read with the same ``unit``,
+    ``up_axis`` and ``scale`` (each compared when the JSON has it: files of version 0.2.0 and older
+    have no ``unit`` or ``up_axis``).
+    """
     robot = meta.get("robot")
-    if not isinstance(robot, dict) or robot.get("type") != "box":
+    if not isinstance(robot, dict) or robot.get("type") not in ("box", "mesh"):
         return
-    size = scene.robot.box_size
-    if size is None or not np.allclose(robot.get("size", []), size):
+    ours = robot_geometry(scene)
+    if robot["type"] != ours["type"]:
+        same = False
+    elif ours["type"] == "box":
+        size = robot.get("size")
+        numbers = isinstance(size, list) and len(size) == 3 and all(_is_number(v) for v in size)
+        same = numbers and bool(np.allclose(np.array(size, dtype=float), ours["size"]))
+    else:
+        same = Path(str(robot.get("file"))).name == Path(ours["file"]).name
+        same = same and all(robot[k] == ours[k] for k in _MESH_READING if k in robot)
+    if not same:
         raise TrajectoryError(
-            f"{json_path}: robot: the flight's robot (box {robot.get('size')}) is not the scene's robot "
-            f"({scene.robot.describe()}); the scene file changed since planning"
+            f"{json_path}: robot: the flight's robot ({_robot_text(robot)}) is not the scene's robot "
+            f"({_robot_text(ours)}); the scene file changed since planning"
         )
+
+
+_MESH_READING = ("unit", "up_axis", "scale")
+"""The fields of a mesh robot in ``traj.json`` that say how its file was read."""
+
+
+def _robot_text(robot: Mapping[str, Any]) -> str:
+    """A ``robot`` field of ``traj.json`` in a message: ``box [l, w, h]`` or ``mesh FILE, unit U, ...``."""
+    if robot.get("type") == "box":
+        return f"box {robot.get('size')}"
+    return "mesh " + ", ".join(f"{k} {robot[k]}" for k in ("file", *_MESH_READING) if k in robot)
 
 
 def _model(json_path: Path, raw: object) -> QuadrotorModel:

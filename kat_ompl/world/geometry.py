@@ -106,12 +106,19 @@ class RobotGeometry:
         Factor applied to ``source_mesh``.
     mesh_file : Path or None
         File the mesh came from (for messages and summaries).
+    unit : float
+        Metres per unit of ``mesh_file``, and
+    up_axis : str
+        the file axis turned to +z (a name of :data:`kat_ompl.world.meshes.UP_AXES`): how the file
+        was read into ``source_mesh`` (already applied; ``traj.json`` records them).
     """
 
     box_size: np.ndarray | None = None
     source_mesh: trimesh.Trimesh | None = dataclasses.field(default=None, repr=False)
     scale: float = 1.0
     mesh_file: Path | None = None
+    unit: float = 1.0
+    up_axis: str = "z"
     _mesh: trimesh.Trimesh = dataclasses.field(init=False, repr=False)
     _inside: SolidTest | None = dataclasses.field(init=False, repr=False)
 

@@ -55,7 +55,7 @@ from .geometry import (
     RobotGeometry,
     quaternion_from_rpy_deg,
 )
-from .meshes import read_mesh
+from .meshes import read_mesh, unit_metres
 from .obstacles import BoxObstacle, MeshObstacle, Obstacle, VoxelObstacle, WallObstacle, Window
 
 __all__ = [
@@ -451,7 +451,10 @@ def _read_robot(table: dict[str, Any], base: _MeshFolder) -> RobotGeometry:
     try:
         if "mesh" in table:
             mesh, file = _load_mesh("mesh", table["mesh"], base, table)
-            return RobotGeometry(source_mesh=mesh, scale=table.get("scale", 1.0), mesh_file=file)
+            unit, up_axis = unit_metres("unit", table.get("unit", "m")), table.get("up_axis", "z")
+            return RobotGeometry(
+                source_mesh=mesh, scale=table.get("scale", 1.0), mesh_file=file, unit=unit, up_axis=up_axis
+            )
         return RobotGeometry(box_size=table["box"])
     except _FieldError as exc:
         raise exc.within("robot") from None
