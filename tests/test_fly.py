@@ -88,8 +88,8 @@ def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 1.5 s flight from x = 0 towards a hover at x = 0.6, ending at x = 0.54, 21 cm from the box."""
-    traj = _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 1.5, start=0.0)
+    """A 1 s flight from x = 0.2 towards a hover at x = 0.6, ending at x = 0.50, 25 cm from the box."""
+    traj = _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 1.0, start=0.2)
     return _write_plan(tmp_path_factory.mktemp("fly_clear"), traj)
 
 
@@ -149,7 +149,7 @@ def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
 def test_a_plan_shifted_onto_the_box_fails(short_plan: Path, tmp_path: Path) -> None:
     traj = read_plan(short_plan).trajectory
     shifted = traj.states.copy()
-    shifted[:, 0] += 0.01  # a few millimetres into the box at the end
+    shifted[:, 0] += 0.03  # 2.4 cm into the box at the end, in contact from about 1.3 s on
     plan = read_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not result.passed

@@ -29,7 +29,7 @@ MESHES = {
     "box": lambda: trimesh.creation.box(extents=(1.0, 2.0, 0.5)),
     "rotated box": rotated_box,
     "sphere": lambda: trimesh.creation.icosphere(subdivisions=2),
-    "torus": lambda: trimesh.creation.torus(1.0, 0.3),
+    "torus": lambda: trimesh.creation.torus(1.0, 0.3, major_sections=16, minor_sections=16),  # a hole, 512 triangles
     "subdivided slab": lambda: trimesh.creation.box(extents=(6.0, 2.0, 0.2)).subdivide().subdivide(),
     "cavity": lambda: nested_boxes(cavity=True),
     "double": lambda: nested_boxes(cavity=False),
