@@ -65,16 +65,29 @@ def _polyline(points: Any) -> float:
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
 
 
-def _geometric(scene: Any, seconds: float) -> dict[str, Any]:
+def geometric_route(scene: Any, seconds: float) -> dict[str, Any]:
+    """OMPL's geometric RRTConnect on SE(3) for ``scene`` (the package's checker and robot box), ``seconds`` [s].
+
+    The record: ``solved`` (an exact solution), ``plan_time`` [s], ``status``, ``straight_blocked`` (whether
+    the straight motion from start to goal is invalid, by OMPL's motion check); when solved, ``route_length``
+    [m] (the polyline of the positions) and ``min_clearance`` [m] at the path interpolated to 5 cm.
+    """
+    import numpy as np
     from ompl import geometric as og
 
+    from kat_ompl.dynamics.spaces import array_to_pose
     from kat_ompl.setup import geometric_setup
 
     ss = geometric_setup(scene)
-    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+    si = ss.getSpaceInformation()
+    ss.setPlanner(og.RRTConnect(si))
     t0 = time.perf_counter()
     status = ss.solve(seconds)
     out: dict[str, Any] = {"plan_time": time.perf_counter() - t0, "status": status.asString()}
+    ends = [si.allocState(), si.allocState()]
+    for pose, state in zip((scene.start, scene.goal), ends, strict=True):
+        array_to_pose(np.concatenate([pose.position, pose.quaternion]), state)
+    out["straight_blocked"] = not si.checkMotion(*ends)
     out["solved"] = bool(status) and ss.haveExactSolutionPath()
     if out["solved"]:
         path = ss.getSolutionPath()
@@ -173,7 +186,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     ou.RNG.setSeed(job["seed"])
     scene = load_scene(job["scene"])
     if job["planner"] == "rrtconnect":
-        return _geometric(scene, job["time"])
+        return geometric_route(scene, job["time"])
     if job["planner"] == "kat":
         return _kat(scene, job)
     return _control_peer(scene, job["time"], job["planner"])
