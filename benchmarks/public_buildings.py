@@ -10,9 +10,8 @@ and in ``docs/benchmarks.md``) and becomes a scene file for the quadrotor, in on
     vertical, else 0);
 ``sdf``
     a Gazebo world (or one model's ``model.sdf``) read by ``benchmarks/sdf_worlds.py``: every model's collision
-    geometry (else its visual geometry) placed as the world places it, COLLADA scaled by its unit; parts lying
-    wholly outside the bounds (a book a world file puts 343 km up) are dropped; bounds, start and goal are the
-    table's, chosen by hand from a floor plan of the world at hover height, in two different rooms (the
+    geometry (else its visual geometry) placed as the world places it, COLLADA scaled by its unit; bounds, start
+    and goal are the table's, chosen by hand from a floor plan of the world at hover height, in two different rooms (the
     bounds stop below the top of the walls, so that no route leaves over them, and inside the outer walls).
 
 The mesh is written as a binary STL in metres beside the scene (one open triangle mesh: the models are
@@ -68,7 +67,7 @@ from kat_ompl.world.scene import Scene, load_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from buildings import launch  # noqa: E402 - a sibling script, not a package
-from sdf_worlds import placed, read_world, world_mesh  # noqa: E402
+from sdf_worlds import read_world, world_mesh  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "benchmarks" / "public"
@@ -76,8 +75,6 @@ SEARCH_STEP = 0.05
 SEARCH_RADIUS = 1.0
 CHECK_TIME = 30.0
 """RRTConnect's time [s] to connect start and goal before a scene is written."""
-CROP_MARGIN = 0.5
-"""A part of an SDF world is kept when its bounding box comes this close [m] to the scene's bounds."""
 
 Vec3 = tuple[float, float, float]
 
@@ -373,30 +370,21 @@ def _tables(env: Environment, obstacle: dict[str, Any]) -> dict[str, Any]:
 def _from_sdf(env: Environment, repo: Path, out: Path) -> tuple[dict[str, Any], list[str]]:
     """The scene tables of a Gazebo world (its mesh written as STL beside the scene) and comment lines."""
     world = read_world(repo / env.file, [repo / m for m in env.models], skip_missing=env.skip_missing)
-    assert env.low is not None and env.high is not None
-    low, high = np.array(env.low) - CROP_MARGIN, np.array(env.high) + CROP_MARGIN
-    inside = [bool(np.all(m.bounds[1] >= low) and np.all(m.bounds[0] <= high)) for m in placed(world)]
-    dropped = [part for part, keep in zip(world.parts, inside, strict=True) if not keep]
-    world.parts = [part for part, keep in zip(world.parts, inside, strict=True) if keep]
-    kept = world.parts
+    parts = world.parts
     stl = out / f"{env.name}_env.stl"
     mesh = _write_stl(world_mesh(world), stl)
-    collision = sum(p.role == "collision" for p in kept)
+    collision = sum(p.role == "collision" for p in parts)
     comments = [
         f"Gazebo world {env.file} of github.com/{env.repo} ({env.licence}), read by benchmarks/sdf_worlds.py:",
-        f"{len(kept)} geometries placed ({collision} collision, {len(kept) - collision} visual where a link has no",
+        f"{len(parts)} geometries placed ({collision} collision, {len(parts) - collision} visual where a link has no",
         f"collision), {len(mesh.faces)} triangles, written as {stl.name} in metres, z up.",
     ]
     left_out = sorted({s.rsplit(": ", 1)[-1] for s in world.skipped})
     if world.skipped:
         missing = sorted({s.split("model://")[1].split(":")[0] for s in world.skipped if "folder not found" in s})
-        comments.append(f"Left out: {len(world.skipped)} items ({', '.join(left_out)}).")
+        comments.append(f"Left out: {len(world.skipped)} item(s) ({', '.join(left_out)}).")
         if missing:
             comments.append(f"Models not in the repository (Gazebo's own, or fetched by Gazebo): {', '.join(missing)}.")
-    if dropped:
-        comments.append(
-            f"Dropped: {len(dropped)} parts wholly outside the bounds ({', '.join(p.name for p in dropped)})."
-        )
     comments += [f"Read otherwise than written: {note}." for note in sorted(set(world.notes))]
     return _tables(env, {"type": "mesh", "file": stl.name}), comments
 
