@@ -212,7 +212,7 @@ def test_far_obstacles_are_skipped_but_still_counted_for_clearance():
 
 
 def test_point_clearance_equals_the_exhaustive_distance_on_random_worlds() -> None:
-    """The bounding-box skip and the reused result change nothing: every obstacle checked, as before."""
+    """The bounding-box skip and the closed-form box distance change nothing: FCL's distance to every box, to 1e-8 m."""
     import fcl
 
     from kat_ompl.world.collision import PointClearance
@@ -234,7 +234,8 @@ def test_point_clearance_equals_the_exhaustive_distance_on_random_worlds() -> No
                 if inside
                 else min(fcl.distance(point, b.fcl_object(), request, fcl.DistanceResult()) for b in boxes)
             )
-            assert fast(*p) == max(exact, 0.0)
+            assert fast(*p) == pytest.approx(max(exact, 0.0), abs=1e-8)
+            assert (fast(*p) == 0.0) == inside
 
 
 def random_world(rng: np.random.Generator, count: int) -> list:

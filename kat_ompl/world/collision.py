@@ -73,7 +73,7 @@ import numpy as np
 
 from ..dynamics.rotations import quat_to_matrix
 from ..typed import Vector
-from .obstacles import VoxelObstacle
+from .obstacles import BoxObstacle, VoxelObstacle
 
 if TYPE_CHECKING:
     from .geometry import RobotGeometry
@@ -602,10 +602,14 @@ class _Index:
             return owner.part_contains(int(self._local[i]), x, y, z)
         return owner.contains(x, y, z)
 
-    def voxel(self, i: int) -> tuple[VoxelObstacle, int] | None:
-        """The voxel map part ``i`` belongs to and its box's index in it, or None for a whole obstacle."""
+    def point_distance(self, i: int, x: float, y: float, z: float) -> float | None:
+        """Distance [m] from the world point to part ``i`` in closed form (a box, a voxel's box), else None."""
         owner = self._owners[i]
-        return (owner, int(self._local[i])) if isinstance(owner, VoxelObstacle) else None
+        if isinstance(owner, VoxelObstacle):
+            return owner.part_distance(int(self._local[i]), x, y, z)
+        if isinstance(owner, BoxObstacle):
+            return owner.distance(x, y, z)
+        return None
 
 
 class CollisionChecker:
@@ -1040,9 +1044,8 @@ class PointClearance:
         pruning = self._pruning
         if _gap(self._boxes[i], x, y, z) >= pruning.cut(best):
             return best  # its bounding box is farther than the nearest obstacle so far (so the point is not inside)
-        voxel = self._index.voxel(i)
-        if voxel is not None:  # a box of a voxel map: its distance in closed form
-            d = voxel[0].part_distance(voxel[1], x, y, z)
+        d = self._index.point_distance(i, x, y, z)
+        if d is not None:  # a box, or a box of a voxel map: its distance in closed form
             return d if d < best else best
         if self._index.contains(i, x, y, z):
             return 0.0

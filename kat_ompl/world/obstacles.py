@@ -208,6 +208,16 @@ class BoxObstacle(_Solid):
             and abs(r20 * dx + r21 * dy + r22 * dz) <= hz
         )
 
+    def distance(self, x: float, y: float, z: float) -> float:
+        """Distance [m] from the world point ``(x, y, z)`` to the box (0 inside it), in closed form."""
+        px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22, hx, hy, hz = self._frame
+        dx, dy, dz = x - px, y - py, z - pz
+        du = abs(r00 * dx + r01 * dy + r02 * dz) - hx
+        dv = abs(r10 * dx + r11 * dy + r12 * dz) - hy
+        dw = abs(r20 * dx + r21 * dy + r22 * dz) - hz
+        du, dv, dw = max(du, 0.0), max(dv, 0.0), max(dw, 0.0)
+        return math.sqrt(du * du + dv * dv + dw * dw)
+
     def describe(self) -> str:
         """One-line summary."""
         return f"box {' x '.join(f'{v:g}' for v in self.size)} m at {_fmt(self.position)}"
