@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
+from ompl import geometric as og
 from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
@@ -59,6 +60,7 @@ from ..stages.dual_direction import LocalPath, local_paths
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import (
     LiftFailed,
+    PassageSampler,
     PointClearance,
     attitude_probe,
     core_probe,
@@ -76,6 +78,7 @@ from ..toolkit.verify import check_path
 from ..toolkit.view import PlanningInterrupted, ProblemView
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS, PlannerFactory
+from .whitelist_rrt import WhitelistRRT
 
 __all__ = [
     "KAT",
@@ -94,8 +97,8 @@ class KATOptions(Options):
     owner = "KAT"
     groups: ClassVar[dict[str, tuple[str, ...]]] = {
         "stage 1, lead path": (
-            "holonomic_planner", "holonomic_space", "core_radius", "lead_in", "lift_offset", "lift_tries",
-            "lift_time", "holonomic_time", "simplify_time", "path_spacing",
+            "holonomic_planner", "holonomic_space", "core_radius", "passage_probes", "probe_radius", "lead_in",
+            "lift_offset", "lift_tries", "lift_time", "holonomic_time", "simplify_time", "path_spacing",
         ),
         "stages 2 to 4, passages": (
             "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "margin_refine", "delta",
@@ -123,6 +126,20 @@ class KATOptions(Options):
     )
     core_radius: float = option(
         0.05, "radius of the robot's core sphere for the lead path [m, x length_scale]", 0.0, None, low_open=True
+    )
+    passage_probes: int = option(
+        64,
+        "points probed for an opening where the lead-path tree runs into an obstacle, per blocked extension "
+        "(WhitelistRRT with a point_clearance; 0: uniform samples only)",
+        0,
+        10000,
+    )
+    probe_radius: float = option(
+        2.0,
+        "radius of the disc of those probes on the obstacle's surface [m, x length_scale]",
+        0.0,
+        None,
+        low_open=True,
     )
     lead_in: float = option(
         0.8,
@@ -162,7 +179,9 @@ class KATOptions(Options):
         low_open=True,
     )
     margin_rotation: float = option(0.25, "largest attitude perturbation of a margin sample [rad]", 0.0, math.pi)
-    tilt_weight: float = option(0.05, "margin penalty per radian of tilt, to prefer upright poses [m/rad]", 0.0, None)
+    tilt_weight: float = option(
+        0.05, "margin penalty per radian of tilt, to prefer upright poses [m/rad, x length_scale]", 0.0, None
+    )
     escape_directions: int = option(2000, "directions sampled on the sphere for the escape velocity", 1, 100000)
     mu_nar: float = option(
         0.3,
@@ -274,11 +293,13 @@ class KATOptions(Options):
 
 SCALED_LENGTHS = (
     "core_radius",
+    "probe_radius",
     "lead_in",
     "lift_offset",
     "narrow_offset",
     "cluster_gap",
     "delta",
+    "tilt_weight",
     "mu_nar",
     "sigma_nar",
     "release_margin",
@@ -884,19 +905,18 @@ class _Attempt:
         ptc = _capped(self.ptc, o.holonomic_time)
         tol = self.goal.getThreshold()
         if self.lifted:
+            resolution = o.core_radius / 2
             with self.stage("lead"):
                 ss = lead_setup(
                     self.open_point,
-                    resolution=o.core_radius / 2,
+                    resolution=resolution,
                     low=self.low,
                     high=self.high,
                     start=self.start[:3],
                     goal=self.goal_pose[:3],
                     tolerance=tol,
                 )
-                lead, planner = solve_path(
-                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-                )
+                lead, planner = solve_path(ss, self._lead_planner(ss, resolution), ptc, o.simplify_time, view.interrupt)
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
             self.guide = self._guide(lead[:, :3], [yaw_of(self.start[QUATERNION])] * len(lead))
@@ -934,6 +954,32 @@ class _Attempt:
             if dense is None:
                 raise _Failed("stage 1: no holonomic path found in SE(3)")
         return self._keep(dense, planner, t0)
+
+    def _lead_planner(self, ss: og.SimpleSetup, resolution: float) -> PlannerFactory:
+        """The planner of the lead path: ``holonomic_planner``, a WhitelistRRT sampling with a :class:`PassageSampler`
+        when a point clearance is known and ``passage_probes`` > 0."""
+        o, factory = self.o, GEOMETRIC_PLANNERS[self.o.holonomic_planner]
+        if self.point_clearance is None or o.passage_probes == 0:
+            return factory
+        sampler = PassageSampler(
+            ss.getSpaceInformation().allocStateSampler(),
+            self.point_clearance,
+            core_radius=o.core_radius,
+            resolution=resolution,
+            radius=o.probe_radius,
+            low=self.low,
+            high=self.high,
+            rng=self.rng,
+            probes=o.passage_probes,
+        )
+
+        def make(si: ob.SpaceInformation) -> ob.Planner:
+            planner = factory(si)
+            if isinstance(planner, WhitelistRRT):
+                planner.set_sampler(sampler)
+            return planner
+
+        return make
 
     def _crossing(self, i: int, passage: NarrowPassage) -> tuple[np.ndarray, list[np.ndarray]]:
         """Stages 3 and 4 for passage ``i``: the maximum-margin pose and the directions to cross it in."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import ompl.base as ob
 import ompl.geometric as og
@@ -24,7 +24,7 @@ import ompl.util as ou
 from ..options import ConfigurablePlanner, Options, option
 from ..toolkit.nearest import NearestNeighbors, embedding_for
 
-__all__ = ["WhitelistRRT", "WhitelistRRTOptions"]
+__all__ = ["ExtensionSampler", "WhitelistRRT", "WhitelistRRTOptions"]
 
 
 _NAME = "WhitelistRRT"
@@ -49,6 +49,18 @@ class WhitelistRRTOptions(Options):
         "goal-biased extensions start from the nearest node not yet tested against the goal "
         "(false: from the nearest node of the whole tree, conventional RRT)",
     )
+
+
+class ExtensionSampler(Protocol):
+    """A sampler that learns from the tree: told of every blocked extension, asked for the uniform samples.
+
+    OMPL's Python bindings cannot give a space a state sampler allocator, so :meth:`WhitelistRRT.set_sampler`
+    takes one instead (:class:`kat_ompl.stages.holonomic.PassageSampler` is KAT's).
+    """
+
+    def sampleUniform(self, state: ob.State) -> None: ...  # noqa: N802 (OMPL's name)
+
+    def blocked(self, start: ob.State, target: ob.State) -> None: ...
 
 
 class WhitelistRRT(ob.Planner):
@@ -111,6 +123,7 @@ class WhitelistRRT(ob.Planner):
         self._embedding = embedding_for(si.getStateSpace())
         self._rng = ou.RNG()
         self._sampler: ob.StateSampler | None = None
+        self._extension_sampler: ExtensionSampler | None = None
         self._max_distance = 0.0
         self._states: list[ob.State] = []
         self._parents: list[int] = []
@@ -122,6 +135,14 @@ class WhitelistRRT(ob.Planner):
         self.iterations = 0
         self.goal_tests = 0
         self.goal_bias_nodes: list[int] = []
+
+    def set_sampler(self, sampler: ExtensionSampler | None) -> None:
+        """Take the samples that are not goal-biased from ``sampler`` (None: the space's uniform sampler).
+
+        The sampler is also told of every extension that fails its motion check. It is kept by
+        :meth:`clear`.
+        """
+        self._extension_sampler = sampler
 
     @property
     def num_nodes(self) -> int:
@@ -221,7 +242,8 @@ class WhitelistRRT(ob.Planner):
             return ob.PlannerStatus(_Status.INVALID_START)
         if self._sampler is None:
             self._sampler = si.allocStateSampler()
-        sampler = self._sampler
+        learner = self._extension_sampler
+        sampler = self._sampler if learner is None else learner
         space = si.getStateSpace()
         sampleable = isinstance(goal, ob.GoalSampleableRegion)
         goal_bias = self.options.goal_bias
@@ -257,6 +279,8 @@ class WhitelistRRT(ob.Planner):
                 satisfied, distance = self._test(goal_test, node)
                 if satisfied:
                     solution, solution_distance = node, distance
+            elif learner is not None:
+                learner.blocked(nstate, target)
 
         approximate = solution < 0
         if approximate:

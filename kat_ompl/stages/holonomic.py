@@ -46,6 +46,8 @@ from ..toolkit.view import ProblemView
 
 __all__ = [
     "BALLS",
+    "CONTACTS",
+    "PassageSampler",
     "simplify",
     "LiftFailed",
     "PROBE_ANGLES_DEG",
@@ -124,6 +126,144 @@ def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
         return k >= 0
 
     return open_point
+
+
+CONTACTS = 64
+"""Blocked extensions :class:`PassageSampler` keeps for probing (the latest ones)."""
+
+
+class PassageSampler:
+    """The lead-path RRT's samples: uniform ones, and points through the openings found where it was blocked.
+
+    Uniform sampling finds a window that is small beside its wall rarely: a 0.15 x 0.055 m window in
+    a 3 x 2.5 m wall with a 0.10 m robot took OMPL's RRT and RRTConnect more than 20 s in three of five
+    seeds. The tree's own blocked extensions show where it is stopped: each one (:meth:`blocked`) is
+    kept, and the next uniform sample after it is preceded by a probe of the surface it ran into:
+
+    1. the point ``p`` where the extension meets the obstacles, by sphere tracing (steps of the
+       free radius ``clearance - core_radius``, at least ``resolution``; a point is open when its
+       clearance exceeds ``core_radius``);
+    2. the surface normal ``n`` there, the clearance's gradient at ``p`` (forward differences);
+    3. ``probes`` points two core radii behind the surface's tangent plane, uniform in a disc of
+       ``radius`` about the nearest obstacle point ``p - c(p) n``: an open one lies in an opening of
+       the surface (a window in a wall, a gap between obstacles, an edge);
+    4. from the first open one ``z``, a sphere trace along ``-n`` through the opening, up to
+       ``2 radius`` or until the clearance exceeds ``radius`` (out on the other side);
+       the point in front of ``z``, ``z`` and the last open point of that trace are the next
+       samples, in that order, so the tree is led into the opening and through it.
+
+    Each blocked extension is probed at most once, so the probes cost at most
+    ``probes + `` a few clearance queries per blocked extension, and none where nothing blocks the tree.
+    A sample outside the bounds is dropped. The tree still checks every motion to the samples
+    as before; the probes only choose where to sample.
+
+    Parameters
+    ----------
+    uniform : ompl.base.StateSampler
+        The space's own sampler, for the uniform samples.
+    point_clearance : callable
+        ``point_clearance(x, y, z)`` [m].
+    core_radius, resolution, radius : float
+        The lead path's core radius, its motion-checking resolution, the probe disc's radius [m].
+    low, high : (3,) float
+        The bounds [m].
+    rng : numpy.random.Generator
+    probes : int
+        Points probed per blocked extension.
+    """
+
+    def __init__(
+        self,
+        uniform: ob.StateSampler,
+        point_clearance: PointClearance,
+        *,
+        core_radius: float,
+        resolution: float,
+        radius: float,
+        low: Any,
+        high: Any,
+        rng: np.random.Generator,
+        probes: int,
+    ) -> None:
+        self._uniform = uniform
+        self._clearance = point_clearance
+        self._core, self._step, self._radius = core_radius, resolution, radius
+        self._low, self._high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+        self._rng = rng
+        self._probes = probes
+        self._blocked: list[tuple[np.ndarray, np.ndarray]] = []
+        self._queue: list[np.ndarray] = []
+        self.probed = 0
+        """Blocked extensions probed so far."""
+        self.openings = 0
+        """Probes that found an open point behind the surface."""
+
+    def blocked(self, start: ob.State, target: ob.State) -> None:
+        """Record an extension of the tree from ``start`` toward ``target`` that the obstacles block."""
+        self._blocked.append((np.array([start[0], start[1], start[2]]), np.array([target[0], target[1], target[2]])))
+        if len(self._blocked) > CONTACTS:
+            del self._blocked[0]
+
+    def sampleUniform(self, state: ob.State) -> None:  # noqa: N802 (OMPL's name)
+        """The next sample: a queued one, else (after probing the latest blocked extension) a uniform one."""
+        if not self._queue and self._blocked:
+            self._probe(*self._blocked.pop())
+        if self._queue:
+            x = self._queue.pop(0)
+            for i in range(3):
+                state[i] = float(x[i])
+        else:
+            self._uniform.sampleUniform(state)
+
+    def _trace(self, a: np.ndarray, d: np.ndarray, length: float, stop: float) -> tuple[np.ndarray, float, bool]:
+        """Sphere trace from ``a`` along unit ``d`` for ``length`` [m]: the last open point, its clearance, blocked?
+
+        Ends early (not blocked) where the clearance exceeds ``stop``.
+        """
+        last, c_last = a, self._clearance(*a)
+        s = max(c_last - self._core, self._step)
+        while s <= length:
+            x = a + s * d
+            c = self._clearance(*x)
+            if c <= self._core:
+                return last, c_last, True
+            last, c_last = x, c
+            if c > stop:
+                break
+            s += max(c - self._core, self._step)
+        return last, c_last, False
+
+    def _probe(self, a: np.ndarray, b: np.ndarray) -> None:
+        """Probe the surface the extension ``a -> b`` runs into for an opening; queue the samples through it."""
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            return
+        d = (b - a) / length
+        p, c, hit = self._trace(a, d, length, math.inf)
+        if not hit:
+            return
+        self.probed += 1
+        e = 0.5 * max(c, self._core)
+        grad = np.array([self._clearance(*(p + e * u)) - c for u in np.eye(3)]) / e
+        norm = float(np.linalg.norm(grad))
+        if norm < 0.5:  # no single nearest surface (a corner, a crease): no plane to probe
+            return
+        n = grad / norm
+        n1, n2 = perpendicular_basis(n)
+        below = p - (c + 2 * self._core) * n
+        for _ in range(self._probes):
+            r, phi = self._radius * math.sqrt(self._rng.uniform()), self._rng.uniform(0.0, 2 * math.pi)
+            z = below + r * (math.cos(phi) * n1 + math.sin(phi) * n2)
+            if not self._inside(z) or self._clearance(*z) <= self._core:
+                continue
+            self.openings += 1
+            front = z + (2 * self._core + max(c, 2 * self._core)) * n
+            back, _, _ = self._trace(z, -n, 2 * self._radius, self._radius)
+            self._queue += [q for q in (front, z, back) if self._inside(q)]
+            return
+
+    def _inside(self, x: np.ndarray) -> bool:
+        return bool(np.all(x >= self._low) and np.all(x <= self._high))
 
 
 def se3_setup(
