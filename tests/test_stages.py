@@ -3,26 +3,41 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
+from ompl import base as ob
 
 from kat_ompl.dynamics.controllers import GeometricController
 from kat_ompl.dynamics.limits import motion_bounds
 from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
-from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
+from kat_ompl.dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, tilt_angle
+from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.setup import control_setup
 from kat_ompl.stages.dual_direction import local_paths
 from kat_ompl.stages.escape_velocity import escape_direction
-from kat_ompl.stages.holonomic import core_probe, lift
+from kat_ompl.stages.holonomic import (
+    ALIGN_AFTER,
+    ALIGNMENTS,
+    LiftFailed,
+    PassageSampler,
+    _aligned_attitudes,
+    _Crossing,
+    _narrow_direction,
+    core_probe,
+    lead_setup,
+    lift,
+)
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
 from kat_ompl.toolkit.certify import MotionCertifier
+from kat_ompl.toolkit.paths import perpendicular_basis
 from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import load_scene
 
-from .conftest import SCENES
+from .conftest import ROOT, SCENES, CountingCondition
 
 ANGLE = math.radians(50.0)
 
@@ -286,3 +301,161 @@ def test_probe_margin_measures_the_room_by_validity_tests_alone(problem) -> None
     shifted = np.concatenate([centred[:3] + 0.03 * thin, centred[3:]])
     assert probe_margin(view, shifted, n1, n2, 0.12) == pytest.approx(room - 0.03, abs=0.002)
     assert probe_margin(view, np.concatenate([[5.0, 1.5, 2.5], roll(ANGLE)]), n1, n2, 0.12) == 0.0  # in the wall
+
+
+TIGHT = ROOT / "benchmarks" / "scenes"
+
+
+@pytest.fixture(scope="module")
+def tight_small():
+    """The 30 g quadrotor's scene: 0.15 x 0.055 m windows in 3 x 2.5 m walls at x = 2.5 and 5.5 m."""
+    scene = load_scene(TIGHT / "tight_small_quad.toml")
+    return scene, scene.collision_checker().point_clearance()
+
+
+def lead_space() -> tuple[ob.RealVectorStateSpace, Callable[[Sequence[float]], ob.State]]:
+    space = ob.RealVectorStateSpace(3)
+
+    def state(p: Sequence[float]) -> ob.State:
+        s = space.allocState()
+        for i in range(3):
+            s[i] = float(p[i])
+        return s
+
+    return space, state
+
+
+class Marker:
+    """A stand-in uniform sampler: every sample it draws is (-1, -1, -1)."""
+
+    def sampleUniform(self, state: ob.State) -> None:  # noqa: N802 (OMPL's name)
+        for i in range(3):
+            state[i] = -1.0
+
+
+def test_the_passage_sampler_leads_through_the_window_behind_a_blocked_extension(tight_small) -> None:
+    """Run into the wall 0.3 m beside a 0.15 x 0.055 m window: the probe finds it and queues a way through."""
+    scene, clearance = tight_small
+    _, state = lead_space()
+    core = 0.01
+    sampler = PassageSampler(
+        Marker(),
+        clearance,
+        core_radius=core,
+        resolution=core / 2,
+        radius=0.4,
+        low=scene.bounds_low,
+        high=scene.bounds_high,
+        rng=np.random.default_rng(4),
+        probes=4000,  # enough for the window's 0.5 % of the disc to be hit at once
+    )
+    sampler.blocked(state([2.0, 0.3, 1.5]), state([3.0, 0.3, 1.5]))
+    out = []
+    for _ in range(4):
+        s = state([0.0, 0.0, 0.0])
+        sampler.sampleUniform(s)
+        out.append(np.array([s[0], s[1], s[2]]))
+    front, inside, behind, after = out
+    assert sampler.probed == 1 and sampler.openings == 1
+    assert front[0] < 2.45 < inside[0] < 2.55 < behind[0]  # the wall's faces are at x = 2.45 and 2.55 m
+    for a, b in ((front, inside), (inside, behind)):  # straight and open: the tree can follow them
+        assert all(clearance(*(a + t * (b - a))) > core for t in np.linspace(0.0, 1.0, 200))
+    assert np.allclose(after, -1.0)  # the queue used up: uniform again
+    sampler.sampleUniform(state([0.0, 0.0, 0.0]))
+    assert sampler.probed == 1  # each blocked extension is probed once
+
+
+def test_an_extension_that_meets_nothing_is_not_probed(tight_small) -> None:
+    scene, clearance = tight_small
+    _, state = lead_space()
+    sampler = PassageSampler(
+        Marker(),
+        clearance,
+        core_radius=0.01,
+        resolution=0.005,
+        radius=0.4,
+        low=scene.bounds_low,
+        high=scene.bounds_high,
+        rng=np.random.default_rng(0),
+        probes=64,
+    )
+    sampler.blocked(state([0.5, 0.0, 1.0]), state([2.0, 0.5, 1.5]))  # short of the wall
+    s = state([0.0, 0.0, 0.0])
+    sampler.sampleUniform(s)
+    assert sampler.probed == 0 and s[0] == -1.0
+
+
+def test_the_lead_path_through_15_mm_of_room(tight_small) -> None:
+    """With the probes the lead-path RRT crosses both windows of the 30 g quadrotor's scene within 1,500
+    iterations (uniform samples took 3,900 to more than 60,000 in the benchmark of docs/benchmarks.md)."""
+    scene, clearance = tight_small
+    core = 0.05 * 0.0723 / 0.3586  # core_radius x length_scale for the 0.10 x 0.10 x 0.03 m robot
+    ss = lead_setup(
+        core_probe(clearance, core),
+        resolution=core / 2,
+        low=scene.bounds_low,
+        high=scene.bounds_high,
+        start=scene.start.position,
+        goal=scene.goal.position,
+        tolerance=scene.goal_tolerance,
+    )
+    si = ss.getSpaceInformation()
+    sampler = PassageSampler(
+        si.allocStateSampler(),
+        clearance,
+        core_radius=core,
+        resolution=core / 2,
+        radius=2.0 * 0.0723 / 0.3586,
+        low=scene.bounds_low,
+        high=scene.bounds_high,
+        rng=np.random.default_rng(1),
+        probes=64,
+    )
+    planner = WhitelistRRT(si)
+    planner.set_sampler(sampler)
+    ss.setPlanner(planner)
+    assert ss.solve(CountingCondition(fire_at=1500).condition()) and ss.haveExactSolutionPath()
+    assert sampler.openings >= 2  # one window of each wall
+    assert ss.getSolutionPath().check()
+
+
+@pytest.fixture(scope="module")
+def tight_60():
+    """The default robot and a 0.58 x 0.20 m window at 60 deg in a wall at x = 8 m: 40 mm of room both ways."""
+    scene = load_scene(TIGHT / "tight_window_60.toml")
+    ss = control_setup(scene)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, 0.359)
+    view.probe_clearance([0, 0, 2.5, 1, 0, 0, 0])
+    return scene, view, scene.collision_checker().point_clearance()
+
+
+def test_the_narrow_direction_of_a_window_is_across_its_long_axis(tight_60) -> None:
+    _, _, clearance = tight_60
+    axis = np.array([1.0, 0.0, 0.0])
+    n1, n2 = perpendicular_basis(axis)
+    centre = np.array([8.0, 0.0, 2.5])
+    narrow = _narrow_direction(clearance, centre, n1, n2)
+    across = np.array([0.0, -math.sin(math.radians(60.0)), math.cos(math.radians(60.0))])
+    assert abs(narrow @ across) > math.cos(math.radians(5.0))  # 36 directions: within half a step
+    line = centre + np.outer(np.linspace(-0.5, 0.5, 51), axis)
+    attitudes = _aligned_attitudes(clearance, _Crossing(line, n1, n2), 25)
+    assert len(attitudes) == ALIGNMENTS
+    rotations = [quat_to_matrix(q) for q in attitudes]
+    assert len({tuple(np.round(r, 6).ravel()) for r in rotations}) == ALIGNMENTS
+    for r in rotations:
+        assert np.isclose(np.abs(r.T @ narrow).max(), 1.0) and np.isclose(np.abs(r.T @ axis).max(), 1.0)
+        assert np.linalg.det(r) == pytest.approx(1.0)
+
+
+def test_the_lift_finds_the_attitude_of_a_window_with_40_mm_of_room(tight_60) -> None:
+    """Uniform attitudes rarely fit the 60 deg window; the aligned ones do, after ALIGN_AFTER uniform tries."""
+    scene, view, clearance = tight_60
+    lead = np.array([scene.start.position, scene.goal.position])
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    kwargs = {"spacing": 0.02, "lead_in": 0.8, "offset_radius": 0.12, "point_clearance": clearance}
+    with pytest.raises(LiftFailed, match="no attitude valid through blocked run 1 of 1"):
+        lift(view, lead, q0, q0, np.random.default_rng(5), tries=ALIGN_AFTER, **kwargs)  # uniform ones only
+    path = lift(view, lead, q0, q0, np.random.default_rng(5), tries=ALIGN_AFTER + 2000, **kwargs)
+    assert path is not None and view.path_valid(path)
+    k = int(np.argmin(np.abs(path[:, 0] - 8.0)))
+    assert abs(math.degrees(tilt_angle(path[k, 3:])) - 60.0) < 5.0

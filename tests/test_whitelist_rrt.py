@@ -246,3 +246,43 @@ def test_unsupported_space_is_refused() -> None:
     si = ob.SpaceInformation(ob.SE2StateSpace())
     with pytest.raises(KATError, match="SE2StateSpace"):
         WhitelistRRT(si)
+
+
+def test_a_set_sampler_draws_the_samples_and_hears_of_every_blocked_extension() -> None:
+    space = ob.RealVectorStateSpace(3)
+    space.setBounds(-2, 2)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: not (abs(s[0]) < 0.5 and abs(s[1]) < 1.5 and abs(s[2]) < 1.5))
+    start, goal = space.allocState(), space.allocState()
+    for i in range(3):
+        start[i], goal[i] = START[i], GOAL[i]
+    ss.setStartAndGoalStates(start, goal, 0.05)
+    si = ss.getSpaceInformation()
+
+    class Recorder:
+        def __init__(self) -> None:
+            self.uniform = si.allocStateSampler()
+            self.samples = 0
+            self.blocked_motions: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
+
+        def sampleUniform(self, state: ob.State) -> None:  # noqa: N802 (OMPL's name)
+            self.samples += 1
+            self.uniform.sampleUniform(state)
+
+        def blocked(self, a: ob.State, b: ob.State) -> None:
+            assert not si.checkMotion(a, b)
+            self.blocked_motions.append((tuple(a[i] for i in range(3)), tuple(b[i] for i in range(3))))
+
+    recorder = Recorder()
+    planner = with_planner(ss, goal_bias=0.0)
+    planner.set_sampler(recorder)
+    ss.setup()
+    planner.solve(CountingCondition(fire_at=300).condition())
+    assert recorder.samples == planner.iterations  # no goal bias: every iteration draws from it
+    grown = planner.num_nodes - 1  # the start is not an extension
+    assert recorder.blocked_motions and len(recorder.blocked_motions) == planner.iterations - grown
+    planner.set_sampler(None)
+    before = recorder.samples
+    planner.clear()
+    planner.solve(CountingCondition(fire_at=50).condition())
+    assert recorder.samples == before  # back on the space's own sampler

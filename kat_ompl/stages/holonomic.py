@@ -31,6 +31,7 @@ Both simplify with OMPL's ``PathSimplifier``.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -39,7 +40,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from ..dynamics.rotations import FLIP_B1, quat_mul, slerp, tilt_angle
+from ..dynamics.rotations import FLIP_B1, cross, matrix_quaternion, quat_mul, rotvec_quat, slerp, tilt_angle
 from ..dynamics.spaces import array_to_pose, make_se3_space, pose_to_array
 from ..toolkit.paths import densify, perpendicular_basis, tangents
 from ..toolkit.view import ProblemView
@@ -433,10 +434,17 @@ def lift(
                 centre = plane + _opening_centre(point_clearance, plane, *basis, rng)
                 line = centre + np.outer(arc[lo:hi] - arc[mid], axis)
                 crossings = [_Crossing(line, *basis), _Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
+        aligned: list[list[np.ndarray]] = []
         found = None
         for t in range(tries):
             crossing = crossings[t % len(crossings)]
-            q = _random_quaternion(rng)
+            if t == ALIGN_AFTER and point_clearance is not None:
+                aligned = [_aligned_attitudes(point_clearance, c, mid - lo) for c in crossings]
+            if aligned and (t // len(crossings)) % 2:
+                # every other sample from here on: turned a little from an attitude aligned with the opening
+                q = _turned(aligned[t % len(crossings)][int(rng.integers(ALIGNMENTS))], ALIGNED_TURN, rng)
+            else:
+                q = _random_quaternion(rng)
             r, phi = offset_radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
             off = r * (math.cos(phi) * crossing.basis[0] + math.sin(phi) * crossing.basis[1])
             run = crossing.line[a - lo : b - lo] + off
@@ -476,6 +484,60 @@ class _Crossing:
     @property
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return self.n1, self.n2
+
+
+ALIGN_AFTER = 2000
+"""Uniform attitude samples of a blocked run after which the lift also samples near aligned attitudes."""
+ALIGNMENTS = 24
+"""Attitudes with one body axis along the opening's narrowest direction and another along its axis (each way)."""
+ALIGNED_TURN = 0.2
+"""Largest turn [rad] of an aligned attitude sample away from its alignment (uniform in that ball of rotations)."""
+NARROW_DIRECTIONS = 36
+"""Directions over a half turn in which :func:`_narrow_direction` measures an opening's width."""
+
+
+def _narrow_direction(
+    point_clearance: PointClearance, centre: np.ndarray, n1: np.ndarray, n2: np.ndarray
+) -> np.ndarray:
+    """The direction (3,) of the plane ``(n1, n2)`` in which the opening at ``centre`` is narrowest.
+
+    With ``c`` the centre's clearance, the points ``centre +- c u`` reach the rim where the opening is
+    narrowest: the direction ``u`` (of :data:`NARROW_DIRECTIONS` over a half turn) where the sum of
+    their clearances is least.
+    """
+    c = point_clearance(*centre)
+    best, best_u = math.inf, n1
+    for k in range(NARROW_DIRECTIONS):
+        a = k * math.pi / NARROW_DIRECTIONS
+        u = math.cos(a) * n1 + math.sin(a) * n2
+        width = point_clearance(*(centre + c * u)) + point_clearance(*(centre - c * u))
+        if width < best:
+            best, best_u = width, u
+    return best_u
+
+
+def _aligned_attitudes(point_clearance: PointClearance, crossing: _Crossing, middle: int) -> list[np.ndarray]:
+    """The :data:`ALIGNMENTS` attitudes with a body axis along the opening's narrowest direction, another along
+    the crossing's axis (either way each), for the opening at the crossing's point ``middle``."""
+    axis = cross(*crossing.basis)
+    narrow = _narrow_direction(point_clearance, crossing.line[middle], *crossing.basis)
+    out = []
+    for i, j in itertools.permutations(range(3), 2):
+        for si, sj in itertools.product((1.0, -1.0), repeat=2):
+            m = np.zeros((3, 3))
+            m[:, i], m[:, j] = si * narrow, sj * axis
+            k = 3 - i - j
+            m[:, k] = cross(m[:, (k + 1) % 3], m[:, (k + 2) % 3])
+            out.append(np.array(matrix_quaternion(m)))
+    return out
+
+
+def _turned(q: np.ndarray, largest: float, rng: np.random.Generator) -> np.ndarray:
+    """``q`` turned by a rotation uniform in the ball of rotation vectors of radius ``largest`` [rad]."""
+    axis = rng.normal(size=3)
+    turn = largest * rng.uniform() ** (1 / 3) * axis / np.linalg.norm(axis)
+    out = quat_mul(rotvec_quat(turn), q)
+    return out / np.linalg.norm(out)
 
 
 CENTRING_RADIUS = 0.4
