@@ -59,6 +59,7 @@ from ..stages.connection import (
 from ..stages.dual_direction import LocalPath, local_paths
 from ..stages.escape_velocity import escape_direction
 from ..stages.holonomic import (
+    CENTRING_RADIUS,
     LiftFailed,
     PassageSampler,
     PointClearance,
@@ -936,6 +937,7 @@ class _Attempt:
                         offset_radius=o.lift_offset,
                         tries=o.lift_tries,
                         point_clearance=self.point_clearance,
+                        centring_radius=CENTRING_RADIUS * self.planner.length_scale(),
                     )
                 except LiftFailed as exc:
                     raise _LiftFailed(str(exc)) from None

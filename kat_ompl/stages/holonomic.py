@@ -47,6 +47,7 @@ from ..toolkit.view import ProblemView
 
 __all__ = [
     "BALLS",
+    "CENTRING_RADIUS",
     "CONTACTS",
     "PassageSampler",
     "simplify",
@@ -376,6 +377,11 @@ def _random_quaternion(rng: np.random.Generator) -> np.ndarray:
     return -q if q[0] < 0 else q
 
 
+CENTRING_RADIUS = 0.4
+"""How far from the lead path [m] the lift looks for the middle of an opening, for the default robot
+(KAT multiplies it by ``length_scale``)."""
+
+
 class LiftFailed(Exception):
     """The lead path could not be lifted to SE(3); the message says where."""
 
@@ -392,6 +398,7 @@ def lift(
     offset_radius: float,
     tries: int,
     point_clearance: PointClearance | None = None,
+    centring_radius: float = CENTRING_RADIUS,
 ) -> np.ndarray | None:
     """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions.
 
@@ -399,7 +406,7 @@ def lift(
     end); each blocked run gets one sampled attitude and lateral offset,
     blended in and out over ``lead_in`` metres. With ``point_clearance`` the
     offsets are sampled around the point of the plane across the run (within
-    ``CENTRING_RADIUS`` of the lead path) farthest from the obstacles, so a
+    ``centring_radius`` [m] of the lead path) farthest from the obstacles, so a
     lead path that crosses an opening near its edge is moved to its middle.
     """
     pts = densify(np.hstack([lead, np.tile([1.0, 0, 0, 0], (len(lead), 1))]), spacing)[:, :3]
@@ -424,14 +431,14 @@ def lift(
         if point_clearance is not None:
             axis = _crossing_axis(point_clearance, pts[mid], direction, 2 * view.body_radius)
             if axis @ direction >= math.cos(math.radians(AXIS_SAME_DEG)):
-                centre = pts[mid] + _opening_centre(point_clearance, pts[mid], *lead_basis, rng)
+                centre = pts[mid] + _opening_centre(point_clearance, pts[mid], *lead_basis, rng, centring_radius)
                 crossings = [_Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
             else:
                 # the opening faces another way than the lead path crosses it: find its middle in the
                 # wall's plane and cross along its axis (and, every other sample, along the lead path)
                 basis = perpendicular_basis(axis)
                 plane = _wall_plane_point(point_clearance, pts[mid], axis, view.body_radius)
-                centre = plane + _opening_centre(point_clearance, plane, *basis, rng)
+                centre = plane + _opening_centre(point_clearance, plane, *basis, rng, centring_radius)
                 line = centre + np.outer(arc[lo:hi] - arc[mid], axis)
                 crossings = [_Crossing(line, *basis), _Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
         aligned: list[list[np.ndarray]] = []
@@ -540,17 +547,18 @@ def _turned(q: np.ndarray, largest: float, rng: np.random.Generator) -> np.ndarr
     return out / np.linalg.norm(out)
 
 
-CENTRING_RADIUS = 0.4
-"""How far from the lead path [m] the lift looks for the middle of an opening."""
-
-
 def _opening_centre(
-    point_clearance: PointClearance, p: np.ndarray, n1: np.ndarray, n2: np.ndarray, rng: np.random.Generator
+    point_clearance: PointClearance,
+    p: np.ndarray,
+    n1: np.ndarray,
+    n2: np.ndarray,
+    rng: np.random.Generator,
+    radius: float,
 ) -> np.ndarray:
-    """The offset (3,) in the plane ``p + s n1 + t n2`` (within ``CENTRING_RADIUS``) farthest from the obstacles."""
+    """The offset (3,) in the plane ``p + s n1 + t n2`` (within ``radius`` [m]) farthest from the obstacles."""
     best, best_c = np.zeros(3), point_clearance(*p)
     for _ in range(300):
-        r, phi = CENTRING_RADIUS * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        r, phi = radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
         off = r * (math.cos(phi) * n1 + math.sin(phi) * n2)
         c = point_clearance(*(p + off))
         if c > best_c:
