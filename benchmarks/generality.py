@@ -4,7 +4,9 @@ flight duration, clearance and the failure messages, per scene of ``benchmarks/s
 Each run is `kat plan SCENE --seed S --time T --out RUN/traj.csv` in its own process (seeded, so a row
 can be replayed with the same command); the figures come from its stdout ("planning time: X s",
 "last failure: ...") and from the traj.json it writes when solved (path_duration, min_clearance).
-``impossible_window.toml`` is left out (it is for the fail-fast check, not the success table).
+``impossible_window.toml`` is left out (it is for the fail-fast check, not the success table), and
+``tight_small_quad.toml`` is planned with ``safety_margin=0.005`` (``SCENE_SETS``: at the default 2 cm
+its windows are impassable).
 
     python benchmarks/generality.py --seeds 5 --time 60 --out generality.md \\
         [--scenes off_line_up_down,yaws] [--set NAME=VALUE ...] [--work DIR] [--recheck]
@@ -38,6 +40,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = Path(__file__).resolve().parent / "scenes"
 EXCLUDED = ("impossible_window",)
+SCENE_SETS = {"tight_small_quad": ("safety_margin=0.005",)}
+"""Options a scene is planned with, before the command's ``--set`` (its windows need a smaller margin)."""
 CHECK_TRAJ = ROOT.parent / "shared" / "tools" / "check_traj.py"
 KAT_MAIN = "import sys; from kat_ompl.cli import main; sys.exit(main())"
 PLANNING_TIME = re.compile(r"^planning time: ([0-9.]+) s", re.MULTILINE)
@@ -194,7 +198,7 @@ def row(name: str, runs: list[dict], rechecked: bool) -> str:
     failures = collections.Counter(r.get("failure", "?") for r in runs if not r["solved"])
     seen = "; ".join(f"{n} x {_short(msg)}" for msg, n in failures.most_common()) or "-"
     cells = [
-        name,
+        " ".join([name, *SCENE_SETS.get(name, ())]),
         f"{len(ok)}/{len(runs)}",
         _median([r["planning_time"] for r in runs]),
         _median([r.get("path_duration") for r in ok]),
@@ -273,7 +277,8 @@ def main(argv: list[str] | None = None) -> int:
         runs = results.setdefault(scene.stem, [])
         mesh = export_mesh(scene, work / scene.stem / "obstacles.stl") if args.recheck else None
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            rec = run(scene, seed, args.time, work / scene.stem / f"seed{seed}", args.set)
+            sets = [*SCENE_SETS.get(scene.stem, ()), *args.set]
+            rec = run(scene, seed, args.time, work / scene.stem / f"seed{seed}", sets)
             rec["seed"] = seed
             if args.recheck and rec["solved"] and mesh is not None:
                 recheck(rec, mesh)
