@@ -8,7 +8,7 @@ A row gives the runs solved within the time limit, the median and largest solve 
 at the limit; the path simplifier is not run), and the median iterations and point-clearance queries,
 which do not depend on the machine's load.
 
-    python benchmarks/lead_paths.py --seeds 10 --time 20 --out lead_paths.md [--scenes a,b]
+    python benchmarks/lead_paths.py --seeds 10 --time 20 --out lead_paths.md [--scenes a,b] [--probe-radius R]
 
 Each run is its own process (this file with ``--worker``), with OMPL's RNG and the sampler's
 generator seeded by the seed, so a row can be replayed.
@@ -34,7 +34,7 @@ DEFAULT_SCENES = (
 )
 
 
-def worker(scene_file: str, seed: int, limit: float, probes: int) -> dict:
+def worker(scene_file: str, seed: int, limit: float, probes: int, probe_radius: float) -> dict:
     """One lead-path run; its record."""
     import numpy as np
     from ompl import base as ob
@@ -48,7 +48,7 @@ def worker(scene_file: str, seed: int, limit: float, probes: int) -> dict:
     ou.setLogLevel(ou.LOG_WARN)
     ou.RNG.setSeed(seed)
     scene = load_scene(scene_file)
-    o = KATOptions()
+    o = KATOptions(probe_radius=probe_radius)
     o = o.scaled(KAT(control_setup(scene).getSpaceInformation(), o).length_scale())
     query = scene.collision_checker().point_clearance()
     queries = [0]
@@ -95,8 +95,9 @@ def worker(scene_file: str, seed: int, limit: float, probes: int) -> dict:
     }
 
 
-def run(scene: str, seed: int, limit: float, probes: int) -> dict:
+def run(scene: str, seed: int, limit: float, probes: int, probe_radius: float) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", scene, str(seed), str(limit), str(probes)]
+    cmd.append(str(probe_radius))
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=limit + 120)
     lines = proc.stdout.strip().splitlines()
     if proc.returncode != 0 or not lines:
@@ -121,19 +122,21 @@ def row(name: str, probes: int, runs: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--worker":
-        scene, seed, limit, probes = argv[1:5]
-        print(json.dumps(worker(scene, int(seed), float(limit), int(probes))))
+        scene, seed, limit, probes, radius = argv[1:6]
+        print(json.dumps(worker(scene, int(seed), float(limit), int(probes), float(radius))))
         sys.stdout.flush()
         os._exit(0)  # skip the bindings' teardown
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", type=int, default=10, help="seeds 1..N per scene, default 10")
     p.add_argument("--time", type=float, default=20.0, help="time limit of one run [s], default 20 (holonomic_time)")
     p.add_argument("--scenes", default=DEFAULT_SCENES, help="comma-separated scene files, relative to the repository")
+    p.add_argument("--probe-radius", type=float, help="probe_radius [m, x length_scale], default KAT's")
     p.add_argument("--out", type=Path, default=Path("lead_paths.md"), help="Markdown table, default lead_paths.md")
     args = p.parse_args(argv)
     from kat_ompl.planners.kat import KATOptions
 
     default = KATOptions().passage_probes
+    radius = KATOptions().probe_radius if args.probe_radius is None else args.probe_radius
     t0 = time.perf_counter()
     lines = [
         "| scene | passage_probes | solved | median time [s] | largest time [s] | median iterations | median queries |",
@@ -142,12 +145,13 @@ def main(argv: list[str] | None = None) -> int:
     for scene in args.scenes.split(","):
         path = str(ROOT / scene.strip())
         for probes in (0, default):
-            runs = [run(path, seed, args.time, probes) for seed in range(1, args.seeds + 1)]
+            runs = [run(path, seed, args.time, probes, radius) for seed in range(1, args.seeds + 1)]
             lines.append(row(Path(path).stem, probes, runs))
             print(lines[-1], flush=True)
     head = (
-        f"{args.seeds} seed(s), time limit {args.time:g} s; Python {platform.python_version()}, "
-        f"{os.cpu_count()} CPU(s), {(time.perf_counter() - t0) / 60:.1f} min in all.\n\n"
+        f"{args.seeds} seed(s), time limit {args.time:g} s, probe_radius {radius:g} m x length_scale; "
+        f"Python {platform.python_version()}, {os.cpu_count()} CPU(s), {(time.perf_counter() - t0) / 60:.1f} min "
+        "in all.\n\n"
     )
     args.out.write_text(head + "\n".join(lines) + "\n")
     return 0
