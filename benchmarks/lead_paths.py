@@ -25,6 +25,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENES = (
@@ -34,19 +35,18 @@ DEFAULT_SCENES = (
 )
 
 
-def worker(scene_file: str, seed: int, limit: float, probes: int, probe_radius: float) -> dict:
-    """One lead-path run; its record."""
+def lead_problem(
+    scene_file: str | Path, seed: int, probes: int, probe_radius: float
+) -> tuple[Any, Any, Any, list[int]]:
+    """KAT's lead-path problem of a scene: the SimpleSetup, its WhitelistRRT, the PassageSampler (given to
+    the planner when ``probes`` > 0) and a one-element list counting the point-clearance queries."""
     import numpy as np
-    from ompl import base as ob
-    from ompl import util as ou
 
     from kat_ompl import KAT, control_setup, load_scene
     from kat_ompl.planners.kat import KATOptions
     from kat_ompl.planners.whitelist_rrt import WhitelistRRT
     from kat_ompl.stages.holonomic import PassageSampler, core_probe, lead_setup
 
-    ou.setLogLevel(ou.LOG_WARN)
-    ou.RNG.setSeed(seed)
     scene = load_scene(scene_file)
     o = KATOptions(probe_radius=probe_radius)
     o = o.scaled(KAT(control_setup(scene).getSpaceInformation(), o).length_scale())
@@ -83,6 +83,17 @@ def worker(scene_file: str, seed: int, limit: float, probes: int, probe_radius: 
     if probes:
         planner.set_sampler(sampler)
     ss.setPlanner(planner)
+    return ss, planner, sampler, queries
+
+
+def worker(scene_file: str, seed: int, limit: float, probes: int, probe_radius: float) -> dict:
+    """One lead-path run; its record."""
+    from ompl import base as ob
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+    ou.RNG.setSeed(seed)
+    ss, planner, sampler, queries = lead_problem(scene_file, seed, probes, probe_radius)
     t0 = time.perf_counter()
     solved = bool(ss.solve(ob.timedPlannerTerminationCondition(limit))) and ss.haveExactSolutionPath()
     elapsed = time.perf_counter() - t0

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
 from ompl import base as ob
+from ompl import control as oc
 
 from kat_ompl.dynamics.controllers import GeometricController
 from kat_ompl.dynamics.limits import motion_bounds
 from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, tilt_angle
-from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.setup import control_setup
 from kat_ompl.stages.dual_direction import local_paths
 from kat_ompl.stages.escape_velocity import escape_direction
@@ -27,7 +29,6 @@ from kat_ompl.stages.holonomic import (
     _Crossing,
     _narrow_direction,
     core_probe,
-    lead_setup,
     lift,
 )
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
@@ -35,20 +36,25 @@ from kat_ompl.stages.narrow_points import cluster, find_narrow_points
 from kat_ompl.toolkit.certify import MotionCertifier
 from kat_ompl.toolkit.paths import perpendicular_basis
 from kat_ompl.toolkit.view import ProblemView
-from kat_ompl.world.scene import load_scene
+from kat_ompl.world.scene import Scene, load_scene
 
 from .conftest import ROOT, SCENES, CountingCondition
 
 ANGLE = math.radians(50.0)
 
 
-@pytest.fixture(scope="module")
-def problem():
-    scene = load_scene(SCENES / "two_walls_50.toml")
+def scene_view(path: Path, body_radius: float) -> tuple[Scene, oc.SimpleSetup, ProblemView]:
+    """A scene, its control setup and the stages' view of it (clearance probed at a free pose)."""
+    scene = load_scene(path)
     ss = control_setup(scene)
-    view = ProblemView(ss.getSpaceInformation(), 0.02, 0.36)
+    view = ProblemView(ss.getSpaceInformation(), 0.02, body_radius)
     view.probe_clearance([0, 0, 2.5, 1, 0, 0, 0])
     return scene, ss, view
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return scene_view(SCENES / "two_walls_50.toml", 0.36)
 
 
 def roll(a: float) -> np.ndarray:
@@ -385,47 +391,25 @@ def test_an_extension_that_meets_nothing_is_not_probed(tight_small) -> None:
     assert sampler.probed == 0 and s[0] == -1.0
 
 
-def test_the_lead_path_through_15_mm_of_room(tight_small) -> None:
+def test_the_lead_path_through_15_mm_of_room() -> None:
     """With the probes the lead-path RRT crosses both windows of the 30 g quadrotor's scene within 1,500
-    iterations (uniform samples took 3,900 to more than 60,000 in the benchmark of docs/benchmarks.md)."""
-    scene, clearance = tight_small
-    core = 0.05 * 0.0723 / 0.3586  # core_radius x length_scale for the 0.10 x 0.10 x 0.03 m robot
-    ss = lead_setup(
-        core_probe(clearance, core),
-        resolution=core / 2,
-        low=scene.bounds_low,
-        high=scene.bounds_high,
-        start=scene.start.position,
-        goal=scene.goal.position,
-        tolerance=scene.goal_tolerance,
-    )
-    si = ss.getSpaceInformation()
-    sampler = PassageSampler(
-        si.allocStateSampler(),
-        clearance,
-        core_radius=core,
-        resolution=core / 2,
-        radius=2.0 * 0.0723 / 0.3586,
-        low=scene.bounds_low,
-        high=scene.bounds_high,
-        rng=np.random.default_rng(1),
-        probes=64,
-    )
-    planner = WhitelistRRT(si)
-    planner.set_sampler(sampler)
-    ss.setPlanner(planner)
+    iterations (uniform samples needed a median of 20,683 in the benchmark of docs/benchmarks.md, which
+    builds the problem as this test does)."""
+    spec = importlib.util.spec_from_file_location("lead_paths", ROOT / "benchmarks" / "lead_paths.py")
+    assert spec is not None and spec.loader is not None
+    lead_paths = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lead_paths)
+    ss, planner, sampler, queries = lead_paths.lead_problem(TIGHT / "tight_small_quad.toml", 1, 64, 2.0)
     assert ss.solve(CountingCondition(fire_at=1500).condition()) and ss.haveExactSolutionPath()
     assert sampler.openings >= 2  # one window of each wall
     assert ss.getSolutionPath().check()
+    assert queries[0] > 0 and planner.iterations < 1500
 
 
 @pytest.fixture(scope="module")
 def tight_60():
     """The default robot and a 0.58 x 0.20 m window at 60 deg in a wall at x = 8 m: 40 mm of room both ways."""
-    scene = load_scene(TIGHT / "tight_window_60.toml")
-    ss = control_setup(scene)
-    view = ProblemView(ss.getSpaceInformation(), 0.02, 0.359)
-    view.probe_clearance([0, 0, 2.5, 1, 0, 0, 0])
+    scene, _, view = scene_view(TIGHT / "tight_window_60.toml", 0.359)
     return scene, view, scene.collision_checker().point_clearance()
 
 

@@ -16,14 +16,17 @@ Two ways to get it, chosen by KAT's ``holonomic_space`` option:
     query ``point_clearance(x, y, z)`` (the package's validity checker has
     one) where the robot's core, a sphere of radius ``core_radius``, fits
     (:func:`core_probe`); with nothing but ``isValid``, where the robot fits
-    in one of a small set of attitudes (:func:`attitude_probe`). The path is
-    then lifted to SE(3): where
-    the hover attitude collides along it (a "blocked run"), one attitude and
-    one lateral offset valid over the whole run are found by sampling, and
-    the attitude is blended in and out over ``lead_in`` metres of free path
-    before and after. Every pose and motion of the lifted path is checked
-    with the control problem's validity checker, so the result is an SE(3)
-    holonomic path as in the paper.
+    in one of a small set of attitudes (:func:`attitude_probe`). With the
+    clearance query, the planner's samples also probe for openings where its
+    tree runs into an obstacle (:class:`PassageSampler`). The path is then
+    lifted to SE(3): where the hover attitude collides along it (a "blocked
+    run"), one attitude and one lateral offset valid over the whole run are
+    found by sampling (with the clearance query, also near attitudes aligned
+    with the opening once uniform ones have not fitted), and the attitude is
+    blended in and out over ``lead_in`` metres of free path before and after.
+    Every pose and motion of the lifted path is checked with the control
+    problem's validity checker, so the result is an SE(3) holonomic path as
+    in the paper.
 
 Both simplify with OMPL's ``PathSimplifier``.
 """
@@ -137,10 +140,10 @@ CONTACTS = 64
 class PassageSampler:
     """The lead-path RRT's samples: uniform ones, and points through the openings found where it was blocked.
 
-    Uniform sampling finds a window that is small beside its wall rarely: a 0.15 x 0.055 m window in
-    a 3 x 2.5 m wall with a 0.10 m robot took OMPL's RRT and RRTConnect more than 20 s in three of five
-    seeds. The tree's own blocked extensions show where it is stopped: each one (:meth:`blocked`) is
-    kept, and the next uniform sample after it is preceded by a probe of the surface it ran into:
+    Uniform samples rarely land in a window that is small beside its wall. The tree's own blocked
+    extensions show where it is stopped: each one (:meth:`blocked`) is kept (the latest
+    :data:`CONTACTS`), and before the next uniform sample the latest is probed on the surface it ran
+    into:
 
     1. the point ``p`` where the extension meets the obstacles, by sphere tracing (steps of the
        free radius ``clearance - core_radius``, at least ``resolution``; a point is open when its
@@ -154,10 +157,10 @@ class PassageSampler:
        the point in front of ``z``, ``z`` and the last open point of that trace are the next
        samples, in that order, so the tree is led into the opening and through it.
 
-    Each blocked extension is probed at most once, so the probes cost at most
-    ``probes + `` a few clearance queries per blocked extension, and none where nothing blocks the tree.
-    A sample outside the bounds is dropped. The tree still checks every motion to the samples
-    as before; the probes only choose where to sample.
+    Each blocked extension is probed at most once, so the probes cost ``probes`` and a few more
+    clearance queries per blocked extension, and none where nothing blocks the tree. A sample
+    outside the bounds is dropped. The tree still checks every motion to the samples as before;
+    the probes only choose where it samples.
 
     Parameters
     ----------
