@@ -16,14 +16,17 @@ Two ways to get it, chosen by KAT's ``holonomic_space`` option:
     query ``point_clearance(x, y, z)`` (the package's validity checker has
     one) where the robot's core, a sphere of radius ``core_radius``, fits
     (:func:`core_probe`); with nothing but ``isValid``, where the robot fits
-    in one of a small set of attitudes (:func:`attitude_probe`). The path is
-    then lifted to SE(3): where
-    the hover attitude collides along it (a "blocked run"), one attitude and
-    one lateral offset valid over the whole run are found by sampling, and
-    the attitude is blended in and out over ``lead_in`` metres of free path
-    before and after. Every pose and motion of the lifted path is checked
-    with the control problem's validity checker, so the result is an SE(3)
-    holonomic path as in the paper.
+    in one of a small set of attitudes (:func:`attitude_probe`). With the
+    clearance query, the planner's samples also probe for openings where its
+    tree runs into an obstacle (:class:`PassageSampler`). The path is then
+    lifted to SE(3): where the hover attitude collides along it (a "blocked
+    run"), one attitude and one lateral offset valid over the whole run are
+    found by sampling (with the clearance query, also near attitudes aligned
+    with the opening once uniform ones have not fitted), and the attitude is
+    blended in and out over ``lead_in`` metres of free path before and after.
+    Every pose and motion of the lifted path is checked with the control
+    problem's validity checker, so the result is an SE(3) holonomic path as
+    in the paper.
 
 Both simplify with OMPL's ``PathSimplifier``.
 """
@@ -31,6 +34,7 @@ Both simplify with OMPL's ``PathSimplifier``.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -39,13 +43,16 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from ..dynamics.rotations import FLIP_B1, quat_mul, slerp, tilt_angle
+from ..dynamics.rotations import FLIP_B1, cross, matrix_quaternion, quat_mul, rotvec_quat, slerp, tilt_angle
 from ..dynamics.spaces import array_to_pose, make_se3_space, pose_to_array
 from ..toolkit.paths import densify, perpendicular_basis, tangents
 from ..toolkit.view import ProblemView
 
 __all__ = [
     "BALLS",
+    "CENTRING_RADIUS",
+    "CONTACTS",
+    "PassageSampler",
     "simplify",
     "LiftFailed",
     "PROBE_ANGLES_DEG",
@@ -124,6 +131,144 @@ def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
         return k >= 0
 
     return open_point
+
+
+CONTACTS = 64
+"""Blocked extensions :class:`PassageSampler` keeps for probing (the latest ones)."""
+
+
+class PassageSampler:
+    """The lead-path RRT's samples: uniform ones, and points through the openings found where it was blocked.
+
+    Uniform samples rarely land in a window that is small beside its wall. The tree's own blocked
+    extensions show where it is stopped: each one (:meth:`blocked`) is kept (the latest
+    :data:`CONTACTS`), and before the next uniform sample the latest is probed on the surface it ran
+    into:
+
+    1. the point ``p`` where the extension meets the obstacles, by sphere tracing (steps of the
+       free radius ``clearance - core_radius``, at least ``resolution``; a point is open when its
+       clearance exceeds ``core_radius``);
+    2. the surface normal ``n`` there, the clearance's gradient at ``p`` (forward differences);
+    3. ``probes`` points two core radii behind the surface's tangent plane, uniform in a disc of
+       ``radius`` about the nearest obstacle point ``p - c(p) n``: an open one lies in an opening of
+       the surface (a window in a wall, a gap between obstacles, an edge);
+    4. from the first open one ``z``, a sphere trace along ``-n`` through the opening, up to
+       ``2 radius`` or until the clearance exceeds ``radius`` (out on the other side);
+       the point in front of ``z``, ``z`` and the last open point of that trace are the next
+       samples, in that order, so the tree is led into the opening and through it.
+
+    Each blocked extension is probed at most once, so the probes cost ``probes`` and a few more
+    clearance queries per blocked extension, and none where nothing blocks the tree. A sample
+    outside the bounds is dropped. The tree still checks every motion to the samples as before;
+    the probes only choose where it samples.
+
+    Parameters
+    ----------
+    uniform : ompl.base.StateSampler
+        The space's own sampler, for the uniform samples.
+    point_clearance : callable
+        ``point_clearance(x, y, z)`` [m].
+    core_radius, resolution, radius : float
+        The lead path's core radius, its motion-checking resolution, the probe disc's radius [m].
+    low, high : (3,) float
+        The bounds [m].
+    rng : numpy.random.Generator
+    probes : int
+        Points probed per blocked extension.
+    """
+
+    def __init__(
+        self,
+        uniform: ob.StateSampler,
+        point_clearance: PointClearance,
+        *,
+        core_radius: float,
+        resolution: float,
+        radius: float,
+        low: Any,
+        high: Any,
+        rng: np.random.Generator,
+        probes: int,
+    ) -> None:
+        self._uniform = uniform
+        self._clearance = point_clearance
+        self._core, self._step, self._radius = core_radius, resolution, radius
+        self._low, self._high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+        self._rng = rng
+        self._probes = probes
+        self._blocked: list[tuple[np.ndarray, np.ndarray]] = []
+        self._queue: list[np.ndarray] = []
+        self.probed = 0
+        """Blocked extensions probed so far."""
+        self.openings = 0
+        """Probes that found an open point behind the surface."""
+
+    def blocked(self, start: ob.State, target: ob.State) -> None:
+        """Record an extension of the tree from ``start`` toward ``target`` that the obstacles block."""
+        self._blocked.append((np.array([start[0], start[1], start[2]]), np.array([target[0], target[1], target[2]])))
+        if len(self._blocked) > CONTACTS:
+            del self._blocked[0]
+
+    def sampleUniform(self, state: ob.State) -> None:  # noqa: N802 (OMPL's name)
+        """The next sample: a queued one, else (after probing the latest blocked extension) a uniform one."""
+        if not self._queue and self._blocked:
+            self._probe(*self._blocked.pop())
+        if self._queue:
+            x = self._queue.pop(0)
+            for i in range(3):
+                state[i] = float(x[i])
+        else:
+            self._uniform.sampleUniform(state)
+
+    def _trace(self, a: np.ndarray, d: np.ndarray, length: float, stop: float) -> tuple[np.ndarray, float, bool]:
+        """Sphere trace from ``a`` along unit ``d`` for ``length`` [m]: the last open point, its clearance, blocked?
+
+        Ends early (not blocked) where the clearance exceeds ``stop``.
+        """
+        last, c_last = a, self._clearance(*a)
+        s = max(c_last - self._core, self._step)
+        while s <= length:
+            x = a + s * d
+            c = self._clearance(*x)
+            if c <= self._core:
+                return last, c_last, True
+            last, c_last = x, c
+            if c > stop:
+                break
+            s += max(c - self._core, self._step)
+        return last, c_last, False
+
+    def _probe(self, a: np.ndarray, b: np.ndarray) -> None:
+        """Probe the surface the extension ``a -> b`` runs into for an opening; queue the samples through it."""
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            return
+        d = (b - a) / length
+        p, c, hit = self._trace(a, d, length, math.inf)
+        if not hit:
+            return
+        self.probed += 1
+        e = 0.5 * max(c, self._core)
+        grad = np.array([self._clearance(*(p + e * u)) - c for u in np.eye(3)]) / e
+        norm = float(np.linalg.norm(grad))
+        if norm < 0.5:  # no single nearest surface (a corner, a crease): no plane to probe
+            return
+        n = grad / norm
+        n1, n2 = perpendicular_basis(n)
+        below = p - (c + 2 * self._core) * n
+        for _ in range(self._probes):
+            r, phi = self._radius * math.sqrt(self._rng.uniform()), self._rng.uniform(0.0, 2 * math.pi)
+            z = below + r * (math.cos(phi) * n1 + math.sin(phi) * n2)
+            if not self._inside(z) or self._clearance(*z) <= self._core:
+                continue
+            self.openings += 1
+            front = z + (2 * self._core + max(c, 2 * self._core)) * n
+            back, _, _ = self._trace(z, -n, 2 * self._radius, self._radius)
+            self._queue += [q for q in (front, z, back) if self._inside(q)]
+            return
+
+    def _inside(self, x: np.ndarray) -> bool:
+        return bool(np.all(x >= self._low) and np.all(x <= self._high))
 
 
 def se3_setup(
@@ -235,6 +380,11 @@ def _random_quaternion(rng: np.random.Generator) -> np.ndarray:
     return -q if q[0] < 0 else q
 
 
+CENTRING_RADIUS = 0.4
+"""How far from the lead path [m] the lift looks for the middle of an opening, for the default robot
+(KAT multiplies it by ``length_scale``)."""
+
+
 class LiftFailed(Exception):
     """The lead path could not be lifted to SE(3); the message says where."""
 
@@ -251,6 +401,7 @@ def lift(
     offset_radius: float,
     tries: int,
     point_clearance: PointClearance | None = None,
+    centring_radius: float = CENTRING_RADIUS,
 ) -> np.ndarray | None:
     """Lift a lead path (n, 3) to an SE(3) path (m, 7) of valid poses and motions.
 
@@ -258,7 +409,7 @@ def lift(
     end); each blocked run gets one sampled attitude and lateral offset,
     blended in and out over ``lead_in`` metres. With ``point_clearance`` the
     offsets are sampled around the point of the plane across the run (within
-    ``CENTRING_RADIUS`` of the lead path) farthest from the obstacles, so a
+    ``centring_radius`` [m] of the lead path) farthest from the obstacles, so a
     lead path that crosses an opening near its edge is moved to its middle.
     """
     pts = densify(np.hstack([lead, np.tile([1.0, 0, 0, 0], (len(lead), 1))]), spacing)[:, :3]
@@ -283,20 +434,27 @@ def lift(
         if point_clearance is not None:
             axis = _crossing_axis(point_clearance, pts[mid], direction, 2 * view.body_radius)
             if axis @ direction >= math.cos(math.radians(AXIS_SAME_DEG)):
-                centre = pts[mid] + _opening_centre(point_clearance, pts[mid], *lead_basis, rng)
+                centre = pts[mid] + _opening_centre(point_clearance, pts[mid], *lead_basis, rng, centring_radius)
                 crossings = [_Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
             else:
                 # the opening faces another way than the lead path crosses it: find its middle in the
                 # wall's plane and cross along its axis (and, every other sample, along the lead path)
                 basis = perpendicular_basis(axis)
                 plane = _wall_plane_point(point_clearance, pts[mid], axis, view.body_radius)
-                centre = plane + _opening_centre(point_clearance, plane, *basis, rng)
+                centre = plane + _opening_centre(point_clearance, plane, *basis, rng, centring_radius)
                 line = centre + np.outer(arc[lo:hi] - arc[mid], axis)
                 crossings = [_Crossing(line, *basis), _Crossing(pts[lo:hi] + (centre - pts[mid]), *lead_basis)]
+        aligned: list[list[np.ndarray]] = []
         found = None
         for t in range(tries):
             crossing = crossings[t % len(crossings)]
-            q = _random_quaternion(rng)
+            if t == ALIGN_AFTER and point_clearance is not None:
+                aligned = [_aligned_attitudes(point_clearance, c, mid - lo) for c in crossings]
+            if aligned and (t // len(crossings)) % 2:
+                # every other sample from here on: turned a little from an attitude aligned with the opening
+                q = _turned(aligned[t % len(crossings)][int(rng.integers(ALIGNMENTS))], ALIGNED_TURN, rng)
+            else:
+                q = _random_quaternion(rng)
             r, phi = offset_radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
             off = r * (math.cos(phi) * crossing.basis[0] + math.sin(phi) * crossing.basis[1])
             run = crossing.line[a - lo : b - lo] + off
@@ -338,17 +496,72 @@ class _Crossing:
         return self.n1, self.n2
 
 
-CENTRING_RADIUS = 0.4
-"""How far from the lead path [m] the lift looks for the middle of an opening."""
+ALIGN_AFTER = 2000
+"""Uniform attitude samples of a blocked run after which the lift also samples near aligned attitudes."""
+ALIGNMENTS = 24
+"""Attitudes with one body axis along the opening's narrowest direction and another along its axis (each way)."""
+ALIGNED_TURN = 0.2
+"""Largest turn [rad] of an aligned attitude sample away from its alignment (uniform in that ball of rotations)."""
+NARROW_DIRECTIONS = 36
+"""Directions over a half turn in which :func:`_narrow_direction` measures an opening's width."""
+
+
+def _narrow_direction(
+    point_clearance: PointClearance, centre: np.ndarray, n1: np.ndarray, n2: np.ndarray
+) -> np.ndarray:
+    """The direction (3,) of the plane ``(n1, n2)`` in which the opening at ``centre`` is narrowest.
+
+    With ``c`` the centre's clearance, the points ``centre +- c u`` reach the rim where the opening is
+    narrowest: the direction ``u`` (of :data:`NARROW_DIRECTIONS` over a half turn) where the sum of
+    their clearances is least.
+    """
+    c = point_clearance(*centre)
+    best, best_u = math.inf, n1
+    for k in range(NARROW_DIRECTIONS):
+        a = k * math.pi / NARROW_DIRECTIONS
+        u = math.cos(a) * n1 + math.sin(a) * n2
+        width = point_clearance(*(centre + c * u)) + point_clearance(*(centre - c * u))
+        if width < best:
+            best, best_u = width, u
+    return best_u
+
+
+def _aligned_attitudes(point_clearance: PointClearance, crossing: _Crossing, middle: int) -> list[np.ndarray]:
+    """The :data:`ALIGNMENTS` attitudes with a body axis along the opening's narrowest direction, another along
+    the crossing's axis (either way each), for the opening at the crossing's point ``middle``."""
+    axis = cross(*crossing.basis)
+    narrow = _narrow_direction(point_clearance, crossing.line[middle], *crossing.basis)
+    out = []
+    for i, j in itertools.permutations(range(3), 2):
+        for si, sj in itertools.product((1.0, -1.0), repeat=2):
+            m = np.zeros((3, 3))
+            m[:, i], m[:, j] = si * narrow, sj * axis
+            k = 3 - i - j
+            m[:, k] = cross(m[:, (k + 1) % 3], m[:, (k + 2) % 3])
+            out.append(np.array(matrix_quaternion(m)))
+    return out
+
+
+def _turned(q: np.ndarray, largest: float, rng: np.random.Generator) -> np.ndarray:
+    """``q`` turned by a rotation uniform in the ball of rotation vectors of radius ``largest`` [rad]."""
+    axis = rng.normal(size=3)
+    turn = largest * rng.uniform() ** (1 / 3) * axis / np.linalg.norm(axis)
+    out = quat_mul(rotvec_quat(turn), q)
+    return out / np.linalg.norm(out)
 
 
 def _opening_centre(
-    point_clearance: PointClearance, p: np.ndarray, n1: np.ndarray, n2: np.ndarray, rng: np.random.Generator
+    point_clearance: PointClearance,
+    p: np.ndarray,
+    n1: np.ndarray,
+    n2: np.ndarray,
+    rng: np.random.Generator,
+    radius: float,
 ) -> np.ndarray:
-    """The offset (3,) in the plane ``p + s n1 + t n2`` (within ``CENTRING_RADIUS``) farthest from the obstacles."""
+    """The offset (3,) in the plane ``p + s n1 + t n2`` (within ``radius`` [m]) farthest from the obstacles."""
     best, best_c = np.zeros(3), point_clearance(*p)
     for _ in range(300):
-        r, phi = CENTRING_RADIUS * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        r, phi = radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
         off = r * (math.cos(phi) * n1 + math.sin(phi) * n2)
         c = point_clearance(*(p + off))
         if c > best_c:
