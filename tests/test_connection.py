@@ -22,6 +22,7 @@ from kat_ompl.stages.connection import (
     aimed,
     boundary,
     cheapest_sequence,
+    corners,
     level_pose,
     route_along,
     through,
@@ -97,6 +98,54 @@ def test_the_holonomic_path_guides_a_route_where_the_body_fits_level() -> None:
         assert all(view.pose_valid(level_pose(x[:3], x[3])) for x in np.linspace(p, q, 200))
     straight = np.linspace(a, b, 300)
     assert route_along(view, straight, a, b, scene.bounds_low, scene.bounds_high, 0.1, 0.05) is None
+
+
+def test_corners_keep_the_ends_and_the_turns_of_a_densified_path() -> None:
+    turns = np.array([[0.0, 0, 1, 0], [2.0, 0, 1, 0], [2.0, 3, 1, 0], [2.0, 3, 1, 1.0]])
+    dense = np.vstack([np.linspace(p, q, 50) for p, q in zip(turns[:-1], turns[1:], strict=True)])
+    assert np.array_equal(corners(dense), turns)  # the repeated points and the straight runs are gone
+    assert np.array_equal(corners(turns[:2]), turns[:2])
+
+
+def test_a_guide_free_for_the_level_body_is_the_route_before_any_search(monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the holonomic path is free at level poses, a routed connection takes it and runs no RRTConnect."""
+    from kat_ompl.stages import connection
+
+    scene, view, route = _door_route()
+    guide = np.vstack([np.linspace(p, q, 100) for p, q in zip(route[:-1], route[1:], strict=True)])
+    searched = []
+    monkeypatch.setattr(connection, "waypoints", lambda *a, **k: searched.append(a) or None)
+    zero = np.zeros(4)
+    ends = [(route[0], zero, zero, zero), (route[-1], zero, zero, zero)]
+    limits = dataclasses.replace(LIMITS, reference_clearance=0.05, route_clearance=0.15)
+    args = (scene.model, limits, 0.02, scene.bounds_low, scene.bounds_high, ob.PlannerTerminationCondition(bool))
+    found = connection._legs(view, *ends, *args, 0.1, 1.0, guide)
+    assert found is not None and not searched
+    assert connection._legs(view, *ends, *args, 0.1, 1.0, None) is None and len(searched) == 2
+
+
+def _largest_body_rate(q: Hermite, g: float) -> float:
+    times = np.linspace(0.0, q.duration, 400)
+    f = q.rates(times, 2)[:, :3] + [0.0, 0.0, g]
+    b3 = f / np.linalg.norm(f, axis=1)[:, None]
+    rate = []
+    for k in range(len(times) - 1):  # the thrust direction's turn between samples, over their interval
+        turn = math.acos(min(1.0, float(b3[k] @ b3[k + 1])))
+        rate.append(turn / (times[k + 1] - times[k]))
+    return max(rate)
+
+
+def test_a_body_rate_bound_times_a_reference_that_turns_no_faster() -> None:
+    """Between two hovers the free reference tilts at more than 4 rad/s; bounded, it turns at most that fast."""
+    model = QuadrotorModel()
+    zero = np.zeros(4)
+    a, b = (np.array([0.0, 0, 1, 0]), zero, zero, zero), (np.array([1.0, 0.5, 1, 0]), zero, zero, zero)
+    free = timed_reference(a, b, model, LIMITS, 0.02)
+    bounded = timed_reference(a, b, model, dataclasses.replace(LIMITS, body_rate=2.0), 0.02)
+    assert free is not None and bounded is not None
+    assert _largest_body_rate(free, model.gravity) > 4.0
+    assert _largest_body_rate(bounded, model.gravity) <= 2.0 * 1.05  # sampled at 40 points in the timing
+    assert bounded.duration > free.duration
 
 
 def test_a_failed_lift_plans_the_holonomic_path_in_se3_instead(tmp_path: Path) -> None:

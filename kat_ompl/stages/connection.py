@@ -20,9 +20,11 @@ exactly (nothing has to settle at hover on the way):
 
 Every motion of the flight is certified with the safety margin
 (:mod:`kat_ompl.toolkit.certify`). A connection whose straight reference is
-blocked is routed through waypoints from OMPL's RRTConnect on level poses and
-flown through them at a cornering speed (:func:`through`); a connection whose
-flight fails its certificate is flown again gentler, up to ``retries`` times.
+blocked is routed on level poses, along the holonomic path where it is free for
+the level body (:func:`route_along`), else through waypoints from OMPL's
+RRTConnect (:func:`waypoints`), and flown through them at a cornering speed
+(:func:`through`); a connection whose flight fails its certificate is flown
+again gentler (slower corners and body rates), up to ``retries`` times.
 """
 
 from __future__ import annotations
@@ -86,6 +88,9 @@ class FlightLimits:
     reference_clearance : float
         Clearance [m] a connection's reference poses keep from the obstacles (with a clearance
         query): the safety margin and room for the tracking error.
+    body_rate : float
+        Largest rate [rad/s] at which the reference turns its thrust direction (the body's roll and
+        pitch rate it asks for), ``inf`` for none.
     """
 
     max_speed: float
@@ -94,6 +99,7 @@ class FlightLimits:
     yaw_rate: float
     route_clearance: float = 0.0
     reference_clearance: float = 0.0
+    body_rate: float = math.inf
 
 
 def level_pose(p: Vector, yaw: float) -> list[float]:
@@ -195,7 +201,15 @@ def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: in
         return False
     thrust = a[:, :3] + model.gravity * E3
     n = np.linalg.norm(thrust, axis=1)
-    return not (np.any(n > f_max * (1 + 1e-9)) or np.any(thrust[:, 2] < cos_tilt * n - 1e-9))
+    if np.any(n > f_max * (1 + 1e-9)) or np.any(thrust[:, 2] < cos_tilt * n - 1e-9):
+        return False
+    if limits.body_rate == math.inf:
+        return True
+    # the thrust direction b3 = f / |f| turns at |f' - (f' . b3) b3| / |f|, f' the reference's jerk
+    jerk = q.rates(times, 3)[:, :3]
+    b3 = thrust / n[:, None]
+    across = jerk - np.einsum("ij,ij->i", jerk, b3)[:, None] * b3
+    return not np.any(np.linalg.norm(across, axis=1) > limits.body_rate * n * (1 + 1e-9))
 
 
 def _norm(v: np.ndarray) -> float:
@@ -335,11 +349,12 @@ def route_along(
     """
     i0 = int(np.argmin(np.linalg.norm(guide[:, :3] - a[:3], axis=1)))
     i1 = i0 + int(np.argmin(np.linalg.norm(guide[i0:, :3] - b[:3], axis=1)))
+    part = corners(np.vstack([a[:4], guide[i0 : i1 + 1], b[:4]]))
     ss = _level_setup(view, a, b, low, high, clearance)
     ss.setup()
     si = ss.getSpaceInformation()
     path = og.PathGeometric(si)
-    for point in [a, *guide[i0 : i1 + 1 : max(1, (i1 - i0) // ROUTE_GUIDE_POINTS)], b]:
+    for point in [a, *part[1 : -1 : max(1, (len(part) - 2) // ROUTE_GUIDE_POINTS)], b]:
         state = si.allocState()
         for j in range(4):
             state[j] = float(point[j])
@@ -351,7 +366,21 @@ def route_along(
 
 
 ROUTE_GUIDE_POINTS = 200
-"""Largest number of a guide path's points :func:`route_along` keeps (motions between them are checked)."""
+"""Largest number of a guide path's corners :func:`route_along` keeps (motions between them are checked)."""
+
+
+def corners(points: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
+    """The rows of a path ``(n, k)`` where it turns: its ends and the points between two segments whose
+    directions differ by more than ``tolerance`` [rad] (a densified straight segment keeps only its ends)."""
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = lengths > 1e-12
+    points, steps, lengths = points[np.r_[True, moving]], steps[moving], lengths[moving]
+    if len(steps) < 2:
+        return points
+    unit = steps / lengths[:, None]
+    turn = np.linalg.norm(unit[1:] - unit[:-1], axis=1) > tolerance
+    return points[np.r_[True, turn, True]]
 
 
 Boundary = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -551,10 +580,10 @@ def fly_path(
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
     Each connection's reference starts at the previous piece's last reference state (the start
-    state for the first) and ends at ``piece.entry``; a connection that needs a route has
-    ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``); when a
-    ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` is given (the holonomic path), its part between the
-    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`). With
+    state for the first) and ends at ``piece.entry``. A connection that needs a route takes the part
+    of the ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` (the holonomic path) between its ends when
+    level poses along it are free (:func:`route_along`), else gives RRTConnect ``route_time`` [s] to
+    find one (half for a route that keeps ``limits.route_clearance``). With
     ``aim_rounds`` > 0 a connection into a local path is aimed at it (:func:`aimed`).
     """
     rec = _Recorder(start, certifier)
@@ -583,8 +612,9 @@ def fly_path(
         )
         for attempt in range(retries + 1):
             if attempt:
-                if route is not None:  # a routed connection again, slower at its waypoints
-                    again = through(view, route, origin, entry, model, limits, period, ROUTE_SCALES[min(attempt, 3)])
+                if route is not None:  # a routed connection again, slower at its waypoints and turning slower
+                    gentle = dataclasses.replace(limits, body_rate=ROUTE_BODY_RATES[min(attempt, 3)])
+                    again = through(view, route, origin, entry, model, gentle, period, ROUTE_SCALES[min(attempt, 3)])
                 else:  # again, slower: a smaller tracking error into the local path (inside the limits)
                     slower = [_slower(q, model, limits, period, 1.5**attempt) for q in legs]
                     again = [q for q in slower if q is not None] if all(q is not None for q in slower) else None
@@ -621,6 +651,9 @@ def _same(a: Sequence[Hermite], b: Sequence[Hermite]) -> bool:
 ROUTE_SCALES = (1.0, 0.5, 0.25, 0.0)
 """Share of the cornering speed at a route's waypoints, per flight attempt of a routed connection (0: stop)."""
 
+ROUTE_BODY_RATES = (math.inf, 4.0, 2.5, 1.5)
+"""Largest body rate [rad/s] of a routed connection's references per flight attempt (``FlightLimits.body_rate``)."""
+
 
 def _legs(
     view: ProblemView,
@@ -638,29 +671,33 @@ def _legs(
 ) -> tuple[list[Hermite], np.ndarray | None] | None:
     """The first reference legs of one connection, and its route's waypoints when the direct leg is blocked.
 
-    One reference when its poses are free; else the legs through OMPL RRTConnect waypoints
-    (:func:`through`), or None when neither exists.
+    One reference when its poses are free; else the legs (:func:`through`) along the guide's route
+    (:func:`route_along`) or through OMPL RRTConnect waypoints (:func:`waypoints`), or None when
+    neither exists.
     """
     direct = timed_reference(origin, entry, model, limits, period)
     if direct is None:
         return None
     if _reference_clear(view, direct, model, limits.reference_clearance):
         return [direct], None
-    # a route in the open first (half the time), else where the references may go (a route closer than the
-    # margin cannot be flown); when RRTConnect finds neither in its time, the guide's own route
+    # a route in the open first, else where the references may go (a route closer than the margin cannot
+    # be flown): the guide's own route where its level poses are free (it costs no search), else
+    # RRTConnect's (half the time each)
     clearances = [limits.reference_clearance]
     if limits.route_clearance > 0.0 and view.has_clearance:
         clearances.insert(0, limits.route_clearance)
     pts = None
     for clearance in clearances:
+        if guide is None:
+            break
+        pts = route_along(view, guide, origin[0], entry[0], low, high, simplify_time, clearance)
+        if pts is not None:
+            break
+    for clearance in clearances if pts is None else ():
         budget = ob.plannerOrTerminationCondition(ptc, ob.timedPlannerTerminationCondition(route_time / 2.0))
         pts = waypoints(view, origin[0], entry[0], low, high, budget, simplify_time, clearance)
         if pts is not None:
             break
-    for clearance in clearances:
-        if guide is None or pts is not None:
-            break
-        pts = route_along(view, guide, origin[0], entry[0], low, high, simplify_time, clearance)
     if pts is None:
         return None
     legs = through(view, pts, origin, entry, model, limits, period, ROUTE_SCALES[0])
