@@ -371,6 +371,35 @@ def test_the_passage_sampler_leads_through_the_window_behind_a_blocked_extension
     assert sampler.probed == 1  # each blocked extension is probed once
 
 
+def test_probes_back_off_where_the_walls_have_no_opening() -> None:
+    """A wall with no opening, the tree blocked before every sample: the probes get rarer with each miss."""
+    from kat_ompl.stages.holonomic import PROBE_BACKOFF, PROBE_GAP
+    from kat_ompl.world.collision import PointClearance
+    from kat_ompl.world.obstacles import BoxObstacle
+
+    clearance = PointClearance([BoxObstacle(size=(0.1, 40.0, 40.0), position=(2.5, 0.0, 0.0))])
+    _, state = lead_space()
+    sampler = PassageSampler(
+        Marker(),
+        clearance,
+        core_radius=0.05,
+        resolution=0.025,
+        radius=2.0,
+        low=[-10.0, -10.0, -10.0],
+        high=[10.0, 10.0, 10.0],
+        rng=np.random.default_rng(0),
+        probes=64,
+    )
+    waits = [PROBE_GAP * 2**k for k in range(1, 8)]
+    samples = len(waits) + sum(min(w, PROBE_BACKOFF) for w in waits)  # a probe, then its wait, seven times
+    for _ in range(samples):
+        sampler.blocked(state([1.0, 0.0, 0.0]), state([4.0, 0.0, 0.0]))
+        s = state([0.0, 0.0, 0.0])
+        sampler.sampleUniform(s)
+        assert s[0] == -1.0  # no opening: every sample is uniform
+    assert sampler.probed == 7 and sampler.openings == 0
+
+
 def test_an_extension_that_meets_nothing_is_not_probed(tight_small) -> None:
     scene, clearance = tight_small
     _, state = lead_space()
@@ -392,18 +421,18 @@ def test_an_extension_that_meets_nothing_is_not_probed(tight_small) -> None:
 
 
 def test_the_lead_path_through_15_mm_of_room() -> None:
-    """With the probes the lead-path RRT crosses both windows of the 30 g quadrotor's scene within 1,500
-    iterations (uniform samples needed a median of 20,683 in the benchmark of docs/benchmarks.md, which
+    """With the probes the lead-path RRT crosses both windows of the 30 g quadrotor's scene within 5,000
+    iterations (uniform samples needed a median of 27,241 in the benchmark of docs/benchmarks.md, which
     builds the problem as this test does)."""
     spec = importlib.util.spec_from_file_location("lead_paths", ROOT / "benchmarks" / "lead_paths.py")
     assert spec is not None and spec.loader is not None
     lead_paths = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(lead_paths)
     ss, planner, sampler, queries = lead_paths.lead_problem(TIGHT / "tight_small_quad.toml", 1, 64, 2.0)
-    assert ss.solve(CountingCondition(fire_at=1500).condition()) and ss.haveExactSolutionPath()
+    assert ss.solve(CountingCondition(fire_at=5000).condition()) and ss.haveExactSolutionPath()
     assert sampler.openings >= 2  # one window of each wall
     assert ss.getSolutionPath().check()
-    assert queries[0] > 0 and planner.iterations < 1500
+    assert queries[0] > 0 and planner.iterations < 5000
 
 
 @pytest.fixture(scope="module")

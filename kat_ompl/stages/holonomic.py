@@ -52,6 +52,8 @@ __all__ = [
     "BALLS",
     "CENTRING_RADIUS",
     "CONTACTS",
+    "PROBE_BACKOFF",
+    "PROBE_GAP",
     "PassageSampler",
     "simplify",
     "LiftFailed",
@@ -136,6 +138,12 @@ def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
 CONTACTS = 64
 """Blocked extensions :class:`PassageSampler` keeps for probing (the latest ones)."""
 
+PROBE_GAP = 4
+"""Uniform samples :class:`PassageSampler` draws after a probe that found an opening, before the next probe."""
+
+PROBE_BACKOFF = 64
+"""Most uniform samples :class:`PassageSampler` draws between two probes after probes that found no opening."""
+
 
 class PassageSampler:
     """The lead-path RRT's samples: uniform ones, and points through the openings found where it was blocked.
@@ -157,9 +165,13 @@ class PassageSampler:
        the point in front of ``z``, ``z`` and the last open point of that trace are the next
        samples, in that order, so the tree is led into the opening and through it.
 
-    Each blocked extension is probed at most once, so the probes cost ``probes`` and a few more
-    clearance queries per blocked extension, and none where nothing blocks the tree. A sample
-    outside the bounds is dropped. The tree still checks every motion to the samples as before;
+    Each blocked extension is probed at most once, and between two probes :data:`PROBE_GAP` samples
+    are uniform, twice as many after each probe that found no opening (at most
+    :data:`PROBE_BACKOFF`; back to :data:`PROBE_GAP` after one that found one). So the probes cost
+    ``probes`` and a few more clearance queries per ``PROBE_GAP + 1`` samples at most, a share that
+    halves with each miss where the surfaces have no opening within reach (the walls of a building),
+    and none where nothing blocks the tree; uniform samples keep exploring between them (a room of
+    low partitions, where every probe finds an opening over one). A sample outside the bounds is dropped. The tree still checks every motion to the samples as before;
     the probes only choose where it samples.
 
     Parameters
@@ -198,6 +210,8 @@ class PassageSampler:
         self._probes = probes
         self._blocked: list[tuple[np.ndarray, np.ndarray]] = []
         self._queue: list[np.ndarray] = []
+        self._backoff = PROBE_GAP  # uniform samples after the latest probe
+        self._wait = 0  # uniform samples left before the next probe
         self.probed = 0
         """Blocked extensions probed so far."""
         self.openings = 0
@@ -211,8 +225,13 @@ class PassageSampler:
 
     def sampleUniform(self, state: ob.State) -> None:  # noqa: N802 (OMPL's name)
         """The next sample: a queued one, else (after probing the latest blocked extension) a uniform one."""
-        if not self._queue and self._blocked:
-            self._probe(*self._blocked.pop())
+        if self._wait:
+            self._wait -= 1
+        elif not self._queue and self._blocked:
+            found = self._probe(*self._blocked.pop())
+            if found is not None:
+                self._backoff = PROBE_GAP if found else min(2 * self._backoff, PROBE_BACKOFF)
+                self._wait = self._backoff
         if self._queue:
             x = self._queue.pop(0)
             for i in range(3):
@@ -238,21 +257,24 @@ class PassageSampler:
             s += max(c - self._core, self._step)
         return last, c_last, False
 
-    def _probe(self, a: np.ndarray, b: np.ndarray) -> None:
-        """Probe the surface the extension ``a -> b`` runs into for an opening; queue the samples through it."""
+    def _probe(self, a: np.ndarray, b: np.ndarray) -> bool | None:
+        """Probe the surface the extension ``a -> b`` runs into for an opening; queue the samples through it.
+
+        Whether an opening was found; None when there was no surface to probe.
+        """
         length = float(np.linalg.norm(b - a))
         if length == 0.0:
-            return
+            return None
         d = (b - a) / length
         p, c, hit = self._trace(a, d, length, math.inf)
         if not hit:
-            return
+            return None
         self.probed += 1
         e = 0.5 * max(c, self._core)
         grad = np.array([self._clearance(*(p + e * u)) - c for u in np.eye(3)]) / e
         norm = float(np.linalg.norm(grad))
         if norm < 0.5:  # no single nearest surface (a corner, a crease): no plane to probe
-            return
+            return None
         n = grad / norm
         n1, n2 = perpendicular_basis(n)
         below = p - (c + 2 * self._core) * n
@@ -265,7 +287,8 @@ class PassageSampler:
             front = z + (2 * self._core + max(c, 2 * self._core)) * n
             back, _, _ = self._trace(z, -n, 2 * self._radius, self._radius)
             self._queue += [q for q in (front, z, back) if self._inside(q)]
-            return
+            return True
+        return False
 
     def _inside(self, x: np.ndarray) -> bool:
         return bool(np.all(x >= self._low) and np.all(x <= self._high))
