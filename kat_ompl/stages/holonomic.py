@@ -171,8 +171,9 @@ class PassageSampler:
     ``probes`` and a few more clearance queries per ``PROBE_GAP + 1`` samples at most, a share that
     halves with each miss where the surfaces have no opening within reach (the walls of a building),
     and none where nothing blocks the tree; uniform samples keep exploring between them (a room of
-    low partitions, where every probe finds an opening over one). A sample outside the bounds is dropped. The tree still checks every motion to the samples as before;
-    the probes only choose where it samples.
+    low partitions, where every probe finds an opening over one). A sample outside the bounds is
+    dropped. The tree still checks every motion to the samples as before; the probes only choose
+    where it samples.
 
     Parameters
     ----------
