@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from ompl import base as ob
@@ -44,7 +45,10 @@ def main() -> int:
     ss = oc.SimpleSetup(cspace)
     si = ss.getSpaceInformation()
 
+    calls = [0]
+
     def isStateValid(state: ob.State) -> bool:  # noqa: N802 (OMPL's demo name)
+        calls[0] += 1
         pose = state[0]
         r = pose.rotation()
         inside = space.satisfiesBounds(state)  # the space, not si: si holds this function (no reference cycle)
@@ -66,9 +70,13 @@ def main() -> int:
 
     planner = KAT(si, seed=args.seed)
     ss.setPlanner(planner)
+    t0 = time.perf_counter()
     status = ss.solve(args.time)
+    elapsed = time.perf_counter() - t0
     r = planner.report
     print(f"status: {status.asString()}")
+    print(f"planning time: {elapsed:.2f} s in {r.attempts} attempt(s), {calls[0]} isStateValid calls")
+    print("stage times [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in r.stage_times.items()))
     if not ss.haveExactSolutionPath():
         print(f"last failure: {r.failure}")
         return 1
