@@ -108,13 +108,14 @@ def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
     the lifted stage works without a clearance query.
     """
     level = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    attitudes: list[np.ndarray] = []
+    found: list[np.ndarray] = []
     for deg in PROBE_ANGLES_DEG:
         half = math.radians(deg) / 2
         for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
             q = quat_mul(level, np.array([math.cos(half), *(math.sin(half) * a for a in axis)]))
-            if not any(np.allclose(q, r) for r in attitudes):
-                attitudes.append(q)
+            if not any(np.allclose(q, r) for r in found):
+                found.append(q)
+    attitudes = [tuple(float(v) for v in q) for q in found]
     last = [0]
 
     def open_point(x: float, y: float, z: float) -> bool:

@@ -77,6 +77,10 @@ class ProblemView:
         self.resolution = resolution
         self.body_radius = body_radius
         self._scratch = si.allocState()
+        self._at_rest = si.allocState()  # for first_valid_attitude: rates stay zero, only the pose is written
+        array_to_state([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, *ZERO_RATES], self._at_rest)
+        self._at_rest_rotation = self._at_rest[0].rotation()
+        self._orders: dict[tuple[int, int], tuple[int, ...]] = {}
         self._checker = si.getStateValidityChecker()
         self.checks = 0
         self.has_clearance = False
@@ -158,30 +162,33 @@ class ProblemView:
 
     pose_valid = state_valid
 
-    def first_valid_attitude(self, position: Vector, attitudes: Sequence[Vector], first: int = 0) -> int:
-        """Index of a valid attitude ``[w, x, y, z]`` of the robot at rest at ``position``, or -1.
+    def first_valid_attitude(self, position: Vector, attitudes: Sequence[Sequence[float]], first: int = 0) -> int:
+        """Index of a valid attitude ``(w, x, y, z)`` (unit, floats) of the robot at rest at ``position``, or -1.
 
-        ``attitudes[first]`` is tried first. The position is written once and only the rotation
-        changes between checks (cheaper than :meth:`pose_valid` per attitude).
+        ``attitudes[first]`` is tried first, then the others in order. The position is written once and only
+        the rotation changes between checks (cheaper than :meth:`pose_valid` per attitude).
         """
+        order = self._orders.get((len(attitudes), first))
+        if order is None:
+            order = self._orders[len(attitudes), first] = (first, *(i for i in range(len(attitudes)) if i != first))
         if self._direct is not None:
             pose = self._direct_pose([*position[:3], 1.0, 0.0, 0.0, 0.0])
             if pose is None:
                 return -1
-            for k in (first, *(i for i in range(len(attitudes)) if i != first)):
+            for k in order:
                 self._count()
-                q = tuple(float(v) for v in attitudes[k])
+                q = attitudes[k]
                 if _unit(q) and not self._direct.in_collision(pose[0], q):
                     return k
             return -1
-        self._write([*position[:3], 1.0, 0.0, 0.0, 0.0])
-        if not self.si.satisfiesBounds(self._scratch):
+        at_rest, rot = self._at_rest, self._at_rest_rotation
+        at_rest[0].setXYZ(float(position[0]), float(position[1]), float(position[2]))
+        if not self.si.satisfiesBounds(at_rest):
             return -1
-        rot = self._scratch[0].rotation()
-        for k in (first, *(i for i in range(len(attitudes)) if i != first)):
+        for k in order:
             self._count()
-            rot.w, rot.x, rot.y, rot.z = (float(v) for v in attitudes[k])
-            if self.si.isValid(self._scratch):
+            rot.w, rot.x, rot.y, rot.z = attitudes[k]
+            if self.si.isValid(at_rest):
                 return k
         return -1
 
