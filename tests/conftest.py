@@ -8,13 +8,25 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
+
+
+def yes_no_checker(scene: Any) -> Callable[[Any], bool]:
+    """A plain ``isStateValid`` for OMPL on the scene's robot and obstacles: yes or no, no clearance, no bounds."""
+    checker = scene.collision_checker()
+
+    def valid(state: Any) -> bool:
+        pose = state[0]
+        r = pose.rotation()
+        return not checker.in_collision((pose.getX(), pose.getY(), pose.getZ()), (r.w, r.x, r.y, r.z))
+
+    return valid
 
 
 def random_aggressive_state(

@@ -17,7 +17,7 @@ from kat_ompl.toolkit.status import status_text
 from kat_ompl.world.passability import impassable_windows, rectangle_fits
 from kat_ompl.world.scene import Scene
 
-from .conftest import ROOT, SCENES
+from .conftest import ROOT, SCENES, yes_no_checker
 
 SMALL = QuadrotorModel(mass=0.03, inertia=(1.5e-5, 1.5e-5, 2.8e-5), arm_length=0.1, max_thrust=0.147)
 
@@ -147,17 +147,9 @@ def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:
     from kat_ompl.toolkit.view import ProblemView
 
     scene = load_scene(SCENES / "two_walls_50.toml")
-    checker = scene.collision_checker()
     space = make_state_space(scene.bounds_low, scene.bounds_high)
     si = oc.SpaceInformation(space, make_control_space(space, scene.model))
-    si.setStateValidityChecker(
-        lambda s: (
-            not checker.in_collision(
-                (s[0].getX(), s[0].getY(), s[0].getZ()),
-                (s[0].rotation().w, s[0].rotation().x, s[0].rotation().y, s[0].rotation().z),
-            )
-        )
-    )
+    si.setStateValidityChecker(yes_no_checker(scene))
     open_point = attitude_probe(ProblemView(si, 0.02, 0.36))
     assert open_point(5.0, 0.0, 2.5)  # the window centre: the robot fits rolled by about 45-60 degrees
     assert not open_point(5.0, 1.5, 2.5)  # inside the wall

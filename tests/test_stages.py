@@ -22,7 +22,7 @@ from kat_ompl.toolkit.certify import MotionCertifier
 from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import load_scene
 
-from .conftest import SCENES
+from .conftest import SCENES, yes_no_checker
 
 ANGLE = math.radians(50.0)
 
@@ -286,3 +286,34 @@ def test_probe_margin_measures_the_room_by_validity_tests_alone(problem) -> None
     shifted = np.concatenate([centred[:3] + 0.03 * thin, centred[3:]])
     assert probe_margin(view, shifted, n1, n2, 0.12) == pytest.approx(room - 0.03, abs=0.002)
     assert probe_margin(view, np.concatenate([[5.0, 1.5, 2.5], roll(ANGLE)]), n1, n2, 0.12) == 0.0  # in the wall
+
+
+def test_probe_margin_above_a_floor_answers_a_smaller_room_with_few_checks(problem) -> None:
+    """Only a room above ``above`` is measured: a pose with less is told 0 after a handful of tests."""
+    _, _, view = problem
+    n1, n2 = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    centred = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
+    room = probe_margin(view, centred, n1, n2, 0.12)
+    before = view.checks
+    assert probe_margin(view, centred, n1, n2, 0.12, above=room + 0.002) == 0.0
+    assert view.checks - before <= 15  # the pose, then the tests at that room until one fails
+    before = view.checks
+    assert probe_margin(view, centred, n1, n2, 0.12, above=0.05) == pytest.approx(room, abs=0.001)
+    assert view.checks - before < 7 * 15  # fewer bisection steps than from 0
+
+
+def test_max_margin_with_a_yes_no_checker_finds_the_room_in_few_checks(problem) -> None:
+    """Candidates of the refinement that cannot beat the best room are dropped at the first failed test."""
+    scene, _, full = problem
+    si = control_setup(scene).getSpaceInformation()
+    si.setStateValidityChecker(yes_no_checker(scene))
+    view = ProblemView(si, 0.02, 0.36)
+    path = known_path(dy=0.03, droll=math.radians(3))
+    passage = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)[0]
+    before = view.checks
+    found = max_margin_pose(
+        view, passage, np.random.default_rng(5), samples=400, radius=0.12, rotation=0.25, tilt_weight=0.05, refine=200
+    )
+    assert found is not None and not view.has_clearance
+    assert 0.058 < full.clearance(found.pose) <= 0.065 + 1e-6  # the window's 65 mm per side, nearly
+    assert view.checks - before < 4000  # 400 samples, 8 probed and 200 refined (13000 when every one was bisected)

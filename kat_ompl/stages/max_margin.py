@@ -32,6 +32,10 @@ from .narrow_points import NarrowPassage
 
 __all__ = ["MarginResult", "max_margin_pose", "probe_margin"]
 
+Measure = Callable[[np.ndarray, float], float]
+"""``measure(pose, above) -> float``: the clearance or room [m] of a pose, where only a value above
+``above`` [m] matters (a pose that has no more may be answered 0 after fewer checks)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class MarginResult:
@@ -93,18 +97,23 @@ def max_margin_pose(
     best = int(np.argmax(score))
     pose, clearance = free[best], float(margin[best])
     if refine > 0:
-        measure: Callable[[np.ndarray], float]
+        measure: Measure
         if view.has_clearance:
-            measure = view.clearance
+
+            def measure(p: np.ndarray, above: float) -> float:
+                return view.clearance(p)
+
         else:
             # a yes/no checker: the estimate above only ranks; probe the best few for their real room
-            def measure(p: np.ndarray) -> float:
-                return probe_margin(view, p, n1, n2, radius)
+            def measure(p: np.ndarray, above: float) -> float:
+                return probe_margin(view, p, n1, n2, radius, max(above, 0.0))
 
-            top = np.argsort(-score)[:PROBED]
-            room = [measure(free[i]) for i in top]
-            k = int(np.argmax([r - tilt_weight * tilt_angle(free[i][3:]) for r, i in zip(room, top, strict=True)]))
-            pose, clearance = free[top[k]], room[k]
+            pose, clearance, top = free[0], 0.0, -math.inf
+            for i in np.argsort(-score)[:PROBED]:
+                penalty = tilt_weight * tilt_angle(free[i][3:])
+                room = measure(free[i], top + penalty)
+                if room - penalty > top:
+                    pose, clearance, top = free[i], room, room - penalty
         pose, clearance = _refine(view, measure, pose, clearance, rng, n1, n2, refine, radius, rotation, tilt_weight)
     if heading is not None:
         pose = _nearest_symmetric_heading(view, pose, clearance, heading)
@@ -119,35 +128,42 @@ PROBE_STEPS = 7
 """Bisection steps of :func:`probe_margin` (``radius / 2**7``: about 1 mm for the default disc)."""
 
 
-def probe_margin(view: ProblemView, pose: np.ndarray, n1: np.ndarray, n2: np.ndarray, reach: float) -> float:
+def probe_margin(
+    view: ProblemView, pose: np.ndarray, n1: np.ndarray, n2: np.ndarray, reach: float, above: float = 0.0
+) -> float:
     """The room [m] around ``pose`` by validity tests alone: the largest ``d <= reach`` that every test passes.
 
     The tests: the pose moved by ``d`` along :data:`PROBE_DIRECTIONS` directions of the plane
     ``(n1, n2)``, and turned by ``d / body_radius`` either way about each body axis (which moves
-    no point of the body more than ``d``); found by bisection. 0 when ``pose`` is invalid. An
-    estimate, not a distance: what lies between the directions is not tested.
+    no point of the body more than ``d``); found by bisection to ``reach / 2**PROBE_STEPS``. 0 when
+    ``pose`` is invalid. An estimate, not a distance: what lies between the directions is not tested.
+
+    With ``above`` > 0 only a room larger than ``above`` is measured: when the tests fail at ``above``
+    (a pose that cannot beat one of that room), ``0.0`` is returned after those few tests, and
+    otherwise the bisection starts from ``above``. Within one call the test that failed last is tried
+    first (the same answers, fewer checks).
     """
     if not view.pose_valid(pose):
         return 0.0
     angles = np.arange(PROBE_DIRECTIONS) * 2 * math.pi / PROBE_DIRECTIONS
-    moves = [math.cos(a) * n1 + math.sin(a) * n2 for a in angles]
     axes = quat_to_matrix(pose[3:]).T  # rows: the body axes in the world frame
+    tests: list[tuple[np.ndarray, np.ndarray | None]] = [(math.cos(a) * n1 + math.sin(a) * n2, None) for a in angles]
+    tests += [(np.zeros(3), sign * axis) for axis in axes for sign in (1.0, -1.0)]
 
     def room(d: float) -> bool:
-        for m in moves:
-            if not view.pose_valid(np.concatenate([pose[:3] + d * m, pose[3:]])):
+        for k, (move, turn) in enumerate(tests):
+            q = pose[3:] if turn is None else quat_mul(rotvec_quat(d / view.body_radius * turn), pose[3:])
+            if not view.pose_valid(np.concatenate([pose[:3] + d * move, q])):
+                tests.insert(0, tests.pop(k))
                 return False
-        turn = d / view.body_radius
-        for axis in axes:
-            for sign in (1.0, -1.0):
-                if not view.pose_valid(np.concatenate([pose[:3], quat_mul(rotvec_quat(sign * turn * axis), pose[3:])])):
-                    return False
         return True
 
-    lo, hi = 0.0, reach
+    if above > 0.0 and (above >= reach or not room(above)):
+        return 0.0
+    lo, hi = above, reach
     if room(hi):
         return hi
-    for _ in range(PROBE_STEPS):
+    while hi - lo > reach / 2**PROBE_STEPS:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if room(mid) else (lo, mid)
     return lo
@@ -159,7 +175,7 @@ REFINE_ROUNDS = 5
 
 def _refine(
     view: ProblemView,
-    measure: Callable[[np.ndarray], float],
+    measure: Measure,
     pose: np.ndarray,
     clearance: float,
     rng: np.random.Generator,
@@ -190,8 +206,9 @@ def _refine(
             cand = np.concatenate([pose[:3] + r * (math.cos(phi) * n1 + math.sin(phi) * n2), q / np.linalg.norm(q)])
             if not view.pose_valid(cand):
                 continue
-            c = measure(cand)
-            sc = c - tilt_weight * tilt_angle(cand[3:])
+            penalty = tilt_weight * tilt_angle(cand[3:])
+            c = measure(cand, score + penalty)
+            sc = c - penalty
             if sc > score:
                 pose, clearance, score = cand, c, sc
     return pose, clearance
