@@ -11,9 +11,10 @@ from ompl import control as oc
 
 from kat_ompl import check_path, control_setup
 from kat_ompl.dynamics.limits import motion_bounds, point_mass_time
-from kat_ompl.dynamics.model import QuadrotorModel, integrate
+from kat_ompl.dynamics.model import QuadrotorModel, integrate, integrate_pieces
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.spaces import array_to_state
+from kat_ompl.toolkit.certify import MotionCertifier
 from kat_ompl.world.scene import Scene
 
 SPIN = 10.0  # rad/s about b3: at hover thrusts the yaw moment is zero, so the spin stays constant
@@ -135,3 +136,45 @@ def test_point_mass_lower_bound_by_hand() -> None:
     # straight up, 10 m: alpha_1 = 20 - 10 = 10, alpha_2 = 30, T = sqrt(2 * 10 * 40 / 300)
     assert point_mass_time([0, 0, 0], [0, 0, 10], model) == pytest.approx(math.sqrt(800.0 / 300.0))
     assert point_mass_time([1, 2, 3], [1, 2, 3], model) == 0.0
+
+
+def test_without_a_clearance_query_the_pieces_are_the_propagated_states_until_the_first_invalid() -> None:
+    """``pieces`` checks the states ``propagate`` would give, and propagates no further than a failed one."""
+    model = QuadrotorModel()
+    s = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0, SPIN]
+    u = [model.hover_thrust] * 4
+    b = integrate(model, s, u, PERIOD, 0.005)
+    propagated: list[int] = []
+
+    def counted(x, v, d, n):
+        for state in integrate_pieces(model, x, v, d, n, 0.005):
+            propagated.append(1)
+            yield state
+
+    def certifier(valid, pieces=None) -> MotionCertifier:
+        return MotionCertifier(
+            lambda x, v, d: integrate(model, x, v, d, 0.005),
+            None,
+            valid,
+            motion_bounds(model),
+            body_radius=0.36,
+            margin=0.02,
+            fallback_resolution=0.001,
+            pieces=pieces,
+        )
+
+    seen: dict[str, list[list[float]]] = {"propagate": [], "pieces": []}
+    for key, pieces in (("propagate", None), ("pieces", counted)):
+        checked = seen[key]
+
+        def valid(x, checked=checked) -> bool:
+            checked.append(list(x))
+            return True
+
+        ok, _, _ = certifier(valid, pieces).motion(s, u, PERIOD, b, math.inf, math.inf)
+        assert ok
+    assert seen["pieces"] == seen["propagate"] and len(seen["pieces"]) > 50  # 1 mm of travel at about 4.6 m/s
+    assert len(propagated) == len(seen["pieces"])  # the end state is not propagated again
+    propagated.clear()
+    ok, _, _ = certifier(lambda x: x[0] < 0.01, counted).motion(s, u, PERIOD, b, math.inf, math.inf)
+    assert not ok and len(propagated) < len(seen["pieces"]) / 4  # stopped where x passed 1 cm

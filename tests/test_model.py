@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate, rk4_step
+from kat_ompl.dynamics.model import QuadrotorModel, derivative, integrate, integrate_pieces, rk4_step
 from kat_ompl.dynamics.propagator import QuadrotorPropagator
 from kat_ompl.dynamics.rotations import quat_to_matrix, tilt_angle
 from kat_ompl.errors import DynamicsError
@@ -120,6 +120,25 @@ def test_integrate_splits_duration_into_equal_steps() -> None:
     assert np.allclose(integrate(MODEL, s0, u, 0.02, 0.005), two, atol=1e-14)
     one = rk4_step(MODEL, s0, u, 0.007)
     assert np.allclose(integrate(MODEL, s0, u, 0.007, 0.01), one, atol=1e-15)
+
+
+def test_integrate_pieces_are_the_states_of_one_integrate_per_piece() -> None:
+    s0 = random_aggressive_state(np.random.default_rng(5))
+    u = [1.0, 2.0, 3.0, 2.0]
+    for duration, pieces in ((0.02, 7), (-0.02, 3), (0.05, 4)):  # 0.05 / 4 > the step: two RK4 steps a piece
+        expected, x = [], s0
+        for _ in range(pieces):
+            x = integrate(MODEL, x, u, duration / pieces, 0.005)
+            expected.append(x)
+        assert list(integrate_pieces(MODEL, s0, u, duration, pieces, 0.005)) == expected
+    prop = QuadrotorPropagator(MODEL, 0.005)
+    expected, x = [], s0
+    for _ in range(5):
+        x = prop.propagate_array(x, [100.0, -5.0, 3.0, 2.0], 0.004)
+        expected.append(x)
+    assert list(prop.propagate_pieces(s0, [100.0, -5.0, 3.0, 2.0], 0.02, 5)) == expected  # saturated alike
+    with pytest.raises(DynamicsError, match="pieces"):
+        next(integrate_pieces(MODEL, s0, u, 0.02, 0, 0.005))
 
 
 def test_propagator_saturates_thrusts() -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -35,6 +36,7 @@ __all__ = [
     "STATE_DIM",
     "derivative",
     "integrate",
+    "integrate_pieces",
     "rk4_step",
 ]
 
@@ -331,3 +333,28 @@ def integrate(model: QuadrotorModel, s: Vector, u: Vector, duration: float, step
     for _ in range(n):
         out = _rk4(out, c, h)
     return out
+
+
+def integrate_pieces(
+    model: QuadrotorModel, s: Vector, u: Vector, duration: float, pieces: int, step: float
+) -> Iterator[list[float]]:
+    """The states at ``duration * k / pieces`` for ``k = 1 .. pieces``, lazily, under constant thrusts.
+
+    Each piece is integrated from the state before as :func:`integrate` integrates
+    ``duration / pieces`` (the same RK4 steps, so the same numbers as ``pieces`` calls of it, the last
+    of them the state at ``duration``), with the thrusts' wrench worked out once.
+    """
+    if not (math.isfinite(duration) and math.isfinite(step) and step > 0 and pieces >= 1):
+        raise DynamicsError(
+            f"integrate_pieces: need a finite duration, a step > 0 and pieces >= 1, got {duration!r}, {step!r}, "
+            f"{pieces!r}"
+        )
+    piece = duration / pieces
+    n = max(1, math.ceil(abs(piece) / step - 1e-9))
+    h = float(piece) / n
+    out = [float(v) for v in s]
+    c = _constants(model, u)
+    for _ in range(pieces):
+        for _ in range(n):
+            out = _rk4(out, c, h)
+        yield out

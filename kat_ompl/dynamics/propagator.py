@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import contextlib
 import threading
+from collections.abc import Iterator
 from typing import Any
 
 from ompl import control as oc
 
 from ..errors import KATError
-from .model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate
+from .model import DEFAULT_INTEGRATION_STEP, QuadrotorModel, integrate, integrate_pieces
 from .spaces import array_to_state, state_to_array
 
 __all__ = ["QuadrotorPropagator", "attach", "propagator_of"]
@@ -62,9 +63,19 @@ class QuadrotorPropagator:
 
     def propagate_array(self, s: Any, u: Any, duration: float) -> list[float]:
         """Propagate a 13-vector for ``duration`` seconds (negative: backward)."""
+        return integrate(self.model, s, self._saturated(u), duration, self.step)
+
+    def propagate_pieces(self, s: Any, u: Any, duration: float, pieces: int) -> Iterator[list[float]]:
+        """The states after each of ``pieces`` equal parts of ``duration`` [s], lazily.
+
+        What ``pieces`` calls of :meth:`propagate_array`, each from the state before, return
+        (:func:`~kat_ompl.dynamics.model.integrate_pieces`).
+        """
+        return integrate_pieces(self.model, s, self._saturated(u), duration, pieces, self.step)
+
+    def _saturated(self, u: Any) -> list[float]:
         lo, hi = self.model.min_thrust, self.model.max_thrust
-        sat = [min(max(float(f), lo), hi) for f in u]
-        return integrate(self.model, s, sat, duration, self.step)
+        return [min(max(float(f), lo), hi) for f in u]
 
     def __call__(self, start: Any, control: Any, duration: float, result: Any) -> None:
         if _QUESTION.asking:  # propagator_of wants to know who propagates for this si

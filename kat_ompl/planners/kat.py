@@ -37,7 +37,14 @@ from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from ..dynamics.limits import motion_bounds, point_mass_time
-from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QUATERNION, VELOCITY, QuadrotorModel, integrate
+from ..dynamics.model import (
+    DEFAULT_INTEGRATION_STEP,
+    QUATERNION,
+    VELOCITY,
+    QuadrotorModel,
+    integrate,
+    integrate_pieces,
+)
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
 from ..dynamics.rotations import tilt_angle, yaw_of
@@ -723,6 +730,7 @@ class _Attempt:
             body_radius=view.body_radius,
             margin=o.safety_margin,
             fallback_resolution=PLANNING_FALLBACK_RESOLUTION,
+            pieces=lambda s, u, d, n: integrate_pieces(model, s, u, d, n, self.step),
         )
         # local paths keep a little more than the margin: the flight follows them with a small error
         self.local_certifier = self.certifier.with_margin(o.safety_margin + o.tracking_allowance)

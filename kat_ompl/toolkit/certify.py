@@ -35,8 +35,9 @@ certified: states along the motion are checked for validity at most
 from __future__ import annotations
 
 import copy
+import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from ..dynamics.limits import MotionBounds
 from ..dynamics.model import BODY_RATE
@@ -46,6 +47,10 @@ __all__ = ["MotionCertifier"]
 
 Propagate = Callable[[Vector, Vector, float], Vector]
 """``propagate(state, thrusts, duration) -> state``: the model under one constant control."""
+
+Pieces = Callable[[Vector, Vector, float, int], Iterable[Vector]]
+"""``pieces(state, thrusts, duration, n)``: the states after each of ``n`` equal parts of the duration, each
+propagated from the one before (lazily, so that a check that fails early propagates no further)."""
 
 
 class MotionCertifier:
@@ -69,6 +74,10 @@ class MotionCertifier:
         Largest body travel between validity checks without a clearance query [m].
     min_duration : float
         Shortest sub-motion before a motion is declared uncertifiable [s].
+    pieces : callable, optional
+        ``pieces(state, thrusts, duration, n)`` (:data:`Pieces`) for the checks without a clearance query;
+        by default ``n`` calls of ``propagate``. :func:`~kat_ompl.dynamics.model.integrate_pieces` gives
+        the same states with less work per piece.
     """
 
     def __init__(
@@ -82,8 +91,10 @@ class MotionCertifier:
         margin: float,
         fallback_resolution: float = 0.001,
         min_duration: float = 1e-4,
+        pieces: Pieces | None = None,
     ) -> None:
         self.propagate = propagate
+        self.pieces = pieces
         self.clearance = clearance
         self.valid = valid
         self.bounds = bounds
@@ -154,9 +165,17 @@ class MotionCertifier:
     def _fallback(self, a: Vector, u: Vector, tau: float, b: Vector) -> tuple[bool, float, float]:
         s = self._speed_bound(a, b, tau)
         n = max(1, math.ceil(s * tau / self.fallback_resolution))
-        x = a
-        for _ in range(1, n):
-            x = self.propagate(x, u, tau / n)
+        for x in itertools.islice(self._pieces(a, u, tau, n), n - 1):  # not the last: b, checked by the caller
             if self.state_clearance(x) <= 0.0:
                 return False, 0.0, 0.0
         return True, math.inf, 0.0
+
+    def _pieces(self, a: Vector, u: Vector, tau: float, n: int) -> Iterable[Vector]:
+        if self.pieces is not None:
+            return self.pieces(a, u, tau, n)
+        return self._propagated(a, u, tau / n, n)
+
+    def _propagated(self, x: Vector, u: Vector, d: float, n: int) -> Iterable[Vector]:
+        for _ in range(n):
+            x = self.propagate(x, u, d)
+            yield x

@@ -163,6 +163,7 @@ def check_path(
         body_radius=radius,
         margin=margin,
         fallback_resolution=FALLBACK_RESOLUTION,
+        pieces=prop.propagate_pieces,
     )
     if start is not None and np.max(np.abs(states[0] - state_to_array(start))) > 1e-9:
         return bad("state 0 is not the start state")
