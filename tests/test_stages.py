@@ -12,17 +12,18 @@ from kat_ompl.dynamics.limits import motion_bounds
 from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, rotvec_quat, tilt_angle
+from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.setup import control_setup
 from kat_ompl.stages.dual_direction import local_paths
 from kat_ompl.stages.escape_velocity import escape_direction
-from kat_ompl.stages.holonomic import core_probe, lift
+from kat_ompl.stages.holonomic import core_probe, lead_setup, lift, solve_path
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
 from kat_ompl.toolkit.certify import MotionCertifier
 from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import load_scene
 
-from .conftest import SCENES, yes_no_checker
+from .conftest import SCENES, CountingCondition, yes_no_checker
 
 ANGLE = math.radians(50.0)
 
@@ -317,3 +318,21 @@ def test_max_margin_with_a_yes_no_checker_finds_the_room_in_few_checks(problem) 
     assert found is not None and not view.has_clearance
     assert 0.058 < full.clearance(found.pose) <= 0.065 + 1e-6  # the window's 65 mm per side, nearly
     assert view.checks - before < 4000  # 400 samples, 8 probed and 200 refined (13000 when every one was bisected)
+
+
+def test_a_lead_search_that_ran_out_goes_on_with_its_tree() -> None:
+    """``solve_path(..., planner=p)`` continues the search ``p`` stopped, not a new one."""
+
+    def open_point(x: float, y: float, z: float) -> bool:  # a wall at x = 5 with a 0.3 m hole
+        return not (4.9 < x < 5.1 and (abs(y - 2.0) > 0.15 or abs(z - 2.0) > 0.15))
+
+    ss = lead_setup(
+        open_point, resolution=0.02, low=[0, 0, 0], high=[10, 4, 4], start=[1, 1, 1], goal=[9, 3, 3], tolerance=0.25
+    )
+    first, planner = solve_path(ss, WhitelistRRT, CountingCondition(fire_at=40).condition(), 0.0)
+    assert first is None and 1 < planner.num_nodes
+    grown, nodes = planner.iterations, planner.num_nodes
+    again, same = solve_path(ss, WhitelistRRT, CountingCondition(fire_at=100000).condition(), 0.0, planner=planner)
+    assert same is planner and again is not None
+    assert planner.iterations > grown and planner.num_nodes > nodes  # one tree, grown further
+    assert np.allclose(again[0], [1, 1, 1]) and np.linalg.norm(again[-1] - [9, 3, 3]) <= 0.25

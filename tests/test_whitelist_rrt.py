@@ -213,6 +213,7 @@ def test_setup_sets_the_automatic_range_and_clear_resets() -> None:
         "goal_tests": 0.0,
         "goal_bias_tests": 0.0,
         "whitelist_size": 0.0,
+        "skipped": 0.0,
         "best_distance": math.inf,
     }
 
@@ -223,7 +224,28 @@ def test_set_and_get_params_as_strings() -> None:
     planner.setParam("goal_bias", "0.25")
     planner.setParam("whitelist", "false")
     assert planner.getParam("goal_bias") == "0.25" and planner.getParam("whitelist") == "false"
-    assert planner.settings() == {"range": 0.3, "goal_bias": 0.25, "whitelist": False}
+    assert planner.settings() == {"range": 0.3, "goal_bias": 0.25, "whitelist": False, "dynamic_domain": 0.0}
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.5])
+def test_a_dynamic_domain_skips_samples_beyond_a_blocked_node_without_a_check(radius: float) -> None:
+    """The start is shut in a 0.3 m ball: once its extensions fail, far samples cost no validity check."""
+    calls = []
+
+    def pocket(state: ob.State) -> bool:
+        calls.append(1)
+        return (state.getX() - START[0]) ** 2 + state.getY() ** 2 + state.getZ() ** 2 < 0.3**2
+
+    ss = se3_setup(pocket)
+    planner = with_planner(ss, dynamic_domain=radius)
+    ss.setup()
+    planner.solve(CountingCondition(fire_at=2000).condition())
+    assert planner.iterations == 1999 and not ss.haveExactSolutionPath()
+    if radius == 0.0:
+        assert planner.skipped == 0 and len(calls) >= planner.iterations  # every extension is checked
+    else:
+        assert planner.skipped > 0.9 * planner.iterations
+        assert len(calls) < 0.2 * planner.iterations
 
 
 @pytest.mark.parametrize(

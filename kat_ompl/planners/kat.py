@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import gc
 import math
 import time
@@ -33,6 +34,7 @@ from typing import Any, ClassVar
 import numpy as np
 from ompl import base as ob
 from ompl import control as oc
+from ompl import geometric as og
 from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
@@ -83,6 +85,7 @@ from ..toolkit.verify import check_path
 from ..toolkit.view import PlanningInterrupted, ProblemView
 from ..typed import Vector
 from .registry import GEOMETRIC_PLANNERS, PlannerFactory
+from .whitelist_rrt import WhitelistRRT
 
 __all__ = [
     "KAT",
@@ -101,8 +104,8 @@ class KATOptions(Options):
     owner = "KAT"
     groups: ClassVar[dict[str, tuple[str, ...]]] = {
         "stage 1, lead path": (
-            "holonomic_planner", "holonomic_space", "core_radius", "lead_in", "lift_offset", "lift_tries",
-            "lift_time", "holonomic_time", "simplify_time", "path_spacing",
+            "holonomic_planner", "holonomic_space", "core_radius", "lead_domain", "lead_in", "lift_offset",
+            "lift_tries", "lift_time", "holonomic_time", "simplify_time", "path_spacing",
         ),
         "stages 2 to 4, passages": (
             "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "margin_refine", "delta",
@@ -131,6 +134,13 @@ class KATOptions(Options):
     core_radius: float = option(
         0.05, "radius of the robot's core sphere for the lead path [m, x length_scale]", 0.0, None, low_open=True
     )
+    lead_domain: float = option(
+        0.5,
+        "with a plain isValid (no point_clearance), the lead path's white-listed RRT restricts uniform samples "
+        "to this radius around a node whose extension failed (dynamic-domain RRT) [m, x length_scale]; 0: off",
+        0.0,
+        None,
+    )
     lead_in: float = option(
         0.8,
         "path length over which a lifted attitude is blended in and out [m, x length_scale]",
@@ -140,7 +150,14 @@ class KATOptions(Options):
     )
     lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m, x length_scale]", 0.0, None)
     lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
-    holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
+    holonomic_time: float = option(
+        20.0,
+        "time limit of one holonomic planning attempt [s]; a lead-path search that runs out is continued by the "
+        "next attempt",
+        0.0,
+        None,
+        low_open=True,
+    )
     lift_time: float = option(
         2.0,
         "time limit of one lift of a lead path to SE(3) [s]; past it the attempt flies a level route instead",
@@ -281,6 +298,7 @@ class KATOptions(Options):
 
 SCALED_LENGTHS = (
     "core_radius",
+    "lead_domain",
     "lead_in",
     "lift_offset",
     "narrow_offset",
@@ -746,6 +764,8 @@ class _Attempt:
         self.local_lengths: list[int] = []
         self.guide: np.ndarray | None = None
         """The route guide of the connections (:meth:`_guide`): the holonomic path, else the lead path."""
+        self.lead_search: tuple[og.SimpleSetup, ob.Planner] | None = None
+        """The lead-path problem and planner of an attempt whose search ran out of time (the next one goes on)."""
         self.current = "setup"
         """The stage running now (for the failure of an interrupted attempt)."""
 
@@ -893,18 +913,20 @@ class _Attempt:
         tol = self.goal.getThreshold()
         if self.lifted:
             with self.stage("lead"):
-                ss = lead_setup(
-                    self.open_point,
-                    resolution=o.core_radius / 2,
-                    low=self.low,
-                    high=self.high,
-                    start=self.start[:3],
-                    goal=self.goal_pose[:3],
-                    tolerance=tol,
+                ss, planner = self.lead_search or (
+                    lead_setup(
+                        self.open_point,
+                        resolution=o.core_radius / 2,
+                        low=self.low,
+                        high=self.high,
+                        start=self.start[:3],
+                        goal=self.goal_pose[:3],
+                        tolerance=tol,
+                    ),
+                    None,
                 )
-                lead, planner = solve_path(
-                    ss, GEOMETRIC_PLANNERS[o.holonomic_planner], ptc, o.simplify_time, view.interrupt
-                )
+                lead, planner = solve_path(ss, self._lead_planner(), ptc, o.simplify_time, view.interrupt, planner)
+            self.lead_search = (ss, planner) if lead is None else None
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
             self.guide = self._guide(lead[:, :3], [yaw_of(self.start[QUATERNION])] * len(lead))
@@ -942,6 +964,14 @@ class _Attempt:
             if dense is None:
                 raise _Failed("stage 1: no holonomic path found in SE(3)")
         return self._keep(dense, planner, t0)
+
+    def _lead_planner(self) -> PlannerFactory:
+        """The lead path's planner: ``holonomic_planner``; the white-listed RRT with a dynamic domain of
+        ``lead_domain`` when the lead path is found by ``isValid`` alone (:func:`attitude_probe`)."""
+        o = self.o
+        if o.holonomic_planner == "whitelist_rrt" and self.point_clearance is None and o.lead_domain > 0:
+            return functools.partial(WhitelistRRT, dynamic_domain=o.lead_domain)
+        return GEOMETRIC_PLANNERS[o.holonomic_planner]
 
     def _crossing(self, i: int, passage: NarrowPassage) -> tuple[np.ndarray, list[np.ndarray]]:
         """Stages 3 and 4 for passage ``i``: the maximum-margin pose and the directions to cross it in."""

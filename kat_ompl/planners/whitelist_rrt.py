@@ -49,6 +49,13 @@ class WhitelistRRTOptions(Options):
         "goal-biased extensions start from the nearest node not yet tested against the goal "
         "(false: from the nearest node of the whole tree, conventional RRT)",
     )
+    dynamic_domain: float = option(
+        0.0,
+        "sampling radius of a node whose extension failed [state-space distance]: a uniform sample farther "
+        "than that from it, its nearest node, is drawn again without a motion check (dynamic-domain RRT); "
+        "0 = off",
+        0.0,
+    )
 
 
 class WhitelistRRT(ob.Planner):
@@ -63,6 +70,15 @@ class WhitelistRRT(ob.Planner):
     and taken off once it has been the start of a goal-biased extension,
     whatever the outcome. When the white list is empty the iteration samples
     uniformly instead.
+
+    With ``dynamic_domain`` > 0 the uniform samples follow the dynamic-domain RRT (Yershova,
+    Jaillet, Simeon, LaValle, "Dynamic-Domain RRTs", ICRA 2005): a node whose extension toward a
+    uniform sample failed (a node facing an obstacle) gets a sampling domain of that radius, and a
+    uniform sample whose nearest node lies farther than its node's radius is skipped before any
+    motion check. The tree then grows along the obstacles' faces instead of testing the same
+    blocked extensions again, which finds a narrow opening in a wall sooner when each test of a
+    blocked point is dear (KAT's lead path with a plain ``isValid``). Goal-biased extensions are not
+    restricted.
 
     Nearest neighbours are found in the Euclidean embedding of
     :mod:`kat_ompl.toolkit.nearest`, which is close to, but not exactly,
@@ -88,6 +104,8 @@ class WhitelistRRT(ob.Planner):
     goal_bias_nodes : list of int
         Ids of the tree nodes a goal-biased extension started from, in order
         (each one at most once with ``whitelist``).
+    skipped : int
+        Uniform samples skipped by the dynamic domain since the last :meth:`clear`.
 
     Raises
     ------
@@ -114,6 +132,7 @@ class WhitelistRRT(ob.Planner):
         self._max_distance = 0.0
         self._states: list[ob.State] = []
         self._parents: list[int] = []
+        self._domain: list[float] = []  # sampling radius per node (inf: not restricted)
         self._tree = NearestNeighbors(self._embedding.dim)
         # queried only when the goal bias fires: a larger buffer, fewer rebuilds (benchmarks/nn_scaling.py)
         self._whitelist = NearestNeighbors(self._embedding.dim, buffer_factor=16.0)
@@ -122,6 +141,7 @@ class WhitelistRRT(ob.Planner):
         self.iterations = 0
         self.goal_tests = 0
         self.goal_bias_nodes: list[int] = []
+        self.skipped = 0
 
     @property
     def num_nodes(self) -> int:
@@ -140,12 +160,13 @@ class WhitelistRRT(ob.Planner):
         -------
         dict of str to float
             ``iterations``, ``num_nodes``, ``goal_tests``, ``goal_bias_tests``
-            (goal-biased extensions), ``whitelist_size`` and
-            ``best_distance`` (smallest distance of a node to the goal; inf if
-            none is known).
+            (goal-biased extensions), ``whitelist_size``, ``skipped`` (samples
+            the dynamic domain skipped) and ``best_distance`` (smallest distance
+            of a node to the goal; inf if none is known).
         """
         return {
             "iterations": float(self.iterations),
+            "skipped": float(self.skipped),
             "num_nodes": float(self.num_nodes),
             "goal_tests": float(self.goal_tests),
             "goal_bias_tests": float(len(self.goal_bias_nodes)),
@@ -169,6 +190,7 @@ class WhitelistRRT(ob.Planner):
         self._sampler = None
         self._states = []
         self._parents = []
+        self._domain = []
         self._tree.clear()
         self._whitelist.clear()
         self._best_node = -1
@@ -176,6 +198,7 @@ class WhitelistRRT(ob.Planner):
         self.iterations = 0
         self.goal_tests = 0
         self.goal_bias_nodes = []
+        self.skipped = 0
 
     def _configure_range(self) -> None:
         rng = self.options.range
@@ -227,6 +250,8 @@ class WhitelistRRT(ob.Planner):
         goal_bias = self.options.goal_bias
         use_whitelist = self.options.whitelist
         max_distance = self._max_distance
+        domain_radius = self.options.dynamic_domain
+        domain = self._domain
         embed = self._embedding.vector
         states = self._states
         rstate = si.allocState()
@@ -237,7 +262,8 @@ class WhitelistRRT(ob.Planner):
             self.iterations += 1
             biased = sampleable and self._rng.uniform01() < goal_bias and goal.maxSampleCount() > 0
             candidates = self._whitelist if use_whitelist else self._tree
-            if biased and len(candidates):
+            biased = biased and len(candidates) > 0
+            if biased:
                 goal.sampleGoal(rstate)
                 near = candidates.nearest(embed(rstate))
                 if use_whitelist:
@@ -249,6 +275,9 @@ class WhitelistRRT(ob.Planner):
             nstate = states[near]
             target = rstate
             d = si.distance(nstate, rstate)
+            if not biased and d > domain[near]:
+                self.skipped += 1
+                continue
             if d > max_distance:
                 space.interpolate(nstate, rstate, max_distance / d, xstate)
                 target = xstate
@@ -257,6 +286,8 @@ class WhitelistRRT(ob.Planner):
                 satisfied, distance = self._test(goal_test, node)
                 if satisfied:
                     solution, solution_distance = node, distance
+            elif not biased and domain_radius > 0.0:
+                domain[near] = domain_radius
 
         approximate = solution < 0
         if approximate:
@@ -280,6 +311,7 @@ class WhitelistRRT(ob.Planner):
         node = len(self._states)
         self._states.append(copy)
         self._parents.append(parent)
+        self._domain.append(math.inf)
         rows = self._embedding.rows(copy)
         self._tree.add(rows, node)
         if self.options.whitelist:

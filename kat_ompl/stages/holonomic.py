@@ -179,14 +179,18 @@ def solve_path(
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
     interrupt: Callable[[], bool] | None = None,
+    planner: ob.Planner | None = None,
 ) -> tuple[np.ndarray | None, ob.Planner]:
     """Solve a holonomic setup with ``make_planner(si)``; the simplified path as (n, d) or None.
 
     ``interrupt`` (the planner's own termination condition, not a stage's time cap) also cuts
-    the simplification short; see :func:`simplify`.
+    the simplification short; see :func:`simplify`. With ``planner``, the planner this function
+    returned for ``ss`` before, the search continues from where it stopped (its tree kept).
     """
-    p = make_planner(ss.getSpaceInformation())
-    ss.setPlanner(p)
+    p = planner
+    if p is None:
+        p = make_planner(ss.getSpaceInformation())
+        ss.setPlanner(p)
     if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None, p
     simplify(ss, simplify_time, interrupt)
