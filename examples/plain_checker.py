@@ -84,7 +84,7 @@ def main() -> int:
     print(
         f"solution: {path.getStateCount()} states, flight {r.path_duration:.2f} s, escape speeds {r.escape_speeds} m/s"
     )
-    print(f"clearance certified: {'yes' if r.certified else 'no (plain isValid checker)'}")
+    print(f"clearance: {r.clearance_statement()}")
     return 0
 
 

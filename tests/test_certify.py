@@ -17,6 +17,8 @@ from kat_ompl.dynamics.spaces import array_to_state
 from kat_ompl.toolkit.certify import MotionCertifier
 from kat_ompl.world.scene import Scene
 
+from .conftest import yes_no_checker
+
 SPIN = 10.0  # rad/s about b3: at hover thrusts the yaw moment is zero, so the spin stays constant
 PERIOD = 0.02
 
@@ -91,6 +93,23 @@ def test_a_path_keeping_one_centimetre_fails_a_two_centimetre_margin() -> None:
     assert loose.ok, loose.reason
     assert loose.certified and loose.certified_clearance >= 0.005
     assert loose.min_clearance == pytest.approx(0.01, abs=1e-6)
+
+
+def test_a_plain_checker_path_check_says_what_it_checked() -> None:
+    """Without clearance() the check reports its 1 mm spacing and the body radius it bounded travel with."""
+    model = QuadrotorModel()
+    scene = scene_with_cube([1.5, 1.5, 1.0])
+    ss = control_setup(scene)
+    si = ss.getSpaceInformation()
+    path = hover_path(ss, SPIN, 3, model)
+    spinning = NearHoverSet(epsilon=5.0)
+    full = check_path(si, path, near_hover=spinning)
+    assert full.ok and full.certified and full.spacing == 0.0 and full.body_radius == pytest.approx(0.359, abs=1e-3)
+    si.setStateValidityChecker(yes_no_checker(scene))
+    plain = check_path(si, path, near_hover=spinning)
+    assert plain.ok and not plain.certified
+    assert plain.spacing == 0.001 and plain.body_radius == 0.5  # the robot's size unknown: the default
+    assert plain.certified_clearance == 0.0 and plain.min_clearance == math.inf
 
 
 def test_a_path_with_a_junction_gap_fails() -> None:

@@ -138,7 +138,10 @@ def test_the_plain_checker_example_solves_without_a_clearance_query() -> None:
     )
     assert run.returncode == 0, run.stdout + run.stderr[-1500:]
     assert "status: Exact solution" in run.stdout
-    assert "clearance certified: no (plain isValid checker)" in run.stdout
+    assert "clearance: not certified: the validity checker answers only yes or no" in run.stdout
+    assert "at most 1 mm of body travel apart along every motion, for a body radius of 0.5 m (KAT's default" in (
+        run.stdout
+    )
 
 
 def test_a_plain_checker_lead_path_needs_no_point_clearance() -> None:

@@ -15,7 +15,7 @@ from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach
 from kat_ompl.dynamics.rotations import quat_to_matrix
 from kat_ompl.dynamics.spaces import array_to_state, make_control_space, make_state_space
 from kat_ompl.errors import KATError, OptionsError
-from kat_ompl.planners.kat import KAT, KATOptions
+from kat_ompl.planners.kat import KAT, KATOptions, KATReport
 from kat_ompl.setup import control_setup
 from kat_ompl.toolkit.verify import check_path
 from kat_ompl.world.scene import load_scene
@@ -256,3 +256,18 @@ def test_kat_refuses_a_start_closer_than_the_margin() -> None:
     planner = KAT(ss.getSpaceInformation(), safety_margin=0.02)
     ss.setPlanner(planner)
     assert ss.solve(5.0).asString() == "Invalid start"
+
+
+def test_the_report_says_what_was_proven_about_the_clearance() -> None:
+    certified = KATReport(
+        certified=True, min_clearance=0.0244, min_clearance_time=2.08, certified_clearance=0.0203, safety_margin=0.02
+    )
+    assert certified.clearance_statement() == (
+        "smallest 24.4 mm at t = 2.08 s, certified >= 20.3 mm in continuous time (safety margin 20 mm)"
+    )
+    plain = KATReport(certified=False, checked_spacing=0.001, body_radius=0.5, body_radius_from="default")
+    text = plain.clearance_statement()
+    assert text.startswith("not certified: the validity checker answers only yes or no, so no margin is proven")
+    assert "at most 1 mm of body travel apart" in text and "0.5 m (KAT's default" in text
+    given = KATReport(certified=False, checked_spacing=0.001, body_radius=0.36, body_radius_from="option")
+    assert given.clearance_statement().endswith("for a body radius of 0.36 m")

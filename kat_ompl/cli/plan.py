@@ -119,14 +119,7 @@ def run_plan(args: argparse.Namespace) -> int:
         f"flight: {r.path_duration:.2f} s, {r.duration_ratio:.1f} x the point-mass lower bound of "
         f"{r.lower_bound:.2f} s for the same start, goal and thrust"
     )
-    if r.certified:
-        print(
-            f"clearance: smallest {1000 * r.min_clearance:.1f} mm at t = {r.min_clearance_time:.2f} s, certified "
-            f">= {1000 * r.certified_clearance:.1f} mm in continuous time "
-            f"(safety margin {1000 * r.safety_margin:.0f} mm)"
-        )
-    else:
-        print("clearance: not certified (the validity checker gives no clearance); motions checked at 1 mm")
+    print(f"clearance: {r.clearance_statement()}")
     rows = zip(r.escape_speeds, r.passage_times, r.window_clearances, strict=True)
     for i, (v, t, c) in enumerate(rows, start=1):
         print(f"window {i}: escape speed {v:.2f} m/s at t = {t:.2f} s, clearance {1000 * c:.1f} mm")

@@ -329,7 +329,11 @@ class KATReport:
     continuous clearance (``>= safety_margin``; 0 when ``certified`` is false, i.e. the validity
     checker gives no clearance), ``window_clearances`` [m] the smallest clearance along each local
     path. ``path_duration`` [s] is the flight time, ``lower_bound`` [s] the point-mass bound of
-    :func:`~kat_ompl.dynamics.limits.point_mass_time` for the same start, goal and thrust.
+    :func:`~kat_ompl.dynamics.limits.point_mass_time` for the same start, goal and thrust. Without
+    certification, ``checked_spacing`` [m] is the body travel between the states found valid along
+    every motion, bounded for a body of radius ``body_radius`` [m], whose source ``body_radius_from``
+    names ("option", "checker", or "default": nobody gave the robot's size);
+    :meth:`clearance_statement` says in one sentence what was proven.
     """
 
     solved: bool = False
@@ -350,7 +354,27 @@ class KATReport:
     certified_clearance: float = 0.0
     window_clearances: list[float] = dataclasses.field(default_factory=list)
     lower_bound: float = 0.0
+    checked_spacing: float = 0.0
+    body_radius: float = 0.0
+    body_radius_from: str = ""
     failure: str = ""
+
+    def clearance_statement(self) -> str:
+        """What the check of the returned path proved about its clearance, in one sentence."""
+        if self.certified:
+            return (
+                f"smallest {1000 * self.min_clearance:.1f} mm at t = {self.min_clearance_time:.2f} s, certified "
+                f">= {1000 * self.certified_clearance:.1f} mm in continuous time "
+                f"(safety margin {1000 * self.safety_margin:.0f} mm)"
+            )
+        radius = f"a body radius of {self.body_radius:g} m"
+        if self.body_radius_from == "default":
+            radius += " (KAT's default: the robot's size was not given, set body_radius)"
+        return (
+            "not certified: the validity checker answers only yes or no, so no margin is proven; isValid held "
+            f"at states at most {1000 * self.checked_spacing:g} mm of body travel apart along every motion, "
+            f"for {radius}"
+        )
 
     @property
     def duration_ratio(self) -> float:
@@ -522,6 +546,12 @@ class KAT(ob.Planner):
             return self.options.body_radius
         return capabilities(self._csi.getStateValidityChecker()).radius()
 
+    def _radius_from(self) -> str:
+        """Where :meth:`body_radius` comes from: "option", "checker" or "default"."""
+        if self.options.body_radius > 0:
+            return "option"
+        return "checker" if capabilities(self._csi.getStateValidityChecker()).body_radius is not None else "default"
+
     def length_scale(self) -> float:
         """Factor on the lengths of :data:`SCALED_LENGTHS`: the option, else the body radius over the reference.
 
@@ -666,6 +696,7 @@ class KAT(ob.Planner):
         r.certified, r.safety_margin = check.certified, o.safety_margin
         r.min_clearance, r.min_clearance_time = check.min_clearance, check.min_clearance_time
         r.certified_clearance = check.certified_clearance
+        r.checked_spacing, r.body_radius, r.body_radius_from = check.spacing, view.body_radius, self._radius_from()
         r.window_clearances = env.window_clearances(check.motion_clearances)
         r.lower_bound = point_mass_time(start[:3], goal_pose[:3], model)
         self._record_path(states, durations)
@@ -674,7 +705,7 @@ class KAT(ob.Planner):
         ou.OMPL_INFORM(
             f"KAT: solved in {r.stage_times['total']:.2f} s ({times}), {r.passages} passage(s), escape speeds "
             f"{r.escape_speeds} m/s, flight {r.path_duration:.2f} s ({r.duration_ratio:.1f} x the point-mass bound), "
-            f"smallest clearance {1000 * r.min_clearance:.1f} mm"
+            f"clearance {r.clearance_statement()}"
         )
         return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
 

@@ -73,6 +73,11 @@ class PathCheck:
         Proven lower bound of the continuous clearance over the whole path [m] (0 when not certified).
     motion_clearances : tuple of float
         Smallest clearance measured along each motion, its end state included [m].
+    spacing : float
+        Without certification, the largest body travel between the states checked along a motion
+        [m] (:data:`FALLBACK_RESOLUTION`), bounded for a body of ``body_radius``; 0 when certified.
+    body_radius : float
+        The body radius [m] the motions' travel was bounded with.
     """
 
     ok: bool
@@ -86,6 +91,8 @@ class PathCheck:
     min_clearance_time: float = 0.0
     certified_clearance: float = 0.0
     motion_clearances: tuple[float, ...] = ()
+    spacing: float = 0.0
+    body_radius: float = 0.0
 
 
 def check_path(
@@ -224,6 +231,8 @@ def check_path(
         min_clearance_time=best_time,
         certified_clearance=min(lowest, c_prev) if has_clearance else 0.0,
         motion_clearances=tuple(per_motion),
+        spacing=0.0 if has_clearance else FALLBACK_RESOLUTION,
+        body_radius=radius,
     )
     if goal is not None:
         dist = float(goal.distanceGoal(path.getState(n - 1))) if hasattr(goal, "distanceGoal") else 0.0
