@@ -36,6 +36,12 @@ def exercise(nn: NearestNeighbors, make_rows, make_query, rng: np.random.Generat
             victim = list(points)[rng.integers(len(points))]
             nn.remove(victim)
             del points[victim]
+        elif r < 0.65:  # a batch of queries, as a planner's samples drawn ahead
+            batch = np.stack([make_query() for _ in range(4)])
+            ids, d2 = nn.nearest_many(batch)
+            assert ids.tolist() == [brute_nearest(points, q) for q in batch]
+            assert np.allclose(d2, [min(((points[i] - q) ** 2).sum(axis=1)) for i, q in zip(ids, batch, strict=True)])
+            checked += len(batch)
         else:
             q = fixed if r < 0.8 else make_query()  # a repeated query point, as a fixed goal state
             got = nn.nearest(q)
@@ -55,6 +61,22 @@ def test_real_vector_points_match_brute_force(buffer_factor: float) -> None:
     nn = NearestNeighbors(3, min_buffer=8, buffer_factor=buffer_factor)
     checked = exercise(nn, lambda: rng.uniform(-1, 1, (1, 3)), lambda: rng.uniform(-1, 1, 3), rng, 3000)
     assert checked > 500
+
+
+def test_batched_queries_without_removals_match_brute_force() -> None:
+    """The kd-tree and buffer scanned once for a batch (no removed rows): each row's answer is exact."""
+    rng = np.random.default_rng(3)
+    nn = NearestNeighbors(3, min_buffer=8)
+    points: dict[int, np.ndarray] = {}
+    for node in range(600):
+        points[node] = rng.uniform(-1, 1, (1, 3))
+        nn.add(points[node], node)
+        if node % 50 == 49:
+            batch = rng.uniform(-1, 1, (16, 3))
+            ids, d2 = nn.nearest_many(batch)
+            assert ids.tolist() == [brute_nearest(points, q) for q in batch]
+            assert np.allclose(d2, [((points[i][0] - q) ** 2).sum() for i, q in zip(ids, batch, strict=True)])
+    assert nn._tree is not None and nn._buf_n > 0  # both parts answered
 
 
 def random_se3(space: ob.SE3StateSpace, sampler: ob.StateSampler) -> ob.State:

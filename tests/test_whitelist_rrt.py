@@ -7,13 +7,15 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 import pytest
 
 from kat_ompl.errors import KATError, OptionsError
-from kat_ompl.planners.whitelist_rrt import WhitelistRRT, WhitelistRRTOptions
+from kat_ompl.planners.whitelist_rrt import UNIFORM_BATCH, WhitelistRRT, WhitelistRRTOptions, _UniformSamples
+from kat_ompl.toolkit.nearest import NearestNeighbors, embedding_for
 
 from .conftest import CountingCondition, benchmark_log
 
@@ -268,3 +270,46 @@ def test_unsupported_space_is_refused() -> None:
     si = ob.SpaceInformation(ob.SE2StateSpace())
     with pytest.raises(KATError, match="SE2StateSpace"):
         WhitelistRRT(si)
+
+
+def test_samples_drawn_ahead_get_the_nearest_node_of_the_tree_as_it_is_when_taken() -> None:
+    """Nodes added between a batch's draw and a sample's turn are compared too; the samples are the sampler's."""
+    ss = se3_setup(free)
+    si = ss.getSpaceInformation()
+    si.setup()
+    embedding = embedding_for(si.getStateSpace())
+    tree = NearestNeighbors(embedding.dim, min_buffer=8)
+    ou.RNG.setSeed(5)
+    samples = _UniformSamples(si, si.allocStateSampler(), embedding)
+    ou.RNG.setSeed(5)
+    reference, expected = si.allocStateSampler(), si.allocState()
+    nodes: list[ob.State] = []
+
+    def add(state: ob.State) -> None:
+        copy = si.allocState()
+        si.copyState(copy, state)
+        nodes.append(copy)
+        rows = embedding.rows(copy)
+        tree.add(rows, len(nodes) - 1)
+        samples.added(rows, len(nodes) - 1)
+
+    start = si.allocState()
+    start.setXYZ(*START)
+    start.rotation().setIdentity()
+    add(start)
+    for k in range(3 * UNIFORM_BATCH + 5):
+        state, near = samples.take(tree)
+        reference.sampleUniform(expected)
+        assert xyz(state) == xyz(expected)
+        v = embedding.vector(state)
+        brute = min(range(len(nodes)), key=lambda i: float(((embedding.rows(nodes[i]) - v) ** 2).sum(axis=1).min()))
+        assert near == brute
+        if k % 3:
+            add(state)  # as an extension that succeeded: the later samples of the batch must see it
+        if k == 10:  # many nodes within one batch (goal-biased extensions draw no uniform sample)
+            for x in np.linspace(-1.9, 1.9, UNIFORM_BATCH):
+                extra = si.allocState()
+                extra.setXYZ(float(x), -float(x), 0.5)
+                extra.rotation().setIdentity()
+                add(extra)
+    assert len(samples._new_rows) > 2 * UNIFORM_BATCH  # the store of new rows grew within a batch

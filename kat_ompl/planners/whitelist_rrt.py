@@ -17,12 +17,13 @@ import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
+import numpy as np
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 
 from ..options import ConfigurablePlanner, Options, option
-from ..toolkit.nearest import NearestNeighbors, embedding_for
+from ..toolkit.nearest import NearestNeighbors, StateEmbedding, embedding_for
 
 __all__ = ["WhitelistRRT", "WhitelistRRTOptions"]
 
@@ -129,6 +130,7 @@ class WhitelistRRT(ob.Planner):
         self._embedding = embedding_for(si.getStateSpace())
         self._rng = ou.RNG()
         self._sampler: ob.StateSampler | None = None
+        self._samples: _UniformSamples | None = None
         self._max_distance = 0.0
         self._states: list[ob.State] = []
         self._parents: list[int] = []
@@ -188,6 +190,7 @@ class WhitelistRRT(ob.Planner):
         super().clear()
         self._configure_range()
         self._sampler = None
+        self._samples = None
         self._states = []
         self._parents = []
         self._domain = []
@@ -254,7 +257,10 @@ class WhitelistRRT(ob.Planner):
         domain = self._domain
         embed = self._embedding.vector
         states = self._states
-        rstate = si.allocState()
+        if self._samples is None:
+            self._samples = _UniformSamples(si, sampler, self._embedding)
+        samples = self._samples
+        gstate = si.allocState()
         xstate = si.allocState()
         ou.OMPL_INFORM(f"{_NAME}: Starting planning with {len(states)} states already in datastructure")
 
@@ -264,14 +270,14 @@ class WhitelistRRT(ob.Planner):
             candidates = self._whitelist if use_whitelist else self._tree
             biased = biased and len(candidates) > 0
             if biased:
+                rstate = gstate
                 goal.sampleGoal(rstate)
                 near = candidates.nearest(embed(rstate))
                 if use_whitelist:
                     self._whitelist.remove(near)
                 self.goal_bias_nodes.append(near)
             else:
-                sampler.sampleUniform(rstate)
-                near = self._tree.nearest(embed(rstate))
+                rstate, near = samples.take(self._tree)
             nstate = states[near]
             target = rstate
             d = si.distance(nstate, rstate)
@@ -314,6 +320,8 @@ class WhitelistRRT(ob.Planner):
         self._domain.append(math.inf)
         rows = self._embedding.rows(copy)
         self._tree.add(rows, node)
+        if self._samples is not None:
+            self._samples.added(rows, node)
         if self.options.whitelist:
             self._whitelist.add(rows, node)
         return node
@@ -335,6 +343,63 @@ class WhitelistRRT(ob.Planner):
             node = self._parents[node]
         branch.reverse()
         return branch
+
+
+UNIFORM_BATCH = 64
+"""Uniform samples :class:`_UniformSamples` draws at a time."""
+
+
+class _UniformSamples:
+    """The planner's uniform samples drawn :data:`UNIFORM_BATCH` at a time, each with its nearest tree node.
+
+    The nearest nodes of a batch are found in one query among the nodes of the tree when it is drawn
+    (:meth:`~kat_ompl.toolkit.nearest.NearestNeighbors.nearest_many`), and a sample taken later is also
+    compared with the nodes added since: each answer is the nearest node of the tree as it is when the
+    sample is taken, and the samples are the sampler's, in its order. So the planner does what one
+    query per sample does, without paying a kd-tree query's Python overhead for each.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, sampler: ob.StateSampler, embedding: StateEmbedding) -> None:
+        self._sampler = sampler
+        self._embedding = embedding
+        self._states = [si.allocState() for _ in range(UNIFORM_BATCH)]
+        self._vectors = np.empty((UNIFORM_BATCH, embedding.dim))
+        self._near = np.empty(0, dtype=np.int64)
+        self._d2 = np.empty(0)
+        self._next = UNIFORM_BATCH
+        self._new_rows = np.empty((2 * UNIFORM_BATCH, embedding.dim))  # rows of the nodes added since the draw
+        self._new_ids = np.empty(2 * UNIFORM_BATCH, dtype=np.int64)
+        self._new = 0
+
+    def added(self, rows: np.ndarray, node: int) -> None:
+        """Note a node added to the tree after the current batch was drawn."""
+        n, k = self._new, len(rows)
+        if n + k > len(self._new_rows):
+            self._new_rows = np.resize(self._new_rows, (2 * (n + k), self._embedding.dim))
+            self._new_ids = np.resize(self._new_ids, 2 * (n + k))
+        self._new_rows[n : n + k] = rows
+        self._new_ids[n : n + k] = node
+        self._new = n + k
+
+    def take(self, tree: NearestNeighbors) -> tuple[ob.State, int]:
+        """The next uniform sample (valid until the next batch is drawn) and the id of its nearest node in ``tree``."""
+        if self._next == UNIFORM_BATCH:
+            for k, state in enumerate(self._states):
+                self._sampler.sampleUniform(state)
+                self._vectors[k] = self._embedding.vector(state)
+            self._near, self._d2 = tree.nearest_many(self._vectors)
+            self._next = 0
+            self._new = 0
+        k = self._next
+        self._next += 1
+        near = int(self._near[k])
+        if self._new:
+            diff = self._new_rows[: self._new] - self._vectors[k]
+            d2 = np.einsum("ij,ij->i", diff, diff)
+            j = int(d2.argmin())
+            if d2[j] < self._d2[k]:
+                near = int(self._new_ids[j])
+        return self._states[k], near
 
 
 def _goal_test(goal: ob.Goal) -> Callable[[ob.State], tuple[bool, float]]:

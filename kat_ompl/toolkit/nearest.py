@@ -189,7 +189,10 @@ class NearestNeighbors:
         """
         if not self._rows:
             raise LookupError("NearestNeighbors: no entries")
-        q = np.asarray(vec, dtype=float)
+        return self._nearest(np.asarray(vec, dtype=float))[1]
+
+    def _nearest(self, q: np.ndarray) -> tuple[float, int]:
+        """Squared distance and id of the entry nearest to ``q`` (the structure not empty)."""
         best_d2 = math.inf
         best = -1
         n = self._buf_n
@@ -201,11 +204,50 @@ class NearestNeighbors:
             best = int(self._buf_ids[i])
         tree = self._tree
         if tree is None or tree.n == self._dead_rows:
-            return best
+            return best_d2, best
         d, node = self._tree_nearest(q, tree)
         if self._wasted > _WASTE_PER_ROW * tree.n:
             self._rebuild()
-        return node if d * d < best_d2 else best
+        return (d * d, node) if d * d < best_d2 else (best_d2, best)
+
+    def nearest_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ids of the entries nearest to each row of ``points``, and the squared distances to them.
+
+        The answers of :meth:`nearest` row by row (up to rounding between entries at the same
+        distance), in one kd-tree query and one scan of the buffer for all rows: a planner that draws
+        its uniform samples ahead pays the Python cost of a query once per batch.
+
+        Parameters
+        ----------
+        points : (k, dim) float
+
+        Raises
+        ------
+        LookupError
+            If the structure is empty.
+        """
+        if not self._rows:
+            raise LookupError("NearestNeighbors: no entries")
+        q = np.asarray(points, dtype=float)
+        if self._dead_rows:  # removed entries still in the kd-tree: row by row
+            found = [self._nearest(row) for row in q]
+            return np.array([i for _, i in found], dtype=np.int64), np.array([d2 for d2, _ in found])
+        best_d2 = np.full(len(q), math.inf)
+        best = np.full(len(q), -1, dtype=np.int64)
+        n = self._buf_n
+        if n:
+            d2 = np.zeros((len(q), n))
+            for k in range(self.dim):
+                d2 += (q[:, k, np.newaxis] - self._buf[np.newaxis, :n, k]) ** 2
+            j = d2.argmin(axis=1)
+            best_d2 = d2[np.arange(len(q)), j]
+            best = self._buf_ids[j]
+        if self._tree is not None:
+            d, i = self._tree.query(q)
+            nearer = d * d < best_d2
+            best_d2 = np.where(nearer, d * d, best_d2)
+            best = np.where(nearer, self._tree_ids[i], best)
+        return best, best_d2
 
     def _tree_nearest(self, q: np.ndarray, tree: cKDTree) -> tuple[float, int]:
         """Distance and id of the nearest live kd-tree row, ``(inf, -1)`` if there is none.
