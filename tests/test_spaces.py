@@ -10,6 +10,7 @@ from ompl import geometric as og
 from kat_ompl.dynamics.model import QuadrotorModel, integrate
 from kat_ompl.dynamics.propagator import QuadrotorPropagator, attach, propagator_of
 from kat_ompl.dynamics.spaces import (
+    StateWriter,
     array_to_pose,
     array_to_state,
     make_control_space,
@@ -40,6 +41,21 @@ def test_state_vector_round_trip_keeps_the_quaternion_order(setup, rng) -> None:
     pose = si.allocState()[0]
     array_to_pose([1, 2, 3, 0, 0, 0, 2.0], pose)  # normalized on the way in
     assert np.allclose(pose_to_array(pose), [1, 2, 3, 0, 0, 0, 1])
+
+
+def test_a_state_writer_writes_what_array_to_state_writes(setup, rng) -> None:
+    si = setup.getSpaceInformation()
+    written, expected = si.allocState(), si.allocState()
+    write = StateWriter(written)
+    for _ in range(20):
+        s = random_aggressive_state(rng)
+        s[3:7] *= rng.uniform(0.5, 2.0)  # not unit: normalized alike
+        write(s)
+        array_to_state(s, expected)
+        assert state_to_array(written).tolist() == state_to_array(expected).tolist()
+        write(list(s[:7]))  # a pose: at rest
+        array_to_state([*s[:7], *[0.0] * 6], expected)
+        assert state_to_array(written).tolist() == state_to_array(expected).tolist()
 
 
 def test_ompl_propagation_is_the_model(setup, rng) -> None:

@@ -26,6 +26,7 @@ from .model import BODY_RATE, QUATERNION, VELOCITY, QuadrotorModel
 __all__ = [
     "PositionProjection",
     "RATE_WEIGHT",
+    "StateWriter",
     "VELOCITY_WEIGHT",
     "array_to_pose",
     "array_to_state",
@@ -157,6 +158,40 @@ def array_to_state(vec: Vector, state: Any) -> None:
     v, w = state[1], state[2]
     v[0], v[1], v[2] = float(vec[7]), float(vec[8]), float(vec[9])
     w[0], w[1], w[2] = float(vec[10]), float(vec[11]), float(vec[12])
+
+
+class StateWriter:
+    """:func:`array_to_state` into one compound quadrotor state, with its parts looked up once.
+
+    ``writer(vec)`` writes a 13-vector, or a 7-vector pose at rest (zero velocity and body rate),
+    with the same numbers as :func:`array_to_state` (the quaternion normalized); a checker that
+    writes many states into one scratch state saves the lookups of its subspaces each time.
+
+    Parameters
+    ----------
+    state : OMPL compound state
+        Of :func:`make_state_space`; kept, and written by every call.
+    """
+
+    def __init__(self, state: Any) -> None:
+        self.state = state
+        self._pose = state[0]
+        self._rotation = self._pose.rotation()
+        self._velocity = state[1]
+        self._rate = state[2]
+
+    def __call__(self, vec: Vector) -> None:
+        x, y, z, qw, qx, qy, qz = (float(v) for v in vec[:7])
+        n = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
+        self._pose.setXYZ(x, y, z)
+        r = self._rotation
+        r.w, r.x, r.y, r.z = qw / n, qx / n, qy / n, qz / n
+        v, w = self._velocity, self._rate
+        if len(vec) == 7:
+            v[0] = v[1] = v[2] = w[0] = w[1] = w[2] = 0.0
+        else:
+            v[0], v[1], v[2] = float(vec[7]), float(vec[8]), float(vec[9])
+            w[0], w[1], w[2] = float(vec[10]), float(vec[11]), float(vec[12])
 
 
 def state_gap(a: Vector, b: Vector) -> float:

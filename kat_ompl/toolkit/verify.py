@@ -33,7 +33,7 @@ from ompl import control as oc
 from ..dynamics.limits import motion_bounds
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
-from ..dynamics.spaces import array_to_state, state_gap, state_to_array
+from ..dynamics.spaces import StateWriter, state_gap, state_to_array
 from .capabilities import capabilities
 from .certify import MotionCertifier
 
@@ -150,12 +150,14 @@ def check_path(
     def bad(reason: str) -> PathCheck:
         return PathCheck(False, reason, worst, math.inf, margin=margin)
 
+    write = StateWriter(scratch)
+
     def valid(s: Any) -> bool:
-        array_to_state(s, scratch)
+        write(s)
         return bool(si.satisfiesBounds(scratch) and si.isValid(scratch))
 
     def clearance(s: Any) -> float:
-        array_to_state(s, scratch)
+        write(s)
         return float(checker.clearance(scratch))
 
     if n == 0:

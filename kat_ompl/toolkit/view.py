@@ -19,7 +19,7 @@ from ompl import control as oc
 
 from ..dynamics.model import QUATERNION
 from ..dynamics.rotations import slerp
-from ..dynamics.spaces import array_to_state
+from ..dynamics.spaces import StateWriter
 from ..setup.setups import SceneValidityChecker
 from ..typed import Vector
 from ..world.collision import CollisionChecker
@@ -77,8 +77,9 @@ class ProblemView:
         self.resolution = resolution
         self.body_radius = body_radius
         self._scratch = si.allocState()
+        self._writer = StateWriter(self._scratch)
         self._at_rest = si.allocState()  # for first_valid_attitude: rates stay zero, only the pose is written
-        array_to_state([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, *ZERO_RATES], self._at_rest)
+        StateWriter(self._at_rest)([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
         self._at_rest_rotation = self._at_rest[0].rotation()
         self._orders: dict[tuple[int, int], tuple[int, ...]] = {}
         self._checker = si.getStateValidityChecker()
@@ -124,7 +125,7 @@ class ProblemView:
             raise PlanningInterrupted
 
     def _write(self, s: Vector) -> None:
-        array_to_state(s if len(s) == 13 else list(s[:7]) + list(ZERO_RATES), self._scratch)
+        self._writer(s if len(s) == 13 else s[:7])
 
     def _direct_pose(self, s: Vector) -> tuple[tuple[float, float, float], tuple[float, float, float, float]] | None:
         """The position and unit quaternion OMPL would hold after :meth:`_write`, or None when out of bounds.
