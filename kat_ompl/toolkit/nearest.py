@@ -187,9 +187,12 @@ class NearestNeighbors:
         LookupError
             If the structure is empty.
         """
+        self._require_entries()
+        return self._nearest(np.asarray(vec, dtype=float))[1]
+
+    def _require_entries(self) -> None:
         if not self._rows:
             raise LookupError("NearestNeighbors: no entries")
-        return self._nearest(np.asarray(vec, dtype=float))[1]
 
     def _nearest(self, q: np.ndarray) -> tuple[float, int]:
         """Squared distance and id of the entry nearest to ``q`` (the structure not empty)."""
@@ -217,17 +220,9 @@ class NearestNeighbors:
         distance), in one kd-tree query and one scan of the buffer for all rows: a planner that draws
         its uniform samples ahead pays the Python cost of a query once per batch.
 
-        Parameters
-        ----------
-        points : (k, dim) float
-
-        Raises
-        ------
-        LookupError
-            If the structure is empty.
+        ``points`` is ``(k, dim)``; an empty structure raises ``LookupError`` as :meth:`nearest` does.
         """
-        if not self._rows:
-            raise LookupError("NearestNeighbors: no entries")
+        self._require_entries()
         q = np.asarray(points, dtype=float)
         if self._dead_rows:  # removed entries still in the kd-tree: row by row
             found = [self._nearest(row) for row in q]
