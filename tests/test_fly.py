@@ -53,10 +53,17 @@ position = [1.1, 0.0, 1.5]
 """
 
 
-def _flight(model: QuadrotorModel, goal: tuple[float, float, float], seconds: float = 5.0) -> Trajectory:
-    """A planned flight of ``model``: from hover at the scene's start towards ``goal`` with its tracking controller."""
-    ctrl = GeometricController(model, ControllerGains(position_frequency=2.5))  # a soft step: no overshoot
-    s = [-1.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+def _flight(
+    model: QuadrotorModel,
+    goal: tuple[float, float, float],
+    seconds: float = 5.0,
+    start: float = -1.0,
+    frequency: float = 2.5,
+) -> Trajectory:
+    """A planned flight of ``model``: from hover at ``(start, 0, 1.5)`` [m] (the scene's start by default) towards
+    ``goal`` [m] with its tracking controller, position loop at ``frequency`` [rad/s] (critically damped)."""
+    ctrl = GeometricController(model, ControllerGains(position_frequency=frequency))  # a soft step: no overshoot
+    s = [start, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     states, controls = [s], []
     for _ in range(round(seconds / 0.02)):
         u = ctrl.track(s, goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
@@ -74,24 +81,33 @@ def _write_plan(folder: Path, traj: Trajectory, name: str = "traj") -> Path:
 
 @pytest.fixture(scope="module")
 def short_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 5 s flight from x = -1 to hover at x = 0.745, 5 mm from the box."""
-    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5)))
+    """A 2.5 s flight from x = 0 to hover at x = 0.744 (its goal 0.745), 6 mm from the box."""
+    traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5), 2.5, start=0.0, frequency=4.0)
+    return _write_plan(tmp_path_factory.mktemp("fly"), traj)
 
 
 @pytest.fixture(scope="module")
 def clear_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 3 s flight from x = -1 to hover at x = 0.6, 15 cm from the box."""
-    return _write_plan(tmp_path_factory.mktemp("fly_clear"), _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 3.0))
+    """A 1 s flight from x = 0.2 towards a hover at x = 0.6, ending at x = 0.50, 25 cm from the box."""
+    traj = _flight(QuadrotorModel(), (0.6, 0.0, 1.5), 1.0, start=0.2)
+    return _write_plan(tmp_path_factory.mktemp("fly_clear"), traj)
 
 
 @pytest.fixture(scope="module")
 def opening(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The first 0.7 s of ``short_plan``: its fastest part (up to 1.9 m/s), a seventh of its simulation steps.
+    """The first 0.7 s of a 5 s flight from x = -1 to x = 0.745: its fastest part (up to 1.9 m/s).
 
-    For the tests of the trial machinery (seeds, workers, Dask, the command's files) and of the drag, whose
-    largest tracking errors over the whole of ``short_plan`` all come within these 0.7 s.
+    For the tests of the drag and of the wind observer, whose largest tracking errors over the whole 5 s
+    flight all come within these 0.7 s.
     """
     return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.7))
+
+
+@pytest.fixture(scope="module")
+def brief(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first 0.26 s of the same flight: for the tests of the trial machinery (seeds, workers, Dask, the
+    command's files and options), which need a flight to run, not a long one."""
+    return _write_plan(tmp_path_factory.mktemp("fly"), _flight(QuadrotorModel(), (0.745, 0.0, 1.5), seconds=0.26))
 
 
 def test_rotorpy_allocation_is_our_mixer() -> None:
@@ -130,15 +146,15 @@ def test_nominal_execution_follows_the_plan(short_plan: Path) -> None:
     assert result.min_clearance == pytest.approx(expected, abs=0.001)
 
 
-def test_a_plan_shifted_onto_the_box_fails(tmp_path: Path) -> None:
-    traj = _flight(QuadrotorModel(), (0.745, 0.0, 1.5))
+def test_a_plan_shifted_onto_the_box_fails(short_plan: Path, tmp_path: Path) -> None:
+    traj = read_plan(short_plan).trajectory
     shifted = traj.states.copy()
-    shifted[:, 0] += 0.01  # a few millimetres into the box at the end
+    shifted[:, 0] += 0.03  # 2.4 cm into the box at the end, in contact from about 1.3 s on
     plan = read_plan(_write_plan(tmp_path, Trajectory(shifted, traj.controls, traj.durations)))
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0)
     assert not result.passed
     assert result.failed_at == "obstacle 0" and result.min_clearance == 0.0
-    assert 0.0 < result.contact_time < 5.0
+    assert 0.0 < result.contact_time < traj.times[-1]
 
 
 def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
@@ -153,22 +169,22 @@ def test_a_graze_between_steps_is_found(short_plan: Path) -> None:
     assert monitor.step(p0, level, p1, level) == 0
 
 
-def test_same_seed_same_trials(opening: Path) -> None:
-    a = run_trials(opening, NAMED["indoor"], 7, 2)
-    b = run_trials(opening, NAMED["indoor"], 7, 2, workers=2)
-    c = run_trials(opening, NAMED["indoor"], 8, 1)
+def test_same_seed_same_trials(brief: Path) -> None:
+    a = run_trials(brief, NAMED["indoor"], 7, 2)
+    b = run_trials(brief, NAMED["indoor"], 7, 2, workers=2)
+    c = run_trials(brief, NAMED["indoor"], 8, 1)
     assert [r.record() for r in a] == [r.record() for r in b]
     assert a[0].disturbance != a[1].disturbance
     assert a[0].record() != c[0].record()
 
 
 @pytest.mark.slow  # starts a Dask scheduler and a worker process
-def test_trials_on_a_dask_cluster_are_the_local_trials(opening: Path) -> None:
+def test_trials_on_a_dask_cluster_are_the_local_trials(brief: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="the Dask path needs dask[distributed]")
-    local = run_trials(opening, NAMED["indoor"], 3, 2)
+    local = run_trials(brief, NAMED["indoor"], 3, 2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            remote = run_trials(opening, NAMED["indoor"], 3, 2, client=client)
+            remote = run_trials(brief, NAMED["indoor"], 3, 2, client=client)
     assert [r.record() for r in remote] == [r.record() for r in local]
 
 
@@ -244,9 +260,9 @@ def test_wilson_interval_by_hand() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_cli_writes_trials_summary_and_figure(opening: Path, tmp_path: Path, capsys) -> None:
+def test_cli_writes_trials_summary_and_figure(brief: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["fly", str(opening), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
+    assert main(["fly", str(brief), "--trials", "2", "--disturbance", "nominal", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "all windows: 2/2 = 100%" in text
     for name in ("trials.csv", "fly.json", "paths.npz", "fly.png"):
@@ -366,13 +382,13 @@ def test_each_controller_flies_a_short_plan_undisturbed(clear_plan: Path, contro
     plan = read_plan(clear_plan)
     result = fly_trial(plan, build_reference(plan.trajectory, plan.model), NAMED["nominal"], 1, 0, None, controller)
     # passed: no contact, and it ended within the goal tolerance (SE3Control, with no feed-forward of the
-    # planned body rates, lags this plan's first pitch-up by decimetres: tracking error is not asserted)
+    # planned body rates, lags this plan's first pitch-up by centimetres: tracking error is not asserted)
     assert result.passed and result.end_error < plan.scene.goal_tolerance
 
 
-def test_cli_records_the_controller_and_refuses_an_unknown_one(clear_plan: Path, tmp_path: Path, capsys) -> None:
+def test_cli_records_the_controller_and_refuses_an_unknown_one(brief: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "se3"
-    args = ["fly", str(clear_plan), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
+    args = ["fly", str(brief), "--trials", "1", "--disturbance", "nominal", "--out", str(out)]
     assert main([*args, "--controller", "se3"]) == 0
     assert "controller se3" in capsys.readouterr().out
     doc = json.loads((out / "fly.json").read_text())
@@ -381,3 +397,19 @@ def test_cli_records_the_controller_and_refuses_an_unknown_one(clear_plan: Path,
     assert main([*args, "--controller", "pid"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "--controller: got 'pid', known: kat, se3" in err
+
+
+def test_cli_takes_a_bundled_scene_name(tmp_path: Path, capsys) -> None:
+    """``--scene one_wall_0`` finds the bundled scene, as ``kat plan one_wall_0`` does."""
+    scene = load_scene(SCENES / "one_wall_0.toml")
+    model = scene.model
+    hover = np.concatenate([scene.start.position, [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    traj = Trajectory(np.tile(hover, (6, 1)), np.full((5, 4), model.mass * model.gravity / 4), np.full(5, 0.02))
+    plan = write_plan(tmp_path / "t.csv", Plan(traj, scene, Path("moved/one_wall_0.toml"), model))
+    args = ["fly", str(plan), "--trials", "1", "--disturbance", "nominal", "--out", str(tmp_path / "fly")]
+    assert main(args) == 2  # the JSON's scene file is not there
+    assert "give it with --scene" in capsys.readouterr().err
+    assert main([*args, "--scene", "one_wall_9"]) == 2
+    assert "one_wall_9: no such scene file, and no bundled scene of that name" in capsys.readouterr().err
+    assert main([*args, "--scene", "one_wall_0"]) == 0
+    assert "plan: " + str(plan) + " (one_wall_0, 0.10 s, 1 windows)" in capsys.readouterr().out

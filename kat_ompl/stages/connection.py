@@ -28,8 +28,9 @@ flight fails its certificate is flown again gentler, up to ``retries`` times.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -49,6 +50,7 @@ __all__ = [
     "FlightLimits",
     "Hermite",
     "cheapest_sequence",
+    "aimed",
     "direct_time",
     "fly_path",
     "level_pose",
@@ -141,10 +143,7 @@ class Hermite:
         self.duration = duration
         self.start, self.end = tuple(start), tuple(end)
         # coefficients of the d-th derivative, lowest power first
-        self._rates = [
-            np.array([math.perm(p, d) for p in range(d, n)], dtype=float)[:, None] * self.coefficients[d:]
-            for d in range(4)
-        ]
+        self._rates = [_falling(n, d)[:, None] * self.coefficients[d:] for d in range(4)]
 
     def _rate(self, t: float, d: int) -> np.ndarray:
         c = self._rates[d]
@@ -162,6 +161,17 @@ class Hermite:
         """Third rate (4,) at ``t`` (clamped to ``[0, T]``)."""
         return self._rate(min(max(t, 0.0), self.duration), 3)
 
+    def rates(self, times: np.ndarray, d: int) -> np.ndarray:
+        """The ``d``-th rate at each of ``times`` (in ``[0, T]``), as an array ``(len(times), 4)``."""
+        c = self._rates[d]
+        return (times[:, None] ** np.arange(len(c))) @ c
+
+
+@functools.cache
+def _falling(n: int, d: int) -> np.ndarray:
+    """``p (p - 1) ... (p - d + 1)`` for the powers ``p = d .. n - 1``."""
+    return np.array([math.perm(p, d) for p in range(d, n)], dtype=float)
+
 
 def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: int = 40) -> bool:
     """Whether the reference stays inside ``limits``, or inside what its own ends already ask for.
@@ -170,24 +180,22 @@ def _within(q: Hermite, model: QuadrotorModel, limits: FlightLimits, samples: in
     the limits; the reference may then reach its ends' values but not go beyond them, nor beyond the
     model's own total thrust ``4 f_max``.
     """
-    ends = [q(0.0), q(q.duration)]
-    speed = max([limits.max_speed] + [math.hypot(*v[:3]) for _, v, _ in ends])
-    yaw_rate = max([limits.yaw_rate] + [abs(v[3]) for _, v, _ in ends])
-    thrusts = [a[:3] + model.gravity * E3 for _, _, a in ends]
+    ends = [q.start, q.end]  # the values the polynomial meets at 0 and T
+    speed = max([limits.max_speed] + [_norm(e[1]) for e in ends])
+    yaw_rate = max([limits.yaw_rate] + [abs(e[1][3]) for e in ends])
+    thrusts = [e[2][:3] + model.gravity * E3 for e in ends]
     f_max = min(
         4.0 * model.max_thrust / model.mass,
         max([limits.thrust_fraction * 4.0 * model.max_thrust / model.mass] + [_norm(f) for f in thrusts]),
     )
     cos_tilt = min([math.cos(limits.max_tilt)] + [f[2] / _norm(f) for f in thrusts])
-    for k in range(samples + 1):
-        _, v, a = q(q.duration * k / samples)
-        if math.hypot(v[0], v[1], v[2]) > speed * (1 + 1e-9) or abs(v[3]) > yaw_rate * (1 + 1e-9):
-            return False
-        thrust = a[:3] + model.gravity * E3
-        n = _norm(thrust)
-        if n > f_max * (1 + 1e-9) or thrust[2] < cos_tilt * n - 1e-9:
-            return False
-    return True
+    times = q.duration * np.arange(samples + 1) / samples
+    v, a = q.rates(times, 1), q.rates(times, 2)
+    if np.any(np.linalg.norm(v[:, :3], axis=1) > speed * (1 + 1e-9)) or np.any(np.abs(v[:, 3]) > yaw_rate * (1 + 1e-9)):
+        return False
+    thrust = a[:, :3] + model.gravity * E3
+    n = np.linalg.norm(thrust, axis=1)
+    return not (np.any(n > f_max * (1 + 1e-9)) or np.any(thrust[:, 2] < cos_tilt * n - 1e-9))
 
 
 def _norm(v: np.ndarray) -> float:
@@ -225,12 +233,26 @@ def timed_reference(
         abs(end[0][3] - start[0][3]) / limits.yaw_rate,
     )
     start = tuple(start[:3])  # the tracking controller takes over from any state: no jerk asked of the start
+    below = 0.0  # a duration that does not fit (0: none tried)
     while not _within(Hermite(start, end, t), model, limits):
-        t *= 1.05
+        below, t = t, t * CLIMB
         if t > MAX_CONNECTION_TIME:
             return None
+    while below and t > below * REFINE:  # the first fit lies between below and t: halve the bracket
+        middle = math.sqrt(below * t)
+        if _within(Hermite(start, end, middle), model, limits):
+            t = middle
+        else:
+            below = middle
     steps = max(1, math.ceil(t * slow_down / period - 1e-9))
     return Hermite(start, end, steps * period)
+
+
+CLIMB = 1.2
+"""Factor by which :func:`timed_reference` lengthens a duration that does not fit."""
+
+REFINE = 1.02
+"""Ratio to which :func:`timed_reference` narrows the bracket of the shortest duration that fits."""
 
 
 def _level_setup(
@@ -524,6 +546,7 @@ def fly_path(
     route_time: float,
     retries: int = 3,
     guide: np.ndarray | None = None,
+    aim_rounds: int = 0,
 ) -> Flight:
     """Fly from ``start`` through ``pieces`` and hold the goal until ``arrived`` (see the module docstring).
 
@@ -531,7 +554,8 @@ def fly_path(
     state for the first) and ends at ``piece.entry``; a connection that needs a route has
     ``route_time`` [s] to find it (half for a route that keeps ``limits.route_clearance``); when a
     ``guide`` path ``(n, 4)`` of ``(x, y, z, yaw)`` is given (the holonomic path), its part between the
-    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`).
+    connection's ends is its route when RRTConnect finds none in its time (:func:`route_along`). With
+    ``aim_rounds`` > 0 a connection into a local path is aimed at it (:func:`aimed`).
     """
     rec = _Recorder(start, certifier)
     origin = boundary(model, start, [model.hover_thrust] * 4, yaw_of(start[QUATERNION]))
@@ -567,7 +591,10 @@ def fly_path(
                 if again is None or _same(again, legs):
                     continue  # no other reference to fly (between moving ends the limits may not change it)
                 legs = again
-            if _fly_legs(rec, legs, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
+            flown = legs
+            if piece.local is not None and aim_rounds:
+                flown = aimed(rec.states[-1], legs, model, ctrl, period, step, aim_rounds)
+            if _fly_legs(rec, flown, model, ctrl, period, step) and _follow(rec, piece.local, room, ctrl, period, step):
                 break
             rec.rewind(mark)
         else:
@@ -727,6 +754,59 @@ def _slower(q: Hermite, model: QuadrotorModel, limits: FlightLimits, period: flo
     return timed_reference(start, end, model, gentler, period)
 
 
+def aimed(
+    state: Vector,
+    legs: list[Hermite],
+    model: QuadrotorModel,
+    ctrl: GeometricController,
+    period: float,
+    step: float,
+    rounds: int,
+) -> list[Hermite]:
+    """The legs with the last one's end moved so that the tracked flight arrives where the reference ends.
+
+    The legs are flown from ``state`` in the model under the tracking controller (without the
+    certificate) and the last leg's end conditions (position, velocity, acceleration, jerk; not the
+    yaw) are moved by what the flight missed them by, ``rounds`` times: the tracking lag of
+    the model aimed off, so that the flight meets a local path in its own state. The legs are
+    returned unchanged when the first miss is larger than :data:`AIM_LIMIT` (a reference the
+    controller cannot follow is not made better by moving its end).
+    """
+    goal = legs[-1].end
+    aimed = list(legs)
+    mask = np.array([1.0, 1.0, 1.0, 0.0])
+    for k in range(rounds):
+        s = list(state)
+        u: Vector = [model.hover_thrust] * 4
+        for ref in _samples(aimed, period):
+            u = _track(ctrl, s, ref)
+            s = integrate(model, s, u, period, step)
+        got = boundary(model, s, u, float(goal[0][3]))
+        if k == 0 and _norm(got[0] - goal[0]) > AIM_LIMIT:
+            return legs
+        end = aimed[-1].end
+        moved = tuple(e - (x - g) * mask for e, x, g in zip(end, got, goal, strict=True))
+        aimed[-1] = Hermite(aimed[-1].start, moved, aimed[-1].duration)
+    return aimed
+
+
+AIM_LIMIT = 0.05
+"""Largest position miss [m] of a connection's flight that :func:`aimed` corrects."""
+
+
+def _samples(legs: Sequence[Hermite], period: float) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """``(p, v, a, j)`` of the legs at each control period, in order."""
+    for q in legs:
+        for k in range(round(q.duration / period)):
+            yield (*q(k * period), q.jerk(k * period))
+
+
+def _track(ctrl: GeometricController, s: Vector, ref: tuple[np.ndarray, ...]) -> Vector:
+    """The tracking controller's rotor thrusts at ``s`` for one reference sample ``(p, v, a, j)``."""
+    p, v, a, j = ref
+    return ctrl.track(s, p[:3], v[:3], a[:3], float(p[3]), j_d=j[:3], yaw_rate_d=float(v[3]))
+
+
 def _fly_legs(
     rec: _Recorder,
     legs: Sequence[Hermite],
@@ -735,14 +815,7 @@ def _fly_legs(
     period: float,
     step: float,
 ) -> bool:
-    for q in legs:
-        for k in range(round(q.duration / period)):
-            p, v, a = q(k * period)
-            j = q.jerk(k * period)
-            u = ctrl.track(rec.states[-1], p[:3], v[:3], a[:3], float(p[3]), j_d=j[:3], yaw_rate_d=float(v[3]))
-            if not rec.step(model, u, period, step):
-                return False
-    return True
+    return all(rec.step(model, _track(ctrl, rec.states[-1], ref), period, step) for ref in _samples(legs, period))
 
 
 def _follow(
