@@ -17,6 +17,7 @@ from kat_ompl.dynamics.limits import motion_bounds
 from kat_ompl.dynamics.model import integrate
 from kat_ompl.dynamics.near_hover import NearHoverSet
 from kat_ompl.dynamics.rotations import quat_mul, quat_to_matrix, rotvec_quat, tilt_angle
+from kat_ompl.planners.whitelist_rrt import WhitelistRRT
 from kat_ompl.setup import control_setup
 from kat_ompl.stages.dual_direction import local_paths
 from kat_ompl.stages.escape_velocity import escape_direction
@@ -29,7 +30,9 @@ from kat_ompl.stages.holonomic import (
     _Crossing,
     _narrow_direction,
     core_probe,
+    lead_setup,
     lift,
+    solve_path,
 )
 from kat_ompl.stages.max_margin import max_margin_pose, probe_margin
 from kat_ompl.stages.narrow_points import cluster, find_narrow_points
@@ -38,7 +41,7 @@ from kat_ompl.toolkit.paths import perpendicular_basis
 from kat_ompl.toolkit.view import ProblemView
 from kat_ompl.world.scene import Scene, load_scene
 
-from .conftest import ROOT, SCENES, CountingCondition
+from .conftest import ROOT, SCENES, CountingCondition, yes_no_checker
 
 ANGLE = math.radians(50.0)
 
@@ -472,3 +475,52 @@ def test_the_lift_finds_the_attitude_of_a_window_with_40_mm_of_room(tight_60) ->
     assert path is not None and view.path_valid(path)
     k = int(np.argmin(np.abs(path[:, 0] - 8.0)))
     assert abs(math.degrees(tilt_angle(path[k, 3:])) - 60.0) < 5.0
+
+
+def test_probe_margin_above_a_floor_answers_a_smaller_room_with_few_checks(problem) -> None:
+    """Only a room above ``above`` is measured: a pose with less is told 0 after a handful of tests."""
+    _, _, view = problem
+    n1, n2 = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    centred = np.concatenate([[5.0, 0.0, 2.5], roll(ANGLE)])
+    room = probe_margin(view, centred, n1, n2, 0.12)
+    before = view.checks
+    assert probe_margin(view, centred, n1, n2, 0.12, above=room + 0.002) == 0.0
+    assert view.checks - before <= 15  # the pose, then the tests at that room until one fails
+    before = view.checks
+    assert probe_margin(view, centred, n1, n2, 0.12, above=0.05) == pytest.approx(room, abs=0.001)
+    assert view.checks - before < 7 * 15  # fewer bisection steps than from 0
+
+
+def test_max_margin_with_a_yes_no_checker_finds_the_room_in_few_checks(problem) -> None:
+    """Candidates of the refinement that cannot beat the best room are dropped at the first failed test."""
+    scene, _, full = problem
+    si = control_setup(scene).getSpaceInformation()
+    si.setStateValidityChecker(yes_no_checker(scene))
+    view = ProblemView(si, 0.02, 0.36)
+    path = known_path(dy=0.03, droll=math.radians(3))
+    passage = cluster(path, find_narrow_points(path, view, 0.25, 4), 0.5)[0]
+    before = view.checks
+    found = max_margin_pose(
+        view, passage, np.random.default_rng(5), samples=400, radius=0.12, rotation=0.25, tilt_weight=0.05, refine=200
+    )
+    assert found is not None and not view.has_clearance
+    assert 0.058 < full.clearance(found.pose) <= 0.065 + 1e-6  # the window's 65 mm per side, nearly
+    assert view.checks - before < 4000  # 400 samples, 8 probed and 200 refined (13000 when every one was bisected)
+
+
+def test_a_lead_search_that_ran_out_goes_on_with_its_tree() -> None:
+    """``solve_path(..., planner=p)`` continues the search ``p`` stopped, not a new one."""
+
+    def open_point(x: float, y: float, z: float) -> bool:  # a wall at x = 5 with a 0.3 m hole
+        return not (4.9 < x < 5.1 and (abs(y - 2.0) > 0.15 or abs(z - 2.0) > 0.15))
+
+    ss = lead_setup(
+        open_point, resolution=0.02, low=[0, 0, 0], high=[10, 4, 4], start=[1, 1, 1], goal=[9, 3, 3], tolerance=0.25
+    )
+    first, planner = solve_path(ss, WhitelistRRT, CountingCondition(fire_at=40).condition(), 0.0)
+    assert first is None and 1 < planner.num_nodes
+    grown, nodes = planner.iterations, planner.num_nodes
+    again, same = solve_path(ss, WhitelistRRT, CountingCondition(fire_at=100000).condition(), 0.0, planner=planner)
+    assert same is planner and again is not None
+    assert planner.iterations > grown and planner.num_nodes > nodes  # one tree, grown further
+    assert np.allclose(again[0], [1, 1, 1]) and np.linalg.norm(again[-1] - [9, 3, 3]) <= 0.25

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import gc
 import math
 import time
@@ -38,7 +39,14 @@ from ompl import util as ou
 
 from ..dynamics.controllers import ControllerGains, GeometricController, headroom_model
 from ..dynamics.limits import motion_bounds, point_mass_time
-from ..dynamics.model import DEFAULT_INTEGRATION_STEP, QUATERNION, VELOCITY, QuadrotorModel, integrate
+from ..dynamics.model import (
+    DEFAULT_INTEGRATION_STEP,
+    QUATERNION,
+    VELOCITY,
+    QuadrotorModel,
+    integrate,
+    integrate_pieces,
+)
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
 from ..dynamics.rotations import tilt_angle, yaw_of
@@ -98,8 +106,8 @@ class KATOptions(Options):
     owner = "KAT"
     groups: ClassVar[dict[str, tuple[str, ...]]] = {
         "stage 1, lead path": (
-            "holonomic_planner", "holonomic_space", "core_radius", "passage_probes", "probe_radius", "lead_in",
-            "lift_offset", "lift_tries", "lift_time", "holonomic_time", "simplify_time", "path_spacing",
+            "holonomic_planner", "holonomic_space", "core_radius", "passage_probes", "probe_radius", "lead_domain",
+            "lead_in", "lift_offset", "lift_tries", "lift_time", "holonomic_time", "simplify_time", "path_spacing",
         ),
         "stages 2 to 4, passages": (
             "narrow_offset", "narrow_count", "cluster_gap", "margin_samples", "margin_refine", "delta",
@@ -143,6 +151,13 @@ class KATOptions(Options):
         None,
         low_open=True,
     )
+    lead_domain: float = option(
+        0.5,
+        "with a plain isValid (no point_clearance), the lead path's white-listed RRT restricts uniform samples "
+        "to this radius around a node whose extension failed (dynamic-domain RRT) [m, x length_scale]; 0: off",
+        0.0,
+        None,
+    )
     lead_in: float = option(
         0.8,
         "path length over which a lifted attitude is blended in and out [m, x length_scale]",
@@ -152,7 +167,14 @@ class KATOptions(Options):
     )
     lift_offset: float = option(0.12, "largest lateral offset of a lifted blocked run [m, x length_scale]", 0.0, None)
     lift_tries: int = option(20000, "attitude samples per blocked run of the lead path", 1, 10**7)
-    holonomic_time: float = option(20.0, "time limit of one holonomic planning attempt [s]", 0.0, None, low_open=True)
+    holonomic_time: float = option(
+        20.0,
+        "time limit of one holonomic planning attempt [s]; a lead-path search that runs out is continued by the "
+        "next attempt",
+        0.0,
+        None,
+        low_open=True,
+    )
     lift_time: float = option(
         2.0,
         "time limit of one lift of a lead path to SE(3) [s]; past it the attempt flies a level route instead",
@@ -310,6 +332,7 @@ class KATOptions(Options):
 SCALED_LENGTHS = (
     "core_radius",
     "probe_radius",
+    "lead_domain",
     "lead_in",
     "lift_offset",
     "narrow_offset",
@@ -341,7 +364,11 @@ class KATReport:
     continuous clearance (``>= safety_margin``; 0 when ``certified`` is false, i.e. the validity
     checker gives no clearance), ``window_clearances`` [m] the smallest clearance along each local
     path. ``path_duration`` [s] is the flight time, ``lower_bound`` [s] the point-mass bound of
-    :func:`~kat_ompl.dynamics.limits.point_mass_time` for the same start, goal and thrust.
+    :func:`~kat_ompl.dynamics.limits.point_mass_time` for the same start, goal and thrust. Without
+    certification, ``checked_spacing`` [m] is the body travel between the states found valid along
+    every motion, bounded for a body of radius ``body_radius`` [m], whose source ``body_radius_from``
+    names ("option", "checker", or "default": nobody gave the robot's size);
+    :meth:`clearance_statement` says in one sentence what was proven.
     """
 
     solved: bool = False
@@ -362,7 +389,27 @@ class KATReport:
     certified_clearance: float = 0.0
     window_clearances: list[float] = dataclasses.field(default_factory=list)
     lower_bound: float = 0.0
+    checked_spacing: float = 0.0
+    body_radius: float = 0.0
+    body_radius_from: str = ""
     failure: str = ""
+
+    def clearance_statement(self) -> str:
+        """What the check of the returned path proved about its clearance, in one sentence."""
+        if self.certified:
+            return (
+                f"smallest {1000 * self.min_clearance:.1f} mm at t = {self.min_clearance_time:.2f} s, certified "
+                f">= {1000 * self.certified_clearance:.1f} mm in continuous time "
+                f"(safety margin {1000 * self.safety_margin:.0f} mm)"
+            )
+        radius = f"a body radius of {self.body_radius:g} m"
+        if self.body_radius_from == "default":
+            radius += " (KAT's default: the robot's size was not given, set body_radius)"
+        return (
+            "not certified: the validity checker answers only yes or no, so no margin is proven; isValid held "
+            f"at states at most {1000 * self.checked_spacing:g} mm of body travel apart along every motion, "
+            f"for {radius}"
+        )
 
     @property
     def duration_ratio(self) -> float:
@@ -534,6 +581,12 @@ class KAT(ob.Planner):
             return self.options.body_radius
         return capabilities(self._csi.getStateValidityChecker()).radius()
 
+    def _radius_from(self) -> str:
+        """Where :meth:`body_radius` comes from: "option", "checker" or "default"."""
+        if self.options.body_radius > 0:
+            return "option"
+        return "checker" if capabilities(self._csi.getStateValidityChecker()).body_radius is not None else "default"
+
     def length_scale(self) -> float:
         """Factor on the lengths of :data:`SCALED_LENGTHS`: the option, else the body radius over the reference.
 
@@ -678,6 +731,7 @@ class KAT(ob.Planner):
         r.certified, r.safety_margin = check.certified, o.safety_margin
         r.min_clearance, r.min_clearance_time = check.min_clearance, check.min_clearance_time
         r.certified_clearance = check.certified_clearance
+        r.checked_spacing, r.body_radius, r.body_radius_from = check.spacing, view.body_radius, self._radius_from()
         r.window_clearances = env.window_clearances(check.motion_clearances)
         r.lower_bound = point_mass_time(start[:3], goal_pose[:3], model)
         self._record_path(states, durations)
@@ -686,7 +740,7 @@ class KAT(ob.Planner):
         ou.OMPL_INFORM(
             f"KAT: solved in {r.stage_times['total']:.2f} s ({times}), {r.passages} passage(s), escape speeds "
             f"{r.escape_speeds} m/s, flight {r.path_duration:.2f} s ({r.duration_ratio:.1f} x the point-mass bound), "
-            f"smallest clearance {1000 * r.min_clearance:.1f} mm"
+            f"clearance {r.clearance_statement()}"
         )
         return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
 
@@ -760,6 +814,7 @@ class _Attempt:
             body_radius=view.body_radius,
             margin=o.safety_margin,
             fallback_resolution=PLANNING_FALLBACK_RESOLUTION,
+            pieces=lambda s, u, d, n: integrate_pieces(model, s, u, d, n, self.step),
         )
         # local paths keep a little more than the margin: the flight follows them with a small error
         self.local_certifier = self.certifier.with_margin(o.safety_margin + o.tracking_allowance)
@@ -775,6 +830,8 @@ class _Attempt:
         self.local_lengths: list[int] = []
         self.guide: np.ndarray | None = None
         """The route guide of the connections (:meth:`_guide`): the holonomic path, else the lead path."""
+        self.lead_search: tuple[og.SimpleSetup, ob.Planner] | None = None
+        """The lead-path problem and planner of an attempt whose search ran out of time (the next one goes on)."""
         self.current = "setup"
         """The stage running now (for the failure of an interrupted attempt)."""
 
@@ -939,16 +996,21 @@ class _Attempt:
         if self.lifted:
             resolution = o.core_radius / 2
             with self.stage("lead"):
-                ss = lead_setup(
-                    self.open_point,
-                    resolution=resolution,
-                    low=self.low,
-                    high=self.high,
-                    start=self.start[:3],
-                    goal=self.goal_pose[:3],
-                    tolerance=tol,
+                ss, planner = self.lead_search or (
+                    lead_setup(
+                        self.open_point,
+                        resolution=resolution,
+                        low=self.low,
+                        high=self.high,
+                        start=self.start[:3],
+                        goal=self.goal_pose[:3],
+                        tolerance=tol,
+                    ),
+                    None,
                 )
-                lead, planner = solve_path(ss, self._lead_planner(ss, resolution), ptc, o.simplify_time, view.interrupt)
+                factory = self._lead_planner(ss, resolution)
+                lead, planner = solve_path(ss, factory, ptc, o.simplify_time, view.interrupt, planner)
+            self.lead_search = (ss, planner) if lead is None else None
             if lead is None:
                 raise _Failed("stage 1: no lead path found")
             self.guide = self._guide(lead[:, :3], [yaw_of(self.start[QUATERNION])] * len(lead))
@@ -989,10 +1051,16 @@ class _Attempt:
         return self._keep(dense, planner, t0)
 
     def _lead_planner(self, ss: og.SimpleSetup, resolution: float) -> PlannerFactory:
-        """The planner of the lead path: ``holonomic_planner``, a WhitelistRRT sampling with a :class:`PassageSampler`
-        when a point clearance is known and ``passage_probes`` > 0."""
+        """The lead path's planner: ``holonomic_planner``; the white-listed RRT sampling with a
+        :class:`PassageSampler` when a point clearance is known and ``passage_probes`` > 0, or with a
+        dynamic domain of ``lead_domain`` when the lead path is found by ``isValid`` alone
+        (:func:`attitude_probe`)."""
         o, factory = self.o, GEOMETRIC_PLANNERS[self.o.holonomic_planner]
-        if self.point_clearance is None or o.passage_probes == 0:
+        if self.point_clearance is None:
+            if o.holonomic_planner == "whitelist_rrt" and o.lead_domain > 0:
+                return functools.partial(WhitelistRRT, dynamic_domain=o.lead_domain)
+            return factory
+        if o.passage_probes == 0:
             return factory
         sampler = PassageSampler(
             ss.getSpaceInformation().allocStateSampler(),

@@ -17,12 +17,13 @@ import math
 from collections.abc import Callable
 from typing import Any, ClassVar, Protocol
 
+import numpy as np
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 
 from ..options import ConfigurablePlanner, Options, option
-from ..toolkit.nearest import NearestNeighbors, embedding_for
+from ..toolkit.nearest import NearestNeighbors, StateEmbedding, embedding_for
 
 __all__ = ["ExtensionSampler", "WhitelistRRT", "WhitelistRRTOptions"]
 
@@ -48,6 +49,13 @@ class WhitelistRRTOptions(Options):
         True,
         "goal-biased extensions start from the nearest node not yet tested against the goal "
         "(false: from the nearest node of the whole tree, conventional RRT)",
+    )
+    dynamic_domain: float = option(
+        0.0,
+        "sampling radius of a node whose extension failed [state-space distance]: a uniform sample farther "
+        "than that from it, its nearest node, is drawn again without a motion check (dynamic-domain RRT); "
+        "0 = off",
+        0.0,
     )
 
 
@@ -76,6 +84,15 @@ class WhitelistRRT(ob.Planner):
     whatever the outcome. When the white list is empty the iteration samples
     uniformly instead.
 
+    With ``dynamic_domain`` > 0 the uniform samples follow the dynamic-domain RRT (Yershova,
+    Jaillet, Simeon, LaValle, "Dynamic-Domain RRTs", ICRA 2005): a node whose extension toward a
+    uniform sample failed (a node facing an obstacle) gets a sampling domain of that radius, and a
+    uniform sample whose nearest node lies farther than its node's radius is skipped before any
+    motion check. The tree then grows along the obstacles' faces instead of testing the same
+    blocked extensions again, which finds a narrow opening in a wall sooner when each test of a
+    blocked point is dear (KAT's lead path with a plain ``isValid``). Goal-biased extensions are not
+    restricted.
+
     Nearest neighbours are found in the Euclidean embedding of
     :mod:`kat_ompl.toolkit.nearest`, which is close to, but not exactly,
     ``si.distance`` on SE(3); step lengths, interpolation and motion checks use
@@ -100,6 +117,8 @@ class WhitelistRRT(ob.Planner):
     goal_bias_nodes : list of int
         Ids of the tree nodes a goal-biased extension started from, in order
         (each one at most once with ``whitelist``).
+    skipped : int
+        Uniform samples skipped by the dynamic domain since the last :meth:`clear`.
 
     Raises
     ------
@@ -124,9 +143,11 @@ class WhitelistRRT(ob.Planner):
         self._rng = ou.RNG()
         self._sampler: ob.StateSampler | None = None
         self._extension_sampler: ExtensionSampler | None = None
+        self._samples: _UniformSamples | None = None
         self._max_distance = 0.0
         self._states: list[ob.State] = []
         self._parents: list[int] = []
+        self._domain: list[float] = []  # sampling radius per node (inf: not restricted)
         self._tree = NearestNeighbors(self._embedding.dim)
         # queried only when the goal bias fires: a larger buffer, fewer rebuilds (benchmarks/nn_scaling.py)
         self._whitelist = NearestNeighbors(self._embedding.dim, buffer_factor=16.0)
@@ -135,6 +156,7 @@ class WhitelistRRT(ob.Planner):
         self.iterations = 0
         self.goal_tests = 0
         self.goal_bias_nodes: list[int] = []
+        self.skipped = 0
 
     def set_sampler(self, sampler: ExtensionSampler | None) -> None:
         """Take the samples that are not goal-biased from ``sampler`` (None: the space's uniform sampler).
@@ -143,6 +165,7 @@ class WhitelistRRT(ob.Planner):
         :meth:`clear`.
         """
         self._extension_sampler = sampler
+        self._samples = None
 
     @property
     def num_nodes(self) -> int:
@@ -161,12 +184,13 @@ class WhitelistRRT(ob.Planner):
         -------
         dict of str to float
             ``iterations``, ``num_nodes``, ``goal_tests``, ``goal_bias_tests``
-            (goal-biased extensions), ``whitelist_size`` and
-            ``best_distance`` (smallest distance of a node to the goal; inf if
-            none is known).
+            (goal-biased extensions), ``whitelist_size``, ``skipped`` (samples
+            the dynamic domain skipped) and ``best_distance`` (smallest distance
+            of a node to the goal; inf if none is known).
         """
         return {
             "iterations": float(self.iterations),
+            "skipped": float(self.skipped),
             "num_nodes": float(self.num_nodes),
             "goal_tests": float(self.goal_tests),
             "goal_bias_tests": float(len(self.goal_bias_nodes)),
@@ -188,8 +212,10 @@ class WhitelistRRT(ob.Planner):
         super().clear()
         self._configure_range()
         self._sampler = None
+        self._samples = None
         self._states = []
         self._parents = []
+        self._domain = []
         self._tree.clear()
         self._whitelist.clear()
         self._best_node = -1
@@ -197,6 +223,7 @@ class WhitelistRRT(ob.Planner):
         self.iterations = 0
         self.goal_tests = 0
         self.goal_bias_nodes = []
+        self.skipped = 0
 
     def _configure_range(self) -> None:
         rng = self.options.range
@@ -249,9 +276,15 @@ class WhitelistRRT(ob.Planner):
         goal_bias = self.options.goal_bias
         use_whitelist = self.options.whitelist
         max_distance = self._max_distance
+        domain_radius = self.options.dynamic_domain
+        domain = self._domain
         embed = self._embedding.vector
         states = self._states
-        rstate = si.allocState()
+        if self._samples is None:
+            # a sampler that learns from blocked extensions is asked one sample at a time, after them
+            self._samples = _UniformSamples(si, sampler, self._embedding, 1 if learner is not None else UNIFORM_BATCH)
+        samples = self._samples
+        gstate = si.allocState()
         xstate = si.allocState()
         ou.OMPL_INFORM(f"{_NAME}: Starting planning with {len(states)} states already in datastructure")
 
@@ -259,18 +292,22 @@ class WhitelistRRT(ob.Planner):
             self.iterations += 1
             biased = sampleable and self._rng.uniform01() < goal_bias and goal.maxSampleCount() > 0
             candidates = self._whitelist if use_whitelist else self._tree
-            if biased and len(candidates):
+            biased = biased and len(candidates) > 0
+            if biased:
+                rstate = gstate
                 goal.sampleGoal(rstate)
                 near = candidates.nearest(embed(rstate))
                 if use_whitelist:
                     self._whitelist.remove(near)
                 self.goal_bias_nodes.append(near)
             else:
-                sampler.sampleUniform(rstate)
-                near = self._tree.nearest(embed(rstate))
+                rstate, near = samples.take(self._tree)
             nstate = states[near]
             target = rstate
             d = si.distance(nstate, rstate)
+            if not biased and d > domain[near]:
+                self.skipped += 1
+                continue
             if d > max_distance:
                 space.interpolate(nstate, rstate, max_distance / d, xstate)
                 target = xstate
@@ -279,8 +316,11 @@ class WhitelistRRT(ob.Planner):
                 satisfied, distance = self._test(goal_test, node)
                 if satisfied:
                     solution, solution_distance = node, distance
-            elif learner is not None:
-                learner.blocked(nstate, target)
+            else:
+                if not biased and domain_radius > 0.0:
+                    domain[near] = domain_radius
+                if learner is not None:
+                    learner.blocked(nstate, target)
 
         approximate = solution < 0
         if approximate:
@@ -304,8 +344,11 @@ class WhitelistRRT(ob.Planner):
         node = len(self._states)
         self._states.append(copy)
         self._parents.append(parent)
+        self._domain.append(math.inf)
         rows = self._embedding.rows(copy)
         self._tree.add(rows, node)
+        if self._samples is not None:
+            self._samples.added(rows, node)
         if self.options.whitelist:
             self._whitelist.add(rows, node)
         return node
@@ -327,6 +370,66 @@ class WhitelistRRT(ob.Planner):
             node = self._parents[node]
         branch.reverse()
         return branch
+
+
+UNIFORM_BATCH = 64
+"""Uniform samples :class:`_UniformSamples` draws at a time."""
+
+
+class _UniformSamples:
+    """The planner's uniform samples drawn ``batch`` at a time (:data:`UNIFORM_BATCH`), each with its nearest node.
+
+    The nearest nodes of a batch are found in one query among the nodes of the tree when it is drawn
+    (:meth:`~kat_ompl.toolkit.nearest.NearestNeighbors.nearest_many`), and a sample taken later is also
+    compared with the nodes added since: each answer is the nearest node of the tree as it is when the
+    sample is taken, and the samples are the sampler's, in its order. So the planner does what one
+    query per sample does, without paying a kd-tree query's Python overhead for each.
+    """
+
+    def __init__(
+        self, si: ob.SpaceInformation, sampler: ob.StateSampler, embedding: StateEmbedding, batch: int
+    ) -> None:
+        self._sampler = sampler
+        self._batch = batch
+        self._embedding = embedding
+        self._states = [si.allocState() for _ in range(batch)]
+        self._vectors = np.empty((batch, embedding.dim))
+        self._near = np.empty(0, dtype=np.int64)
+        self._d2 = np.empty(0)
+        self._next = batch
+        self._new_rows = np.empty((2 * batch, embedding.dim))  # rows of the nodes added since the draw
+        self._new_ids = np.empty(2 * batch, dtype=np.int64)
+        self._new = 0
+
+    def added(self, rows: np.ndarray, node: int) -> None:
+        """Note a node added to the tree after the current batch was drawn."""
+        n, k = self._new, len(rows)
+        if n + k > len(self._new_rows):
+            self._new_rows = np.resize(self._new_rows, (2 * (n + k), self._embedding.dim))
+            self._new_ids = np.resize(self._new_ids, 2 * (n + k))
+        self._new_rows[n : n + k] = rows
+        self._new_ids[n : n + k] = node
+        self._new = n + k
+
+    def take(self, tree: NearestNeighbors) -> tuple[ob.State, int]:
+        """The next uniform sample (valid until the next batch is drawn) and the id of its nearest node in ``tree``."""
+        if self._next == self._batch:
+            for k, state in enumerate(self._states):
+                self._sampler.sampleUniform(state)
+                self._vectors[k] = self._embedding.vector(state)
+            self._near, self._d2 = tree.nearest_many(self._vectors)
+            self._next = 0
+            self._new = 0
+        k = self._next
+        self._next += 1
+        near = int(self._near[k])
+        if self._new:
+            diff = self._new_rows[: self._new] - self._vectors[k]
+            d2 = np.einsum("ij,ij->i", diff, diff)
+            j = int(d2.argmin())
+            if d2[j] < self._d2[k]:
+                near = int(self._new_ids[j])
+        return self._states[k], near
 
 
 def _goal_test(goal: ob.Goal) -> Callable[[ob.State], tuple[bool, float]]:

@@ -117,13 +117,14 @@ def attitude_probe(view: ProblemView, yaw: float = 0.0) -> OpenPoint:
     the lifted stage works without a clearance query.
     """
     level = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    attitudes: list[np.ndarray] = []
+    found: list[np.ndarray] = []
     for deg in PROBE_ANGLES_DEG:
         half = math.radians(deg) / 2
         for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
             q = quat_mul(level, np.array([math.cos(half), *(math.sin(half) * a for a in axis)]))
-            if not any(np.allclose(q, r) for r in attitudes):
-                attitudes.append(q)
+            if not any(np.allclose(q, r) for r in found):
+                found.append(q)
+    attitudes = [tuple(float(v) for v in q) for q in found]
     last = [0]
 
     def open_point(x: float, y: float, z: float) -> bool:
@@ -347,14 +348,18 @@ def solve_path(
     ptc: ob.PlannerTerminationCondition,
     simplify_time: float,
     interrupt: Callable[[], bool] | None = None,
+    planner: ob.Planner | None = None,
 ) -> tuple[np.ndarray | None, ob.Planner]:
     """Solve a holonomic setup with ``make_planner(si)``; the simplified path as (n, d) or None.
 
     ``interrupt`` (the planner's own termination condition, not a stage's time cap) also cuts
-    the simplification short; see :func:`simplify`.
+    the simplification short; see :func:`simplify`. With ``planner``, the planner this function
+    returned for ``ss`` before, the search continues from where it stopped (its tree kept).
     """
-    p = make_planner(ss.getSpaceInformation())
-    ss.setPlanner(p)
+    p = planner
+    if p is None:
+        p = make_planner(ss.getSpaceInformation())
+        ss.setPlanner(p)
     if not ss.solve(ptc) or not ss.haveExactSolutionPath():
         return None, p
     simplify(ss, simplify_time, interrupt)

@@ -33,7 +33,7 @@ from ompl import control as oc
 from ..dynamics.limits import motion_bounds
 from ..dynamics.near_hover import NearHoverSet
 from ..dynamics.propagator import propagator_of
-from ..dynamics.spaces import array_to_state, state_gap, state_to_array
+from ..dynamics.spaces import StateWriter, state_gap, state_to_array
 from .capabilities import capabilities
 from .certify import MotionCertifier
 
@@ -73,6 +73,11 @@ class PathCheck:
         Proven lower bound of the continuous clearance over the whole path [m] (0 when not certified).
     motion_clearances : tuple of float
         Smallest clearance measured along each motion, its end state included [m].
+    spacing : float
+        Without certification, the largest body travel between the states checked along a motion
+        [m] (:data:`FALLBACK_RESOLUTION`), bounded for a body of ``body_radius``; 0 when certified.
+    body_radius : float
+        The body radius [m] the motions' travel was bounded with.
     """
 
     ok: bool
@@ -86,6 +91,8 @@ class PathCheck:
     min_clearance_time: float = 0.0
     certified_clearance: float = 0.0
     motion_clearances: tuple[float, ...] = ()
+    spacing: float = 0.0
+    body_radius: float = 0.0
 
 
 def check_path(
@@ -143,12 +150,14 @@ def check_path(
     def bad(reason: str) -> PathCheck:
         return PathCheck(False, reason, worst, math.inf, margin=margin)
 
+    write = StateWriter(scratch)
+
     def valid(s: Any) -> bool:
-        array_to_state(s, scratch)
+        write(s)
         return bool(si.satisfiesBounds(scratch) and si.isValid(scratch))
 
     def clearance(s: Any) -> float:
-        array_to_state(s, scratch)
+        write(s)
         return float(checker.clearance(scratch))
 
     if n == 0:
@@ -163,6 +172,7 @@ def check_path(
         body_radius=radius,
         margin=margin,
         fallback_resolution=FALLBACK_RESOLUTION,
+        pieces=prop.propagate_pieces,
     )
     if start is not None and np.max(np.abs(states[0] - state_to_array(start))) > 1e-9:
         return bad("state 0 is not the start state")
@@ -223,6 +233,8 @@ def check_path(
         min_clearance_time=best_time,
         certified_clearance=min(lowest, c_prev) if has_clearance else 0.0,
         motion_clearances=tuple(per_motion),
+        spacing=0.0 if has_clearance else FALLBACK_RESOLUTION,
+        body_radius=radius,
     )
     if goal is not None:
         dist = float(goal.distanceGoal(path.getState(n - 1))) if hasattr(goal, "distanceGoal") else 0.0
