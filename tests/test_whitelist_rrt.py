@@ -7,13 +7,15 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 import pytest
 
 from kat_ompl.errors import KATError, OptionsError
-from kat_ompl.planners.whitelist_rrt import WhitelistRRT, WhitelistRRTOptions
+from kat_ompl.planners.whitelist_rrt import UNIFORM_BATCH, WhitelistRRT, WhitelistRRTOptions, _UniformSamples
+from kat_ompl.toolkit.nearest import NearestNeighbors, embedding_for
 
 from .conftest import CountingCondition, benchmark_log
 
@@ -213,6 +215,7 @@ def test_setup_sets_the_automatic_range_and_clear_resets() -> None:
         "goal_tests": 0.0,
         "goal_bias_tests": 0.0,
         "whitelist_size": 0.0,
+        "skipped": 0.0,
         "best_distance": math.inf,
     }
 
@@ -223,7 +226,28 @@ def test_set_and_get_params_as_strings() -> None:
     planner.setParam("goal_bias", "0.25")
     planner.setParam("whitelist", "false")
     assert planner.getParam("goal_bias") == "0.25" and planner.getParam("whitelist") == "false"
-    assert planner.settings() == {"range": 0.3, "goal_bias": 0.25, "whitelist": False}
+    assert planner.settings() == {"range": 0.3, "goal_bias": 0.25, "whitelist": False, "dynamic_domain": 0.0}
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.5])
+def test_a_dynamic_domain_skips_samples_beyond_a_blocked_node_without_a_check(radius: float) -> None:
+    """The start is shut in a 0.3 m ball: once its extensions fail, far samples cost no validity check."""
+    calls = []
+
+    def pocket(state: ob.State) -> bool:
+        calls.append(1)
+        return (state.getX() - START[0]) ** 2 + state.getY() ** 2 + state.getZ() ** 2 < 0.3**2
+
+    ss = se3_setup(pocket)
+    planner = with_planner(ss, dynamic_domain=radius)
+    ss.setup()
+    planner.solve(CountingCondition(fire_at=2000).condition())
+    assert planner.iterations == 1999 and not ss.haveExactSolutionPath()
+    if radius == 0.0:
+        assert planner.skipped == 0 and len(calls) >= planner.iterations  # every extension is checked
+    else:
+        assert planner.skipped > 0.9 * planner.iterations
+        assert len(calls) < 0.2 * planner.iterations
 
 
 @pytest.mark.parametrize(
@@ -286,3 +310,46 @@ def test_a_set_sampler_draws_the_samples_and_hears_of_every_blocked_extension() 
     planner.clear()
     planner.solve(CountingCondition(fire_at=50).condition())
     assert recorder.samples == before  # back on the space's own sampler
+
+
+def test_samples_drawn_ahead_get_the_nearest_node_of_the_tree_as_it_is_when_taken() -> None:
+    """Nodes added between a batch's draw and a sample's turn are compared too; the samples are the sampler's."""
+    ss = se3_setup(free)
+    si = ss.getSpaceInformation()
+    si.setup()
+    embedding = embedding_for(si.getStateSpace())
+    tree = NearestNeighbors(embedding.dim, min_buffer=8)
+    ou.RNG.setSeed(5)
+    samples = _UniformSamples(si, si.allocStateSampler(), embedding, UNIFORM_BATCH)
+    ou.RNG.setSeed(5)
+    reference, expected = si.allocStateSampler(), si.allocState()
+    nodes: list[ob.State] = []
+
+    def add(state: ob.State) -> None:
+        copy = si.allocState()
+        si.copyState(copy, state)
+        nodes.append(copy)
+        rows = embedding.rows(copy)
+        tree.add(rows, len(nodes) - 1)
+        samples.added(rows, len(nodes) - 1)
+
+    start = si.allocState()
+    start.setXYZ(*START)
+    start.rotation().setIdentity()
+    add(start)
+    for k in range(3 * UNIFORM_BATCH + 5):
+        state, near = samples.take(tree)
+        reference.sampleUniform(expected)
+        assert xyz(state) == xyz(expected)
+        v = embedding.vector(state)
+        brute = min(range(len(nodes)), key=lambda i: float(((embedding.rows(nodes[i]) - v) ** 2).sum(axis=1).min()))
+        assert near == brute
+        if k % 3:
+            add(state)  # as an extension that succeeded: the later samples of the batch must see it
+        if k == 10:  # many nodes within one batch (goal-biased extensions draw no uniform sample)
+            for x in np.linspace(-1.9, 1.9, UNIFORM_BATCH):
+                extra = si.allocState()
+                extra.setXYZ(float(x), -float(x), 0.5)
+                extra.rotation().setIdentity()
+                add(extra)
+    assert len(samples._new_rows) > 2 * UNIFORM_BATCH  # the store of new rows grew within a batch
