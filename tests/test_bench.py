@@ -37,8 +37,9 @@ SWEEP = [
     "--runs",
     "2",
     "--time",
-    "6",
+    "4",
 ]
+"""KAT solves one_wall_0 and one_wall_30 in 1 to 2.2 s (at least 2 of its 4 runs must); control RRT never does."""
 RUNS = 2 * 2 * 2
 
 PLAIN_BENCHMARK = """
