@@ -371,7 +371,8 @@ ROUTE_GUIDE_POINTS = 200
 
 def corners(points: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
     """The rows of a path ``(n, k)`` where it turns: its ends and the points between two segments whose
-    directions differ by more than ``tolerance`` [rad] (a densified straight segment keeps only its ends)."""
+    unit directions differ by more than ``tolerance`` (about the angle between them [rad] when small),
+    with repeated points dropped; a densified straight segment keeps only its ends."""
     steps = np.diff(points, axis=0)
     lengths = np.linalg.norm(steps, axis=1)
     moving = lengths > 1e-12
